@@ -1,0 +1,202 @@
+"""The cell contract: declared ports, a strict pydantic ``Params`` model, a three-step lifecycle.
+
+A cell is a class. Its ``inputs`` and ``outputs`` are tuples of :class:`~graphkit.ports.Port`
+and its parameters a pydantic model named ``Params``, all readable without creating an
+instance, so graphs can be checked and documented before anything runs. An instance is made
+from validated params (the constructor does no I/O); ``start()`` acquires resources,
+``process(**inputs)`` runs once per iteration and returns a dict of outputs, ``stop()``
+releases. Control flow uses two signals, as ecto's return codes did: a source raises
+:class:`EndOfStream`; any cell may raise :class:`SkipIteration` to drop the current frame.
+
+Example
+-------
+>>> from graphkit import Cell, Input, Output, Params
+>>> class Scale(Cell):
+...     '''Multiply a number by a constant factor.'''
+...     inputs = (Input("x", float, "value to scale"),)
+...     outputs = (Output("y", float, "x times factor"),)
+...     class Params(Params):
+...         factor: float = 2.0
+...     def process(self, x):
+...         return {"y": x * self.params.factor}
+>>> Scale(factor=3).process(x=2.0)
+{'y': 6.0}
+"""
+
+from __future__ import annotations
+
+import inspect
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, ClassVar
+
+import pydantic
+
+from graphkit.errors import CellDefinitionError, UsageError
+from graphkit.ports import Port
+
+
+class Params(pydantic.BaseModel):
+    """Base of every cell's parameter model: unknown keys are errors, values are frozen."""
+
+    model_config = pydantic.ConfigDict(extra="forbid", frozen=True)
+
+
+class Signal(Exception):
+    """Base of the control-flow signals a cell may raise from ``process``."""
+
+
+class EndOfStream(Signal):
+    """Raised by a source when it has no more frames; the run ends after this iteration."""
+
+
+class SkipIteration(Signal):
+    """Raised by any cell to drop the rest of the current iteration and go to the next."""
+
+
+class RunContext:
+    """What a running cell may know about its run: the output folder and the graph name.
+
+    ``output_path(name)`` resolves a sink's file name inside the output folder and refuses
+    paths that escape it (``../x``), unless absolute paths were explicitly allowed.
+    """
+
+    def __init__(self, out_dir: Path | str, graph_name: str = "graph",
+                 allow_outside: bool = False):
+        self.out_dir = Path(out_dir)
+        self.graph_name = graph_name
+        self.allow_outside = allow_outside
+
+    def output_path(self, name: str | Path) -> Path:
+        path = Path(name)
+        if path.is_absolute():
+            if not self.allow_outside:
+                raise UsageError(f"output path '{name}' is absolute; sinks write inside the "
+                                 f"run folder '{self.out_dir}' unless absolute paths are "
+                                 "allowed (--allow-absolute-paths)")
+            return path
+        resolved = (self.out_dir / path).resolve()
+        root = self.out_dir.resolve()
+        if not self.allow_outside and root != resolved and root not in resolved.parents:
+            raise UsageError(f"output path '{name}' escapes the run folder '{self.out_dir}'")
+        resolved.parent.mkdir(parents=True, exist_ok=True)
+        return resolved
+
+
+def _check_ports(cls_name: str, ports: Any, kind: str) -> tuple[Port, ...]:
+    if not isinstance(ports, tuple | list):
+        raise CellDefinitionError(f"{cls_name}.{kind} must be a tuple of Port; got "
+                                  f"{type(ports).__name__}")
+    seen: set[str] = set()
+    for port in ports:
+        if not isinstance(port, Port):
+            raise CellDefinitionError(f"{cls_name}.{kind} holds {port!r}, not a Port "
+                                      f"(declare it with Input(...) / Output(...))")
+        if not port.name.isidentifier():
+            raise CellDefinitionError(f"{cls_name}: port name '{port.name}' is not an identifier")
+        if port.name in seen:
+            raise CellDefinitionError(f"{cls_name}: {kind} port '{port.name}' declared twice")
+        seen.add(port.name)
+    return tuple(ports)
+
+
+class Cell:
+    """Base class of every cell. Subclasses declare ``inputs``, ``outputs``, ``Params``.
+
+    Class attributes
+    ----------------
+    inputs, outputs : tuple[Port, ...]
+        Declared with :func:`~graphkit.Input` and :func:`~graphkit.Output`.
+    Params : type[graphkit.Params]
+        The parameter model; must forbid extra keys (inherit from :class:`graphkit.Params`).
+    name : str
+        Registry name; defaults to the class name.
+    """
+
+    inputs: ClassVar[tuple[Port, ...]] = ()
+    outputs: ClassVar[tuple[Port, ...]] = ()
+    Params: ClassVar[type[pydantic.BaseModel]] = Params
+    name: ClassVar[str] = "Cell"
+
+    context: RunContext | None = None
+
+    def __init_subclass__(cls, **kwargs: Any):
+        super().__init_subclass__(**kwargs)
+        if "name" not in cls.__dict__:
+            cls.name = cls.__name__
+        cls.inputs = _check_ports(cls.__name__, cls.inputs, "inputs")
+        cls.outputs = _check_ports(cls.__name__, cls.outputs, "outputs")
+        params = cls.Params
+        if not (isinstance(params, type) and issubclass(params, pydantic.BaseModel)):
+            raise CellDefinitionError(f"{cls.__name__}.Params must be a pydantic model")
+        if params.model_config.get("extra") != "forbid":
+            raise CellDefinitionError(f"{cls.__name__}.Params must forbid unknown keys: "
+                                      "inherit from graphkit.Params")
+        _check_process_signature(cls)
+
+    def __init__(self, params: pydantic.BaseModel | Mapping[str, Any] | None = None,
+                 **kwargs: Any):
+        if isinstance(params, self.Params):
+            if kwargs:
+                params = params.model_copy(update=kwargs)
+                params = self.Params.model_validate(params.model_dump())
+        else:
+            merged = dict(params or {})
+            merged.update(kwargs)
+            params = self.Params.model_validate(merged)
+        self.params = params
+
+    # -- lifecycle ------------------------------------------------------------------------
+    def start(self) -> None:
+        """Acquire resources (open files, devices). Called once before the first frame."""
+
+    def process(self, **inputs: Any) -> Mapping[str, Any] | None:
+        """Compute outputs from inputs for one iteration.
+
+        Return a dict keyed by output name. An output left out of the dict is *absent* for
+        this iteration: cells whose required inputs it feeds are not run.
+        """
+        return None
+
+    def stop(self) -> None:
+        """Release resources. Called once at the end of a run, also after a failure."""
+
+    # -- introspection --------------------------------------------------------------------
+    @classmethod
+    def summary(cls) -> str:
+        """The first line of the class docstring."""
+        doc = inspect.getdoc(cls) or ""
+        return doc.strip().splitlines()[0] if doc.strip() else ""
+
+    @classmethod
+    def input_port(cls, name: str) -> Port | None:
+        return next((p for p in cls.inputs if p.name == name), None)
+
+    @classmethod
+    def output_port(cls, name: str) -> Port | None:
+        return next((p for p in cls.outputs if p.name == name), None)
+
+    @classmethod
+    def examples(cls) -> list[tuple[dict[str, Any], dict[str, Any]]]:
+        """(params, inputs) pairs the conformance suite runs ``process`` on. Override."""
+        return []
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.params!r})"
+
+
+def _check_process_signature(cls: type[Cell]) -> None:
+    """Make sure ``process`` accepts exactly the declared inputs as keywords."""
+    if "process" not in cls.__dict__:
+        return
+    sig = inspect.signature(cls.process)
+    params = list(sig.parameters.values())[1:]
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params):
+        return
+    names = {p.name for p in params
+             if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)}
+    declared = {p.name for p in cls.inputs}
+    if names != declared:
+        raise CellDefinitionError(
+            f"{cls.__name__}.process takes {sorted(names)} but the declared inputs are "
+            f"{sorted(declared)}; make them agree")

@@ -1,0 +1,272 @@
+"""The ``graphkit`` command line: run, check, cells, inspect, viz, schema.
+
+Exit codes: 0 success; 1 a cell failed while running; 2 bad input (command line, graph
+file, params), reported before anything runs; 3 a needed external program is missing;
+130 interrupted by Ctrl-C (after the current cell; stats are still written).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from graphkit.errors import CellFailure, GraphCheckError, GraphkitError, UsageError
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_MISSING_TOOL, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # argparse's own exit code is 2 too
+        self.print_usage(sys.stderr)
+        raise UsageError(message)
+
+
+def _graph_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="CELL.KEY=V",
+                   help="override a param (voxel.leaf=0.02) or swap a cell's type "
+                        "(voxel.cell=OtherCell); repeatable")
+    p.add_argument("--arg", dest="args", action="append", default=[], metavar="NAME=V",
+                   help="set a graph argument; repeatable")
+    p.add_argument("--allow-import", action="store_true",
+                   help="permit 'module:Class' cell references (runs code named by the file)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="graphkit", description="Run and inspect graphkit dataflow graphs.")
+    parser.add_argument("--version", action="store_true", help="print the version")
+    sub = parser.add_subparsers(dest="command", parser_class=_Parser)
+
+    run = sub.add_parser("run", help="check and run a graph file")
+    run.add_argument("file")
+    _graph_options(run)
+    run.add_argument("--frames", type=int, metavar="N", help="stop after N iterations")
+    run.add_argument("--out", metavar="DIR",
+                     help="folder every sink writes into (default runs/<graph>-<timestamp>/)")
+    run.add_argument("--stats", metavar="FILE", help="write per-cell timing as JSON")
+    run.add_argument("--on-error", choices=("stop", "skip"), default="stop",
+                     help="a failing cell stops the run (default) or skips the frame")
+    run.add_argument("--no-timing", action="store_true", help="do not time cells")
+    run.add_argument("--quiet", "-q", action="store_true",
+                     help="no warnings, progress bar or timing table")
+    run.add_argument("--allow-absolute-paths", action="store_true",
+                     help="let sinks write outside the output folder")
+
+    check = sub.add_parser("check", help="check graph files without running them")
+    check.add_argument("files", nargs="+")
+    _graph_options(check)
+
+    sub.add_parser("cells", help="list registered cells")
+    inspect = sub.add_parser("inspect", help="describe a cell: ports, types, params")
+    inspect.add_argument("name")
+
+    viz = sub.add_parser("viz", help="draw a graph as DOT or SVG")
+    viz.add_argument("file")
+    viz.add_argument("-o", "--output", required=True, help="out.dot, out.svg, out.png")
+    _graph_options(viz)
+
+    sub.add_parser("schema", help="print the JSON Schema of graph files")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    try:
+        opts = parser.parse_args(argv)
+        if opts.version:
+            from graphkit import __version__
+            print(f"graphkit {__version__}")
+            return EXIT_OK
+        if not opts.command:
+            parser.print_help()
+            return EXIT_BAD_INPUT
+        return COMMANDS[opts.command](opts)
+    except GraphCheckError as err:
+        _print_problems(err.problems)
+        return EXIT_BAD_INPUT
+    except UsageError as err:
+        print(f"graphkit: error: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except GraphkitError as err:
+        from graphkit.viz import MissingToolError
+        print(f"graphkit: error: {err}", file=sys.stderr)
+        return EXIT_MISSING_TOOL if isinstance(err, MissingToolError) else EXIT_BAD_INPUT
+
+
+def _print_problems(problems: list[Any], source: str | None = None) -> None:
+    errors = [p for p in problems if p.severity == "error"]
+    for p in problems:
+        print(str(p), file=sys.stderr)
+    if errors:
+        where = f" in {source}" if source else ""
+        n = len(errors)
+        print(f"{n} error{'s' if n != 1 else ''}{where}; nothing was run", file=sys.stderr)
+
+
+def _load(opts: argparse.Namespace, path: str):
+    from graphkit.build import load_graph, parse_arg
+    args = {}
+    for text in opts.args:
+        try:
+            name, value = parse_arg(text)
+        except ValueError as err:
+            raise UsageError(str(err)) from err
+        args[name] = value
+    return load_graph(path, args=args, overrides=opts.sets, allow_import=opts.allow_import)
+
+
+def cmd_check(opts: argparse.Namespace) -> int:
+    worst = EXIT_OK
+    for path in opts.files:
+        try:
+            graph = _load(opts, path)
+        except GraphCheckError as err:
+            _print_problems(err.problems, path)
+            worst = EXIT_BAD_INPUT
+            continue
+        for w in graph.warnings:
+            print(str(w), file=sys.stderr)
+        n_w = len(graph.warnings)
+        print(f"{path}: ok ({len(graph.nodes)} cells, {len(graph.edges)} connections, "
+              f"{n_w} warning{'s' if n_w != 1 else ''})")
+    return worst
+
+
+def _default_out(graph_name: str) -> Path:
+    return Path("runs") / f"{graph_name}-{time.strftime('%Y%m%d-%H%M%S')}"
+
+
+def cmd_run(opts: argparse.Namespace) -> int:
+    from graphkit.cell import RunContext
+    from graphkit.schedulers import SequentialScheduler
+
+    if opts.frames is not None and opts.frames < 0:
+        raise UsageError(f"--frames must be >= 0; got {opts.frames}")
+    graph = _load(opts, opts.file)
+    if not opts.quiet:
+        for w in graph.warnings:
+            print(str(w), file=sys.stderr)
+    out_dir = Path(opts.out) if opts.out else _default_out(graph.name)
+    context = RunContext(out_dir, graph.name, allow_outside=opts.allow_absolute_paths)
+    scheduler = SequentialScheduler(timing=not opts.no_timing, on_error=opts.on_error)
+    progress = None if opts.quiet else _progress(opts.frames)
+    failure: CellFailure | None = None
+    try:
+        result = scheduler.run(graph, frames=opts.frames, context=context,
+                               handle_sigint=True,
+                               on_frame=progress.advance if progress else None)
+    except CellFailure as err:
+        failure = err
+        result = err.result  # type: ignore[attr-defined]
+    finally:
+        if progress:
+            progress.close()
+    if opts.stats:
+        result.stats.write_json(opts.stats, {"graph": graph.name, "stopped_by":
+                                             result.stopped_by,
+                                             "failures": [str(f) for f in result.failures]})
+    if not opts.quiet and not opts.no_timing:
+        _print_table(result.stats)
+    for f in result.failures:
+        if f is not failure:
+            print(f"graphkit: {f}", file=sys.stderr)
+    summary = (f"{graph.name}: {result.iterations} iteration(s), {result.skipped} skipped, "
+               f"stopped by {result.stopped_by}")
+    print(summary, file=sys.stderr)
+    if failure is not None:
+        print(f"graphkit: {failure}", file=sys.stderr)
+        _print_cause(failure)
+        return EXIT_FAILED
+    if result.stopped_by == "interrupt":
+        return EXIT_INTERRUPTED
+    return EXIT_FAILED if result.failures else EXIT_OK
+
+
+def _print_cause(failure: CellFailure) -> None:
+    import traceback
+    tb = "".join(traceback.format_exception(failure.cause))
+    print("  caused by:\n" + "\n".join("    " + line for line in tb.rstrip().splitlines()),
+          file=sys.stderr)
+
+
+class _Progress:
+    def __init__(self, total: int | None):
+        from rich.console import Console
+        from rich.progress import Progress
+        self._progress = Progress(console=Console(stderr=True), transient=True)
+        self._progress.start()
+        self._task = self._progress.add_task("frames", total=total)
+
+    def advance(self, _frame: int) -> None:
+        self._progress.advance(self._task)
+
+    def close(self) -> None:
+        self._progress.stop()
+
+
+def _progress(total: int | None) -> _Progress | None:
+    return _Progress(total) if sys.stderr.isatty() else None
+
+
+def _print_table(stats: Any) -> None:
+    from rich.console import Console
+    from rich.table import Table
+    table = Table(title=f"timing over {stats.frames} frame(s)", title_justify="left")
+    for i, col in enumerate(stats.TABLE_HEADER):
+        table.add_column(col, justify="left" if i < 2 else "right")
+    for row in stats.table_rows():
+        table.add_row(*row)
+    Console(stderr=True).print(table)
+
+
+def cmd_cells(opts: argparse.Namespace) -> int:
+    from graphkit.registry import default_registry
+    loaded = default_registry().load_all()
+    width = max((len(n) for n in loaded), default=4)
+    for name, cls in loaded.items():
+        if isinstance(cls, Exception):
+            print(f"{name:<{width}}  (broken: {cls})")
+        else:
+            print(f"{name:<{width}}  {cls.summary()}")
+    return EXIT_OK
+
+
+def cmd_inspect(opts: argparse.Namespace) -> int:
+    from graphkit.describe import describe_cell
+    from graphkit.errors import RegistryError
+    from graphkit.registry import default_registry
+    try:
+        cls = default_registry().get(opts.name)
+    except RegistryError as err:
+        raise UsageError(str(err)) from err
+    print(describe_cell(cls, opts.name))
+    return EXIT_OK
+
+
+def cmd_viz(opts: argparse.Namespace) -> int:
+    from graphkit.viz import write_viz
+    graph = _load(opts, opts.file)
+    out = write_viz(graph, opts.output)
+    print(f"wrote {out}")
+    return EXIT_OK
+
+
+def cmd_schema(opts: argparse.Namespace) -> int:
+    from graphkit.registry import default_registry
+    from graphkit.spec import json_schema
+    params = {}
+    for name, cls in default_registry().load_all().items():
+        if not isinstance(cls, Exception):
+            params[name] = cls.Params.model_json_schema()
+    print(json.dumps(json_schema(params), indent=2))
+    return EXIT_OK
+
+
+COMMANDS = {"run": cmd_run, "check": cmd_check, "cells": cmd_cells, "inspect": cmd_inspect,
+            "viz": cmd_viz, "schema": cmd_schema}
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,101 @@
+"""Per-cell timing: call counts and totals exactly, median and p95 over recent calls.
+
+Recording one call is a list append; memory is bounded (the newest ``KEEP`` samples are
+kept for the percentiles), so a robot running for days does not grow.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+KEEP = 10_000
+
+
+@dataclass
+class CellTiming:
+    """Durations of one cell's ``process`` calls, in nanoseconds."""
+
+    cell_id: str
+    cell_type: str
+    calls: int = 0
+    total_ns: int = 0
+    samples: list[int] = field(default_factory=list)
+
+    def record(self, ns: int) -> None:
+        self.calls += 1
+        self.total_ns += ns
+        samples = self.samples
+        samples.append(ns)
+        if len(samples) > 2 * KEEP:
+            del samples[:-KEEP]
+
+    def add_samples(self, samples: list[int]) -> None:
+        """Add durations recorded elsewhere (another process or thread)."""
+        for ns in samples:
+            self.record(ns)
+
+    def summary(self, frame_total_ns: int) -> dict[str, Any]:
+        recent = self.samples[-KEEP:]
+        ms = 1e-6
+        p95 = (statistics.quantiles(recent, n=20, method="inclusive")[18]
+               if len(recent) >= 2 else (recent[0] if recent else 0))
+        return {
+            "cell": self.cell_id,
+            "type": self.cell_type,
+            "calls": self.calls,
+            "total_ms": self.total_ns * ms,
+            "mean_ms": (self.total_ns / self.calls * ms) if self.calls else 0.0,
+            "median_ms": statistics.median(recent) * ms if recent else 0.0,
+            "p95_ms": p95 * ms,
+            "share": self.total_ns / frame_total_ns if frame_total_ns else 0.0,
+        }
+
+
+@dataclass
+class RunStats:
+    """Timings of a whole run: one :class:`CellTiming` per cell plus frame wall times."""
+
+    cells: dict[str, CellTiming] = field(default_factory=dict)
+    frame_ns: list[int] = field(default_factory=list)
+    frames_total_ns: int = 0
+    frames: int = 0
+
+    def record_frame(self, ns: int) -> None:
+        self.frames += 1
+        self.frames_total_ns += ns
+        self.frame_ns.append(ns)
+        if len(self.frame_ns) > 2 * KEEP:
+            del self.frame_ns[:-KEEP]
+
+    def as_dict(self) -> dict[str, Any]:
+        recent = self.frame_ns[-KEEP:]
+        return {
+            "frames": self.frames,
+            "frame_total_ms": self.frames_total_ns * 1e-6,
+            "frame_median_ms": statistics.median(recent) * 1e-6 if recent else 0.0,
+            "cells": [c.summary(self.frames_total_ns) for c in self.cells.values()],
+        }
+
+    def write_json(self, path: str | Path, extra: dict[str, Any] | None = None) -> None:
+        """Write the stats as JSON atomically (temporary file, then rename)."""
+        from graphkit.atomic import atomic_write_text
+        data = self.as_dict()
+        if extra:
+            data.update(extra)
+        atomic_write_text(path, json.dumps(data, indent=2) + "\n")
+
+    def table_rows(self) -> list[tuple[str, ...]]:
+        rows = []
+        for s in sorted((c.summary(self.frames_total_ns) for c in self.cells.values()),
+                        key=lambda r: -r["total_ms"]):
+            rows.append((s["cell"], s["type"], str(s["calls"]), f"{s['total_ms']:.2f}",
+                         f"{s['mean_ms']:.3f}", f"{s['median_ms']:.3f}",
+                         f"{s['p95_ms']:.3f}", f"{100 * s['share']:.1f}%"))
+        return rows
+
+    TABLE_HEADER = ("cell", "type", "calls", "total ms", "mean ms", "median ms", "p95 ms",
+                    "share")
