@@ -25,6 +25,13 @@ from graphkit.spec import ENDPOINT, GraphSpec, split_arg_decl
 from graphkit.yamlsource import SourcedData, YamlProblem, load_yaml, parse_scalar
 
 ARG_REF = re.compile(r"\$\{([^}]*)\}")
+
+
+class _MissingArg:
+    """Value of a declared argument that was not given (already reported)."""
+
+
+MISSING_ARG: Any = _MissingArg()
 RESERVED_SET_KEYS = ("cell",)
 
 
@@ -201,7 +208,11 @@ def _load_file(ctx: _Context, path: Path, prefix: str, passed_args: dict[str, An
                       stack + (resolved,), where, inner)
             continue
         local_nodes[cid] = "cell"
+        before = len(ctx.problems)
         params = _substitute(ctx, cspec.params, arg_values, sourced, ("cells", cid, "params"))
+        if len(ctx.problems) > before or _has_missing(params):
+            ctx.broken.add(full)  # params cannot be checked until the argument is fixed
+            continue
         type_name = cspec.cell
         set_params: set[str] = set()
         type_name, params, set_params = _apply_cell_overrides(ctx, full, type_name, params)
@@ -257,6 +268,7 @@ def _resolve_args(ctx: _Context, spec: GraphSpec, sourced: SourcedData,
         elif has_default:
             values[name] = default
         else:
+            values[name] = MISSING_ARG
             ctx.problems.append(Problem("missing-arg", f"graph argument '{name}' has no "
                                         f"default and was not given (--arg {name}=...)",
                                         sourced.where(("args", name))))
@@ -289,10 +301,18 @@ def _substitute(ctx: _Context, value: Any, args: dict[str, Any], sourced: Source
     def repl(m: re.Match[str]) -> str:
         name = m.group(1).strip()
         if name in args:
-            return str(args[name])
+            return m.group(0) if args[name] is MISSING_ARG else str(args[name])
         _unknown_arg(ctx, name, args, sourced, path)
         return m.group(0)
     return ARG_REF.sub(repl, value)
+
+
+def _has_missing(value: Any) -> bool:
+    if isinstance(value, dict):
+        return any(_has_missing(v) for v in value.values())
+    if isinstance(value, list):
+        return any(_has_missing(v) for v in value)
+    return value is MISSING_ARG
 
 
 def _unknown_arg(ctx: _Context, name: str, args: dict[str, Any], sourced: SourcedData,

@@ -112,10 +112,10 @@ def check_wiring(nodes: Mapping[str, Node], edges: Iterable[Edge],
     fed: dict[tuple[str, str], Edge] = {}
     broken = set(broken)
     edges = list(edges)
-    feeds_broken = {e.src for e in edges if e.dst in broken}
+    attempted: set[tuple[str, str]] = set()  # ports named by an edge, valid or not
     for e in edges:
+        attempted.update(((e.src, e.src_port), (e.dst, e.dst_port)))
         if e.src in broken or e.dst in broken:
-            fed.setdefault((e.dst, e.dst_port), e)
             continue
         ok = True
         for nid in (e.src, e.dst):
@@ -161,7 +161,7 @@ def check_wiring(nodes: Mapping[str, Node], edges: Iterable[Edge],
 
     for nid, node in nodes.items():
         for port in node.cls.inputs:
-            if port.required and (nid, port.name) not in fed:
+            if port.required and (nid, port.name) not in attempted:
                 hint = ""
                 if exposed_hint and (nid, port.name) in exposed_hint:
                     hint = f" (exposed as '{exposed_hint[nid, port.name]}')"
@@ -171,11 +171,9 @@ def check_wiring(nodes: Mapping[str, Node], edges: Iterable[Edge],
                                         f"{': ' + port.doc if port.doc else ''})",
                                         node.location))
     problems.extend(_cycle_problems(nodes, good))
-    used = {(e.src, e.src_port) for e in good}
     for nid, node in nodes.items():
         for port in node.cls.outputs:
-            if ((nid, port.name) not in used and port.name not in node.discard
-                    and nid not in feeds_broken):
+            if (nid, port.name) not in attempted and port.name not in node.discard:
                 problems.append(Problem("unused-output", f"output '{nid}.{port.name}' is "
                                         "not connected (list it under 'discard:' to say "
                                         "that is intended)", node.location,
@@ -207,9 +205,10 @@ def _cycle_problems(nodes: Mapping[str, Node], edges: list[Edge]) -> list[Proble
         seen.add(key)
         cycle = nx.find_cycle(g.subgraph(component))
         hops = [g.edges[u, v, k]["edge"] for u, v, k in cycle]
-        path = " -> ".join(f"{h.src}.{h.src_port} => {h.dst}.{h.dst_port}" for h in hops)
-        problems.append(Problem("cycle", f"cycle: {path}; a graph must be acyclic "
-                                "(feed values back through a state cell instead)",
+        path = " -> ".join([h.src for h in hops] + [hops[0].src])
+        via = "; ".join(str(h) for h in hops)
+        problems.append(Problem("cycle", f"cycle {path} (via {via}); a graph must be "
+                                "acyclic: remove one of these connections",
                                 hops[0].location))
     return problems
 

@@ -51,6 +51,10 @@ class SourcedData:
         return self.locations.get((), Location(self.source, 1, 1))
 
 
+def _short(tag: str) -> str:
+    return tag.replace("tag:yaml.org,2002:", "!!")
+
+
 def _loc(source: str, node: yaml.Node) -> Location:
     mark = node.start_mark
     return Location(source, mark.line + 1, mark.column + 1)
@@ -102,14 +106,14 @@ class _Builder:
 
     def check_tag(self, node: yaml.Node, expected: str) -> None:
         if node.tag != expected:
-            self.fail("yaml-tag", f"tag '{node.tag}' is not allowed in graph files "
+            self.fail("yaml-tag", f"tag '{_short(node.tag)}' is not allowed in graph files "
                       "(they hold data, never objects or code)", node)
 
     def scalar(self, node: yaml.ScalarNode) -> Any:
         tag = node.tag
         if not tag.startswith("tag:yaml.org,2002:") or tag.startswith(
                 "tag:yaml.org,2002:python"):
-            self.fail("yaml-tag", f"tag '{tag}' is not allowed in graph files "
+            self.fail("yaml-tag", f"tag '{_short(tag)}' is not allowed in graph files "
                       "(they hold data, never objects or code)", node)
         try:
             return self.constructor.construct_object(node, deep=True)

@@ -1,0 +1,3 @@
+cells:
+  evil:
+    cell: "os:system"

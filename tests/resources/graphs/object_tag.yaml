@@ -1,0 +1,3 @@
+cells:
+  evil:
+    cell: !!python/object/apply:os.system ["echo pwned"]

@@ -1,0 +1,6 @@
+cells:
+  counter:
+    cell: Counter
+    discard: [count]
+  show:
+    cell: Print

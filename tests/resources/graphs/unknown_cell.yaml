@@ -1,0 +1,7 @@
+cells:
+  counter:
+    cell: Countr
+  show:
+    cell: Print
+connections:
+  - counter.count -> show.value

@@ -1,0 +1,7 @@
+cells:
+  counter:
+    cell: Counter
+  show:
+    cell: Print
+connections:
+  - counter.cont -> show.value

@@ -1,0 +1,4 @@
+cells:
+  counter:
+    cell: Counter
+      params: {stop: 3}
