@@ -95,7 +95,7 @@ def _check_ports(cls_name: str, ports: Any, kind: str) -> tuple[Port, ...]:
         if not port.name.isidentifier():
             raise CellDefinitionError(f"{cls_name}: port name '{port.name}' is not an identifier")
         if port.name in seen:
-            raise CellDefinitionError(f"{cls_name}: {kind} port '{port.name}' declared twice")
+            raise CellDefinitionError(f"{cls_name}: {kind[:-1]} port '{port.name}' declared twice")
         seen.add(port.name)
     return tuple(ports)
 

@@ -112,9 +112,11 @@ def check_wiring(nodes: Mapping[str, Node], edges: Iterable[Edge],
     fed: dict[tuple[str, str], Edge] = {}
     broken = set(broken)
     edges = list(edges)
-    attempted: set[tuple[str, str]] = set()  # ports named by an edge, valid or not
+    named_in: set[tuple[str, str]] = set()  # ports named by an edge, valid or not
+    named_out: set[tuple[str, str]] = set()
     for e in edges:
-        attempted.update(((e.src, e.src_port), (e.dst, e.dst_port)))
+        named_out.add((e.src, e.src_port))
+        named_in.add((e.dst, e.dst_port))
         if e.src in broken or e.dst in broken:
             continue
         ok = True
@@ -161,7 +163,7 @@ def check_wiring(nodes: Mapping[str, Node], edges: Iterable[Edge],
 
     for nid, node in nodes.items():
         for port in node.cls.inputs:
-            if port.required and (nid, port.name) not in attempted:
+            if port.required and (nid, port.name) not in named_in:
                 hint = ""
                 if exposed_hint and (nid, port.name) in exposed_hint:
                     hint = f" (exposed as '{exposed_hint[nid, port.name]}')"
@@ -173,7 +175,7 @@ def check_wiring(nodes: Mapping[str, Node], edges: Iterable[Edge],
     problems.extend(_cycle_problems(nodes, good))
     for nid, node in nodes.items():
         for port in node.cls.outputs:
-            if (nid, port.name) not in attempted and port.name not in node.discard:
+            if (nid, port.name) not in named_out and port.name not in node.discard:
                 problems.append(Problem("unused-output", f"output '{nid}.{port.name}' is "
                                         "not connected (list it under 'discard:' to say "
                                         "that is intended)", node.location,

@@ -155,7 +155,7 @@ class SequentialScheduler:
             if status is SKIPPED:
                 result.skipped += 1
             for name, idx in collect_slots:
-                result.collected[name].append(slots[idx])
+                result.collected[name].append(ABSENT if status is SKIPPED else slots[idx])
             if on_frame is not None:
                 on_frame(frame)
             frame += 1
@@ -184,19 +184,23 @@ def run_iteration(steps: list[Step], slots: list[Any], frame: int, flag: StopFla
             for _, idx in step.outs:
                 slots[idx] = absent
             continue
+        t0 = clock() if timing else 0
         try:
-            if timing:
-                t0 = clock()
-                out = step.process(**kwargs)
-                step.timing.record(clock() - t0)
-            else:
-                out = step.process(**kwargs)
+            out = step.process(**kwargs)
         except SkipIteration:
+            if timing:
+                step.timing.record(clock() - t0)
             return SKIPPED
         except EndOfStream:
+            if timing:
+                step.timing.record(clock() - t0)
             return ENDED
         except Exception as err:
+            if timing:
+                step.timing.record(clock() - t0)
             return _failure(step, frame, kwargs, err)
+        if timing:
+            step.timing.record(clock() - t0)
         if step.outs:
             if type(out) is not dict and not isinstance(out, Mapping):
                 return _failure(step, frame, kwargs, TypeError(
