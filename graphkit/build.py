@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -229,7 +229,11 @@ def _load_file(ctx: _Context, path: Path, prefix: str, passed_args: dict[str, An
                     return next(o.location for o in ctx.overrides
                                 if o.cell_id == full and o.key[0] == name)
                 return sourced.where(("cells", cid, "params", name))
-            ctx.problems.extend(param_problems(full, cls, err, where_param))
+            found = param_problems(full, cls, err, where_param)
+            if type_name != cspec.cell:
+                found = [replace(p, message=f"{p.message} (cell type set by --set "
+                                 f"{full}.cell={type_name})") for p in found]
+            ctx.problems.extend(found)
             ctx.broken.add(full)
             continue
         ctx.nodes[full] = Node(full, cls, model, where, cspec.doc, tuple(cspec.discard))

@@ -139,7 +139,7 @@ class Print(Cell):
         def _formattable(cls, fmt: str) -> str:
             try:
                 fmt.format(value=0, frame=0)
-            except (KeyError, IndexError, ValueError, AttributeError) as err:
+            except Exception as err:  # any error of str.format means a bad string
                 raise ValueError(f"is not a format string with fields {{value}} and "
                                  f"{{frame}} ({type(err).__name__}: {err})") from err
             return fmt

@@ -20,6 +20,10 @@ EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_MISSING_TOOL, EXIT_INTERRUPTED = 0, 1
 
 
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args: Any, **kwargs: Any):
+        kwargs.setdefault("allow_abbrev", False)  # '--frame' must not silently mean --frames
+        super().__init__(*args, **kwargs)
+
     def error(self, message: str) -> None:  # argparse's own exit code is 2 too
         self.print_usage(sys.stderr)
         raise UsageError(message)
