@@ -208,41 +208,47 @@ def _load_file(ctx: _Context, path: Path, prefix: str, passed_args: dict[str, An
                       stack + (resolved,), where, inner)
             continue
         local_nodes[cid] = "cell"
-        before = len(ctx.problems)
-        params = _substitute(ctx, cspec.params, arg_values, sourced, ("cells", cid, "params"))
-        if len(ctx.problems) > before or _has_missing(params):
-            ctx.broken.add(full)  # params cannot be checked until the argument is fixed
-            continue
-        type_name = cspec.cell
-        set_params: set[str] = set()
-        type_name, params, set_params = _apply_cell_overrides(ctx, full, type_name, params)
-        cls = _lookup(ctx, type_name, sourced, cid, full)
-        if cls is None:
-            ctx.broken.add(full)
-            continue
-        try:
-            model = cls.Params.model_validate(params)
-        except pydantic.ValidationError as err:
-            def where_param(name: str, cid: str = cid, full: str = full,
-                            set_params: set[str] = set_params) -> Location:
-                if name in set_params:
-                    return next(o.location for o in ctx.overrides
-                                if o.cell_id == full and o.key[0] == name)
-                return sourced.where(("cells", cid, "params", name))
-            found = param_problems(full, cls, err, where_param)
-            if type_name != cspec.cell:
-                found = [replace(p, message=f"{p.message} (cell type set by --set "
-                                 f"{full}.cell={type_name})") for p in found]
-            ctx.problems.extend(found)
-            ctx.broken.add(full)
-            continue
-        ctx.nodes[full] = Node(full, cls, model, where, cspec.doc, tuple(cspec.discard))
+        _add_cell(ctx, sourced, cid, full, cspec, arg_values, where)
 
     for i, conn in enumerate(spec.connections):
         _add_connection(ctx, conn, sourced.where(("connections", i)), prefix,
                         local_nodes, sub_exposed)
     _expose(ctx, spec, sourced, prefix, local_nodes, sub_exposed, exposed)
     return spec.graph or path.stem, spec.doc, arg_values
+
+
+def _add_cell(ctx: _Context, sourced: SourcedData, cid: str, full: str, cspec: Any,
+              arg_values: dict[str, Any], where: Location) -> None:
+    """Resolve one cell entry: arguments, --set overrides, class lookup, params."""
+    before = len(ctx.problems)
+    params = _substitute(ctx, cspec.params, arg_values, sourced, ("cells", cid, "params"))
+    unresolved = len(ctx.problems) > before or _has_missing(params)
+    type_name, params, set_params = _apply_cell_overrides(ctx, full, cspec.cell, params)
+    cls = _lookup(ctx, type_name, sourced, cid, full)
+    if cls is None:
+        ctx.broken.add(full)
+        return
+    discard = tuple(cspec.discard)
+    if unresolved:  # already reported; params are checked once the argument is fixed
+        ctx.nodes[full] = Node(full, cls, cls.Params.model_construct(), where, cspec.doc,
+                               discard)
+        return
+    try:
+        model = cls.Params.model_validate(params)
+    except pydantic.ValidationError as err:
+        def where_param(name: str) -> Location:
+            if name in set_params:
+                return next(o.location for o in ctx.overrides
+                            if o.cell_id == full and o.key[0] == name)
+            return sourced.where(("cells", cid, "params", name))
+        found = param_problems(full, cls, err, where_param)
+        if type_name != cspec.cell:
+            found = [replace(p, message=f"{p.message} (cell type set by --set "
+                             f"{full}.cell={type_name})") for p in found]
+        ctx.problems.extend(found)
+        # Keep the node (unvalidated) so its wiring is still checked and reported.
+        model = cls.Params.model_construct()
+    ctx.nodes[full] = Node(full, cls, model, where, cspec.doc, discard)
 
 
 def _allowed_keys(loc: tuple[Any, ...]) -> list[str]:

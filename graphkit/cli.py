@@ -78,6 +78,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
+    opts = None
     try:
         opts = parser.parse_args(argv)
         if opts.version:
@@ -89,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
             return EXIT_BAD_INPUT
         return COMMANDS[opts.command](opts)
     except GraphCheckError as err:
-        _print_problems(err.problems)
+        _print_problems(err.problems, getattr(opts, "file", None))
         return EXIT_BAD_INPUT
     except UsageError as err:
         print(f"graphkit: error: {err}", file=sys.stderr)

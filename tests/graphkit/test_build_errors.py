@@ -63,8 +63,10 @@ def test_check_reports_all_problems_with_count(capsys):
     err = capsys.readouterr().err
     assert "must not be 0; got 0" in err
     assert "did you mean 'Print'?" in err
+    assert "'counter.count' (int) cannot feed 'gate.open' (bool)" in err
+    assert "cell 'gate' (Gate) has no input 'vale'; did you mean 'value'?" in err
     assert "required input 'gate.value' of Gate is not connected" in err
-    assert "3 errors in" in err
+    assert "5 errors in" in err
 
 
 def test_unused_output_is_a_warning_not_an_error(capsys):
