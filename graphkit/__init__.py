@@ -5,8 +5,16 @@ The framework knows nothing about point clouds; the cell library lives in ``cell
 
 from graphkit.build import load_graph
 from graphkit.cell import Cell, EndOfStream, Params, RunContext, Signal, SkipIteration
-from graphkit.errors import (CellDefinitionError, CellFailure, GraphCheckError, GraphkitError,
-                             Location, Problem, RegistryError, UsageError)
+from graphkit.errors import (
+                             CellDefinitionError,
+                             CellFailure,
+                             GraphCheckError,
+                             GraphkitError,
+                             Location,
+                             Problem,
+                             RegistryError,
+                             UsageError,
+)
 from graphkit.functional import cell
 from graphkit.graph import Edge, Graph, GraphBuilder, Node
 from graphkit.ports import Input, Output, Port

@@ -17,8 +17,7 @@ from typing import Any
 
 import pydantic
 
-from graphkit.errors import (GraphCheckError, Location, Problem, RegistryError,
-                             did_you_mean)
+from graphkit.errors import GraphCheckError, Location, Problem, RegistryError, did_you_mean
 from graphkit.graph import Edge, Graph, Node, check_wiring, param_problems
 from graphkit.registry import Registry, default_registry, import_cell
 from graphkit.spec import ENDPOINT, GraphSpec, split_arg_decl

@@ -154,7 +154,6 @@ class Print(Cell):
     def process(self, value: Any) -> None:
         sys.stdout.write(self.params.format.format(value=value, frame=self._frame) + "\n")
         self._frame += 1
-        return None
 
     @classmethod
     def examples(cls) -> list[tuple[dict[str, Any], dict[str, Any]]]:

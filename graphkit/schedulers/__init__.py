@@ -5,4 +5,4 @@ from graphkit.schedulers.sequential import RunResult, SequentialScheduler
 
 SCHEDULERS = {"sequential": SequentialScheduler}
 
-__all__ = ["ABSENT", "Plan", "RunResult", "SCHEDULERS", "SequentialScheduler", "compile_plan"]
+__all__ = ["ABSENT", "SCHEDULERS", "Plan", "RunResult", "SequentialScheduler", "compile_plan"]

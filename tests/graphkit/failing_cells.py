@@ -38,3 +38,18 @@ class WriteLines(Cell):
         with atomic_open(path, "w") as handle:
             handle.write(f"{value}\n")
         self.frame += 1
+
+
+class Slow(Cell):
+    """Sleep ``seconds`` per call, then pass the value on (to test Ctrl-C)."""
+
+    inputs = (Input("value", Any, "anything"),)
+    outputs = (Output("value", Any, "the same value"),)
+
+    class Params(Params):
+        seconds: float = 0.05
+
+    def process(self, value: Any) -> dict[str, Any]:
+        import time
+        time.sleep(self.params.seconds)
+        return {"value": value}

@@ -19,8 +19,7 @@ def test_registered_cell_conforms(name):
 def test_every_project_cell_class_is_registered():
     import inspect
 
-    import graphkit.builtins as builtins
-    from graphkit import Cell
+    from graphkit import Cell, builtins
     defined = {obj.name for _, obj in inspect.getmembers(builtins, inspect.isclass)
                if issubclass(obj, Cell) and obj is not Cell and obj.__module__ == builtins.__name__}
     assert defined <= set(REGISTERED), defined - set(REGISTERED)

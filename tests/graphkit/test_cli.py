@@ -2,8 +2,6 @@
 
 import json
 
-import pytest
-
 from graphkit.cli import main
 from tests.conftest import GRAPHS, REPO
 
@@ -194,3 +192,28 @@ def test_version_and_help(capsys):
     assert main(["--version"]) == 0
     assert capsys.readouterr().out.startswith("graphkit ")
     assert main([]) == 2
+
+
+def test_ctrl_c_stops_cleanly_and_still_writes_stats(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+    g = _write(tmp_path, "cells:\n  c: {cell: Counter}\n"
+                         "  s: {cell: 'tests.graphkit.failing_cells:Slow'}\n"
+                         "  w: {cell: 'tests.graphkit.failing_cells:WriteLines'}\n"
+                         "connections:\n  - c.count -> s.value\n  - s.value -> w.value\n")
+    stats, out = tmp_path / "stats.json", tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "graphkit.cli", "run", g, "--allow-import",
+                             "--out", str(out), "--stats", str(stats)], cwd=REPO,
+                            stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 30
+    while not (out.exists() and any(out.iterdir())) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130, err
+    assert "stopped by interrupt" in err
+    data = json.loads(stats.read_text())
+    assert data["stopped_by"] == "interrupt" and data["frames"] >= 1
+    assert not [p for p in out.iterdir() if p.name.endswith(".tmp")]
