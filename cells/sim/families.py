@@ -1,0 +1,359 @@
+"""Seeded procedural scene families: tabletop, bin, occlusion, office.
+
+Each generator takes a seed and returns a :class:`~cells.sim.scene.Scene`; the same seed
+always gives the same scene. Camera placements follow the use cases: a robot head at 1.30 m
+or 0.70 m looking at a table 0.8–1.3 m away; a TurtleBot-height Kinect (≈0.45 m) in an
+office; a bin camera facing down from 1.0–1.2 m.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from cells.sim.scene import (Camera, Part, Scene, SceneObject, box_part, cylinder_part,
+                             look_at, rot_z, sphere_part, translation)
+
+PALETTE = [(0.85, 0.2, 0.2), (0.2, 0.6, 0.85), (0.95, 0.75, 0.2), (0.3, 0.75, 0.35),
+           (0.7, 0.35, 0.8), (0.95, 0.5, 0.15), (0.2, 0.8, 0.75), (0.9, 0.9, 0.85),
+           (0.45, 0.3, 0.2), (0.6, 0.6, 0.65)]
+
+
+def _color(rng: np.random.Generator) -> list[float]:
+    base = np.asarray(PALETTE[rng.integers(len(PALETTE))])
+    return np.clip(base + rng.normal(0, 0.05, 3), 0, 1).tolist()
+
+
+def _obj(name: str, parts: list[Part], pose: np.ndarray, color: list[float],
+         role: str = "object", model: str = "", category: str = "") -> SceneObject:
+    return SceneObject(name=name, role=role, model=model or name, category=category,
+                       parts=parts, pose=pose.tolist(), color=color)
+
+
+def _room(width: float = 8.0, depth: float = 8.0, walls: bool = True,
+          floor_role: str = "background") -> list[SceneObject]:
+    objs = [_obj("floor", [box_part(width, depth, 0.02)], translation(0, 0, -0.01),
+                 [0.55, 0.5, 0.45], floor_role, "floor", "floor")]
+    if walls:
+        objs.append(_obj("wall_back", [box_part(width, 0.1, 2.5)],
+                         translation(0, depth / 2, 1.25), [0.85, 0.85, 0.8], "background",
+                         "wall", "wall"))
+        objs.append(_obj("wall_left", [box_part(0.1, depth, 2.5)],
+                         translation(-width / 2, 0, 1.25), [0.8, 0.82, 0.85], "background",
+                         "wall", "wall"))
+    return objs
+
+
+def _table_parts(length: float, width: float, height: float, pedestal: bool,
+                 top: float = 0.03) -> tuple[Part, list[Part]]:
+    top_part = box_part(length, width, top, (0, 0, height - top / 2))
+    if pedestal:
+        legs = [cylinder_part(0.05, height - top, (0, 0, (height - top) / 2)),
+                cylinder_part(0.25, 0.03, (0, 0, 0.015))]
+    else:
+        leg, inset = 0.04, 0.05
+        legs = [box_part(leg, leg, height - top,
+                         (sx * (length / 2 - inset), sy * (width / 2 - inset),
+                          (height - top) / 2))
+                for sx in (-1, 1) for sy in (-1, 1)]
+    return top_part, legs
+
+
+# -- table-top objects ----------------------------------------------------------------------
+
+def _tabletop_object(rng: np.random.Generator) -> tuple[list[Part], float, str, str]:
+    """Parts (bottom at z = 0), footprint radius, model id, category."""
+    kind = rng.choice(["box", "box", "cylinder", "cylinder", "sphere", "stacked", "bottle"])
+    if kind == "box":
+        sx, sy, sz = rng.uniform(0.05, 0.16), rng.uniform(0.05, 0.14), rng.uniform(0.04, 0.2)
+        return [box_part(sx, sy, sz, (0, 0, sz / 2))], np.hypot(sx, sy) / 2, "box", "box"
+    if kind == "cylinder":
+        r, h = rng.uniform(0.03, 0.06), rng.uniform(0.06, 0.22)
+        return [cylinder_part(r, h, (0, 0, h / 2))], r, "cylinder", "cylinder"
+    if kind == "sphere":
+        r = rng.uniform(0.03, 0.06)
+        return [sphere_part(r, (0, 0, r))], r, "sphere", "sphere"
+    if kind == "stacked":
+        a = rng.uniform(0.08, 0.14, 3) * (1, 1, 0.6)
+        b = a * rng.uniform(0.6, 0.9, 3)
+        return ([box_part(*a, (0, 0, a[2] / 2)), box_part(*b, (0, 0, a[2] + b[2] / 2))],
+                np.hypot(a[0], a[1]) / 2, "stacked_boxes", "stacked")
+    r, h = rng.uniform(0.03, 0.045), rng.uniform(0.12, 0.2)
+    return ([cylinder_part(r, h, (0, 0, h / 2)),
+             cylinder_part(r * 0.4, 0.05, (0, 0, h + 0.025))], r, "bottle", "composite")
+
+
+def _place_on_table(rng: np.random.Generator, n: int, half: tuple[float, float],
+                    height: float, camera_xy: np.ndarray, prefix: str = "object"
+                    ) -> list[SceneObject]:
+    """Objects standing on the table top; some touching, some in front of others."""
+    placed: list[tuple[np.ndarray, float]] = []
+    objs: list[SceneObject] = []
+    for i in range(n * 20):
+        if len(objs) == n:
+            break
+        parts, radius, model, category = _tabletop_object(rng)
+        mode = rng.random()
+        if placed and mode < 0.3:  # touching an existing object
+            (c, r) = placed[rng.integers(len(placed))]
+            ang = rng.uniform(0, 2 * np.pi)
+            xy = c + (r + radius) * np.array([np.cos(ang), np.sin(ang)])
+        elif placed and mode < 0.5:  # in front of an existing object, as seen
+            (c, r) = placed[rng.integers(len(placed))]
+            to_cam = camera_xy - c
+            to_cam /= np.linalg.norm(to_cam)
+            side = np.array([-to_cam[1], to_cam[0]]) * rng.uniform(-r, r)
+            xy = c + to_cam * (r + radius + rng.uniform(0.02, 0.08)) + side
+        else:
+            xy = rng.uniform(-1, 1, 2) * (np.asarray(half) - 0.1)
+        if np.any(np.abs(xy) > np.asarray(half) - radius - 0.01):
+            continue
+        if any(np.linalg.norm(xy - c) < r + radius - 1e-6 for c, r in placed):
+            continue
+        placed.append((xy, radius))
+        pose = translation(xy[0], xy[1], height) @ rot_z(rng.uniform(0, np.pi))
+        objs.append(_obj(f"{prefix}{len(objs)}", parts, pose, _color(rng),
+                         model=model, category=category))
+    return objs
+
+
+def _robot_head_camera(rng: np.random.Generator, target: np.ndarray,
+                       head_height: float) -> Camera:
+    distance = rng.uniform(0.8, 1.3)
+    ang = rng.uniform(-0.35, 0.35) - np.pi / 2  # roughly from -y, looking +y
+    eye = np.array([target[0] + distance * np.cos(ang), target[1] + distance * np.sin(ang),
+                    head_height])
+    return Camera(pose=look_at(eye, target).tolist())
+
+
+def tabletop(seed: int) -> Scene:
+    """A table with 2–10 objects on it, seen by a robot head at 1.30 m or 0.70 m."""
+    rng = np.random.default_rng([seed, 1])
+    head = float(rng.choice([1.30, 0.70]))
+    height = rng.uniform(0.70, 0.78) if head > 1.0 else rng.uniform(0.40, 0.50)
+    length, width = rng.uniform(0.9, 1.6), rng.uniform(0.6, 1.0)
+    top, legs = _table_parts(length, width, height, pedestal=False)
+    objs = _room()
+    objs.append(_obj("table", [top], np.eye(4), [0.62, 0.45, 0.3], "support", "table_top",
+                     "table"))
+    objs.append(_obj("table_legs", legs, np.eye(4), [0.4, 0.3, 0.2], "background",
+                     "table_legs", "table"))
+    camera = _robot_head_camera(rng, np.array([0.0, 0.0, height]), head)
+    cam_xy = np.asarray(camera.pose)[:2, 3]
+    n = int(rng.integers(2, 11))
+    objs += _place_on_table(rng, n, (length / 2, width / 2), height, cam_xy)
+    return Scene(family="tabletop", seed=seed, camera=camera, objects=objs)
+
+
+def occlusion(seed: int) -> Scene:
+    """A target object partly hidden by 1–3 others in front of it, some touching it."""
+    rng = np.random.default_rng([seed, 2])
+    height = rng.uniform(0.70, 0.78)
+    top, legs = _table_parts(1.2, 0.8, height, pedestal=False)
+    objs = _room()
+    objs.append(_obj("table", [top], np.eye(4), [0.62, 0.45, 0.3], "support", "table_top",
+                     "table"))
+    objs.append(_obj("table_legs", legs, np.eye(4), [0.4, 0.3, 0.2], "background",
+                     "table_legs", "table"))
+    camera = _robot_head_camera(rng, np.array([0.0, 0.0, height + 0.05]), 1.30)
+    cam_xy = np.asarray(camera.pose)[:2, 3]
+    parts, radius, model, category = _tabletop_object(rng)
+    objs.append(_obj("target", parts, translation(0, 0, height) @ rot_z(rng.uniform(0, 3)),
+                     _color(rng), model=model, category=category))
+    to_cam = cam_xy / np.linalg.norm(cam_xy)
+    side_dir = np.array([-to_cam[1], to_cam[0]])
+    for i in range(int(rng.integers(1, 4))):
+        occ_parts, r, occ_model, occ_cat = _tabletop_object(rng)
+        touching = rng.random() < 0.5
+        gap = 0.0 if touching else rng.uniform(0.02, 0.1)
+        offset = rng.uniform(-0.6, 0.6) * (radius + r)
+        xy = to_cam * (radius + r + gap + 0.002) + side_dir * offset
+        if touching:
+            xy = xy / np.linalg.norm(xy) * (radius + r)
+        pose = translation(xy[0], xy[1], height) @ rot_z(rng.uniform(0, 3))
+        objs.append(_obj(f"occluder{i}", occ_parts, pose, _color(rng), model=occ_model,
+                         category=occ_cat))
+    return Scene(family="occlusion", seed=seed, camera=camera, objects=objs)
+
+
+# -- bin picking -------------------------------------------------------------------------------
+
+def _part_models() -> dict[str, list[Part]]:
+    """Non-symmetric part models (object frame centred near the part's middle)."""
+    return {
+        "bracket_l": [box_part(0.08, 0.03, 0.008, (0.0, 0, 0)),
+                      box_part(0.008, 0.03, 0.05, (-0.036, 0, 0.029))],
+        "tee": [box_part(0.07, 0.02, 0.02, (0, 0, 0)), box_part(0.02, 0.02, 0.05,
+                                                                  (0.015, 0, -0.035))],
+        "peg_block": [box_part(0.05, 0.035, 0.025, (0, 0, 0)),
+                      cylinder_part(0.008, 0.04, (0.012, 0.006, 0.032))],
+        "step": [box_part(0.06, 0.04, 0.015, (0, 0, 0)),
+                 box_part(0.025, 0.04, 0.02, (0.0175, 0, 0.0175))],
+    }
+
+
+def _drop(part_mesh_vertices: np.ndarray, scene: object, others: list[np.ndarray],
+          part_scene: object) -> float:
+    """How far a part (vertices, world) can fall straight down before touching."""
+    from cells.o3d import open3d as o3d
+    down = np.zeros((len(part_mesh_vertices), 6), np.float32)
+    down[:, :3] = part_mesh_vertices
+    down[:, 5] = -1.0
+    t = scene.cast_rays(o3d.core.Tensor(down))["t_hit"].numpy()
+    best = float(np.min(t)) if len(t) else np.inf
+    if others:
+        pts = np.concatenate(others)
+        up = np.zeros((len(pts), 6), np.float32)
+        up[:, :3] = pts
+        up[:, 5] = 1.0
+        t_up = part_scene.cast_rays(o3d.core.Tensor(up))["t_hit"].numpy()
+        best = min(best, float(np.min(t_up)))
+    return best
+
+
+def bin_scene(seed: int) -> Scene:
+    """A bin holding 5–20 parts of 2–4 part models, randomly posed, resting on each other."""
+    from scipy.spatial.transform import Rotation
+
+    from cells.o3d import open3d as o3d
+    from cells.sim.meshes import add_to_raycasting, object_mesh
+    rng = np.random.default_rng([seed, 3])
+    inner = np.array([0.40, 0.30])
+    wall, wall_h = 0.01, 0.12
+    objs = _room(walls=False)
+    objs.append(_obj("bin_floor", [box_part(inner[0], inner[1], 0.01, (0, 0, 0.005))],
+                     np.eye(4), [0.3, 0.35, 0.4], "support", "bin_floor", "bin"))
+    walls = [box_part(inner[0] + 2 * wall, wall, wall_h, (0, s * (inner[1] + wall) / 2,
+                                                          wall_h / 2)) for s in (-1, 1)]
+    walls += [box_part(wall, inner[1], wall_h, (s * (inner[0] + wall) / 2, 0, wall_h / 2))
+              for s in (-1, 1)]
+    objs.append(_obj("bin_walls", walls, np.eye(4), [0.3, 0.35, 0.4], "background",
+                     "bin_walls", "bin"))
+    models = _part_models()
+    names = list(rng.choice(sorted(models), size=int(rng.integers(2, 5)), replace=False))
+    colors = {n: _color(rng) for n in names}
+    rc = o3d.t.geometry.RaycastingScene()
+    for o in objs:
+        m = object_mesh(o).transformed(o.matrix)
+        add_to_raycasting(rc, m)
+    samples: list[np.ndarray] = []
+    n_parts = int(rng.integers(5, 21))
+    for i in range(n_parts):
+        name = names[i % len(names)]
+        probe = _obj("probe", models[name], np.eye(4), colors[name])
+        mesh = object_mesh(probe)
+        rot = np.eye(4)
+        rot[:3, :3] = Rotation.random(random_state=int(rng.integers(2**31))).as_matrix()
+        local = mesh.transformed(rot).vertices
+        dense = _surface_samples(mesh, rot, 300, rng)
+        extent = np.ptp(local[:, :2], axis=0) / 2
+        margin = np.maximum(inner / 2 - extent - 0.005, 0.0)
+        xy = rng.uniform(-1, 1, 2) * margin
+        start = translation(xy[0], xy[1], 0.5) @ rot
+        pts = dense + np.array([xy[0], xy[1], 0.5])
+        alone = o3d.t.geometry.RaycastingScene()
+        wm = mesh.transformed(start)
+        add_to_raycasting(alone, wm)
+        fall = _drop(pts, rc, samples, alone)
+        if not np.isfinite(fall):
+            continue
+        pose = translation(0, 0, -fall + 1e-4) @ start
+        final = mesh.transformed(pose)
+        add_to_raycasting(rc, final)
+        samples.append(pts - np.array([0, 0, fall - 1e-4]))
+        objs.append(_obj(f"part{i}", models[name], pose, colors[name], model=name,
+                         category="part"))
+    cam_h = rng.uniform(1.0, 1.2)
+    eye = np.array([rng.uniform(-0.03, 0.03), rng.uniform(-0.03, 0.03), cam_h])
+    camera = Camera(pose=look_at(eye, np.array([0.0, 0.0, 0.0]), up=(0.0, 1.0, 0.0)).tolist())
+    return Scene(family="bin", seed=seed, camera=camera, objects=objs)
+
+
+def _surface_samples(mesh: object, rot: np.ndarray, n: int,
+                     rng: np.random.Generator) -> np.ndarray:
+    """Vertices plus ``n`` uniform surface samples of a mesh, rotated by ``rot``."""
+    v, tri = mesh.vertices, mesh.triangles
+    a, b, c = v[tri[:, 0]], v[tri[:, 1]], v[tri[:, 2]]
+    area = np.linalg.norm(np.cross(b - a, c - a), axis=1)
+    pick = rng.choice(len(tri), size=n, p=area / area.sum())
+    r1, r2 = rng.random((2, n))
+    s = np.sqrt(r1)
+    pts = (1 - s)[:, None] * a[pick] + (s * (1 - r2))[:, None] * b[pick] + \
+        (s * r2)[:, None] * c[pick]
+    allp = np.concatenate([v, pts])
+    return allp @ rot[:3, :3].T + rot[:3, 3]
+
+
+# -- office ----------------------------------------------------------------------------------
+
+def _chair(rng: np.random.Generator) -> list[Part]:
+    seat_h, seat = rng.uniform(0.42, 0.48), rng.uniform(0.40, 0.48)
+    leg = 0.03
+    parts = [box_part(seat, seat, 0.04, (0, 0, seat_h))]
+    parts += [box_part(leg, leg, seat_h - 0.02, (sx * (seat / 2 - leg), sy * (seat / 2 - leg),
+                                                 (seat_h - 0.02) / 2))
+              for sx in (-1, 1) for sy in (-1, 1)]
+    back_h = rng.uniform(0.35, 0.5)
+    parts.append(box_part(seat, 0.03, back_h, (0, seat / 2 - 0.015, seat_h + back_h / 2)))
+    return parts
+
+
+def office(seed: int) -> Scene:
+    """Floor, walls, tables on legs or a pedestal, chairs and boxes (some scenes no table),
+    seen by a TurtleBot-height Kinect (≈0.45 m)."""
+    rng = np.random.default_rng([seed, 4])
+    objs = _room(floor_role="support")
+    n_tables = int(rng.choice([0, 1, 1, 2]))
+    spots: list[np.ndarray] = []
+
+    def free_spot(radius: float) -> np.ndarray | None:
+        for _ in range(50):
+            p = np.array([rng.uniform(-1.2, 1.2), rng.uniform(1.2, 3.2)])
+            if all(np.linalg.norm(p - q) > radius + 0.6 for q in spots):
+                spots.append(p)
+                return p
+        return None
+
+    for i in range(n_tables):
+        p = free_spot(0.8)
+        if p is None:
+            continue
+        pedestal = bool(rng.random() < 0.3)
+        length, width = (rng.uniform(0.7, 1.0),) * 2 if pedestal else (
+            rng.uniform(0.9, 1.6), rng.uniform(0.6, 0.9))
+        top, legs = _table_parts(length, width, rng.uniform(0.70, 0.76), pedestal)
+        objs.append(_obj(f"table{i}", [top, *legs], translation(*p, 0) @ rot_z(
+            rng.uniform(-0.3, 0.3)), [0.62, 0.45, 0.3], model="table_pedestal" if pedestal
+            else "table_legs", category="table"))
+    for i in range(int(rng.integers(1, 4))):
+        p = free_spot(0.35)
+        if p is not None:
+            objs.append(_obj(f"chair{i}", _chair(rng), translation(*p, 0) @ rot_z(
+                rng.uniform(0, 2 * np.pi)), _color(rng), model="chair", category="chair"))
+    for i in range(int(rng.integers(0, 4))):
+        p = free_spot(0.3)
+        if p is not None:
+            s = rng.uniform(0.25, 0.5, 3)
+            objs.append(_obj(f"box{i}", [box_part(*s, (0, 0, s[2] / 2))],
+                             translation(*p, 0) @ rot_z(rng.uniform(0, np.pi)), _color(rng),
+                             model="box", category="box"))
+    cam_h = rng.uniform(0.40, 0.50)
+    eye = np.array([rng.uniform(-0.3, 0.3), -0.6, cam_h])
+    target = np.array([rng.uniform(-0.4, 0.4), 2.2, rng.uniform(0.2, 0.45)])
+    return Scene(family="office", seed=seed, camera=Camera(pose=look_at(eye, target).tolist()),
+                 objects=objs)
+
+
+FAMILIES: dict[str, Callable[[int], Scene]] = {
+    "tabletop": tabletop, "bin": bin_scene, "occlusion": occlusion, "office": office}
+
+
+def make_scene(family: str, seed: int) -> Scene:
+    """The scene of ``family`` for ``seed``; ``ValueError`` naming the families if unknown."""
+    try:
+        gen = FAMILIES[family]
+    except KeyError:
+        raise ValueError(f"unknown scene family '{family}'; families: "
+                         f"{', '.join(FAMILIES)}") from None
+    return gen(seed)

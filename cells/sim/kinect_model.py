@@ -1,0 +1,209 @@
+"""The Kinect v1 error model applied to an ideal (ray-cast) depth image; every effect a switch.
+
+Sources: ROS kinect_calibration technical notes (disparity d = f·b / z, quantized to 1/8
+px); Nguyen, Izadi & Lovell, "Modeling Kinect Sensor Noise for Improved 3D Reconstruction
+and Tracking", 3DIMPVT 2012 (axial and lateral noise against range z and incidence angle
+θ); Khoshelham & Oude Elberink, "Accuracy and Resolution of Kinect Depth Data", Sensors
+2012 (range limits, depth resolution ∝ z²). Projector shadows are computed by the renderer
+with a second ray from the projector (offset by the baseline); this module does the rest.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Literal
+
+import numpy as np
+import pydantic
+from pydantic import Field
+
+from graphkit import Params
+
+
+class KinectNoise(Params):
+    """Switches and constants of the Kinect v1 error model (units: metres, pixels)."""
+
+    quantization: bool = Field(True, description="Quantize disparity to 1/subpixel px.")
+    axial: bool = Field(True, description="Axial (depth) Gaussian noise, Nguyen 2012.")
+    lateral: bool = Field(True, description="Lateral noise: each pixel reports a "
+                          "neighbour's depth, sigma_L = 0.8 + 0.035·θ/(π/2−θ) px.")
+    shadows: bool = Field(True, description="No return where the projector cannot see.")
+    shadow_method: Literal["epipolar", "raycast"] = Field(
+        "epipolar", description="'epipolar': from the depth image, per row (fast); "
+        "'raycast': a second ray from the projector to every point (exact).")
+    grazing: bool = Field(True, description="No return at grazing incidence.")
+    range_limits: bool = Field(True, description="NaN outside [min_range, max_range].")
+    edges: bool = Field(True, description="Dropout and mixed pixels at depth jumps.")
+    baseline: float = Field(0.075, gt=0, description="Projector-camera baseline, m.")
+    subpixel: int = Field(8, ge=1, description="Disparity steps per pixel.")
+    min_range: float = Field(0.5, gt=0, description="Nearest valid depth, m.")
+    max_range: float = Field(4.0, gt=0, description="Farthest valid depth, m.")
+    grazing_angle: float = Field(80.0, gt=0, lt=90, description="Incidence angle (deg) "
+                                 "beyond which nothing returns.")
+    edge_jump: float = Field(0.03, gt=0, description="A depth step larger than this "
+                             "share of the depth is a discontinuity.")
+    edge_dropout: float = Field(0.35, ge=0, le=1, description="Probability that a pixel "
+                                "beside a discontinuity returns nothing.")
+    mixed_pixels: float = Field(0.25, ge=0, le=1, description="Probability that a "
+                                "pixel beside a discontinuity reports a depth between the "
+                                "two surfaces.")
+
+    @pydantic.model_validator(mode="after")
+    def _range(self) -> KinectNoise:
+        if self.min_range >= self.max_range:
+            raise ValueError("min_range must be below max_range")
+        return self
+
+
+_THETA_CAP = np.float32(np.deg2rad(85.0))
+_HALF_PI = np.float32(np.pi / 2)
+_POOL_SIZE = 1 << 16
+
+
+@functools.cache
+def _normal_pool() -> np.ndarray:
+    """2^16 fixed standard normal samples (float32, 256 KiB: stays in cache)."""
+    return np.random.default_rng(0x4B494E).standard_normal(_POOL_SIZE, dtype=np.float32)
+
+
+def fast_normal(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
+    """Standard normal variates of ``shape``, float32, several times faster than
+    ``rng.standard_normal``: independent uniform 16-bit indices (``rng``'s raw bits) into
+    a fixed pool of 2^16 normal samples, i.e. i.i.d. draws from that empirical normal.
+    Deterministic for a seeded ``rng``."""
+    n = int(np.prod(shape))
+    raw = rng.bit_generator.random_raw((n + 3) // 4).view(np.uint16)[:n]
+    return _normal_pool()[raw].reshape(shape)
+
+
+def axial_sigma(z: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """Nguyen 2012 axial noise (m) at depth ``z`` (m) and incidence ``theta`` (rad)."""
+    theta = np.minimum(theta, _THETA_CAP)
+    return (np.float32(0.0012) + np.float32(0.0019) * (z - np.float32(0.4)) ** 2
+            + (np.float32(0.0001) / np.sqrt(z)) * theta ** 2 / (_HALF_PI - theta) ** 2)
+
+
+def lateral_sigma(theta: np.ndarray) -> np.ndarray:
+    """Nguyen 2012 lateral noise in pixels at incidence ``theta`` (rad; NaN counts as 0)."""
+    theta = np.minimum(np.where(np.isnan(theta), np.float32(0), theta), _THETA_CAP)
+    return np.float32(0.8) + np.float32(0.035) * theta / (_HALF_PI - theta)
+
+
+def quantize(z: np.ndarray, focal: float, baseline: float, subpixel: int) -> np.ndarray:
+    """Depth after rounding disparity f·b/z to 1/subpixel px (the Kinect's depth lattice)."""
+    fb = np.float32(focal * baseline)
+    d = np.rint(fb * np.float32(subpixel) / z)
+    with np.errstate(divide="ignore"):
+        return (fb * np.float32(subpixel) / d).astype(np.float32, copy=False)
+
+
+def depth_step(z: float, focal: float = 580.0, baseline: float = 0.075,
+               subpixel: int = 8) -> float:
+    """Spacing of the depth lattice at ``z``: ≈ z² / (subpixel·f·b) (2.87e-3·z² by default)."""
+    return z * z / (subpixel * focal * baseline)
+
+
+def expected_std(z: float, theta: float = 0.0, focal: float = 580.0,
+                 baseline: float = 0.075, subpixel: int = 8) -> float:
+    """Model std of depth on a plane: axial noise and quantization (uniform, step²/12)."""
+    step = depth_step(z, focal, baseline, subpixel)
+    return float(np.sqrt(axial_sigma(np.float64(z), np.float64(theta)) ** 2 + step ** 2 / 12))
+
+
+def resample_lateral(sigma: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Flat source-pixel index per pixel for lateral noise: each pixel takes the reading of
+    the pixel nearest to a Gaussian offset of std ``sigma`` (pixels, see
+    :func:`lateral_sigma`). Returns (H, W) int32 indices into the flattened image."""
+    h, w = sigma.shape
+    off = fast_normal(rng, (2, h, w))
+    off *= sigma
+    np.rint(off, out=off)
+    idx = off.astype(np.int32)
+    rows, cols = idx[0], idx[1]
+    rows += np.arange(h, dtype=np.int32)[:, None]
+    np.clip(rows, 0, h - 1, out=rows)
+    cols += np.arange(w, dtype=np.int32)[None, :]
+    np.clip(cols, 0, w - 1, out=cols)
+    rows *= w
+    rows += cols
+    return rows
+
+
+def epipolar_shadows(depth: np.ndarray, focal: float, baseline: float) -> np.ndarray:
+    """bool (H, W): pixels the projector cannot see, from the depth image alone.
+
+    The projector sits ``baseline`` metres along the camera's +x axis, so its epipolar
+    lines are the image rows: a point at column u with disparity d = f·b/z lies on
+    projector column u − d, and is shadowed when some pixel to its right (nearer, larger
+    disparity) falls on a projector column at or left of it — a reverse running minimum
+    per row. Occluders the camera does not see cast no shadow here; ``SceneRenderer`` can
+    instead cast a second ray from the projector (``shadow_method='raycast'``).
+    """
+    h, w = depth.shape
+    valid = np.isfinite(depth)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        proj_col = np.arange(w, dtype=np.float32)[None, :] - np.float32(focal * baseline) / depth
+    proj_col = np.where(valid, proj_col, np.inf).astype(np.float32)
+    right_min = np.minimum.accumulate(proj_col[:, ::-1], axis=1)[:, ::-1]
+    nearest_right = np.full_like(proj_col, np.inf)
+    nearest_right[:, :-1] = right_min[:, 1:]
+    return valid & (nearest_right < proj_col - np.float32(0.5))
+
+
+def discontinuities(depth: np.ndarray, jump: float) -> tuple[np.ndarray, np.ndarray]:
+    """Pixels beside a depth jump larger than ``jump``·z, and the depth across the jump.
+
+    Returns (mask, other): ``other`` is the 4-neighbour depth on the far side of the jump
+    (or the near side, for a pixel on the far surface). NaN neighbours count as infinitely
+    far, so the border of a surface against nothing is a discontinuity (that can only
+    drop out, not mix).
+    """
+    finite = np.isfinite(depth)
+    pad = np.pad(np.where(finite, depth, np.float32(np.inf)), 1, mode="edge")
+    z = pad[1:-1, 1:-1]
+    up, down, left, right = pad[:-2, 1:-1], pad[2:, 1:-1], pad[1:-1, :-2], pad[1:-1, 2:]
+    far = np.maximum(np.maximum(up, down), np.maximum(left, right))
+    near = np.minimum(np.minimum(up, down), np.minimum(left, right))
+    with np.errstate(invalid="ignore"):
+        behind = far - z > jump * z
+        mask = finite & (behind | (z - near > jump * near))
+    other = np.where(behind, far, near)
+    return mask, np.where(np.isfinite(other), other, z)
+
+
+def apply_depth_noise(ideal: np.ndarray, theta: np.ndarray, focal: float,
+                      noise: KinectNoise, rng: np.random.Generator) -> np.ndarray:
+    """Edge effects, axial noise, quantization, grazing dropout and range limits.
+
+    ideal : (H, W) float32 depth in metres (NaN: no surface); theta : (H, W) float32
+    incidence angle in radians. Lateral noise and shadows are applied by the caller (they
+    need the pixel grid and the projector). Returns a new (H, W) float32 depth.
+    """
+    z = np.array(ideal, dtype=np.float32, copy=True)
+    theta = np.where(np.isnan(theta), np.float32(0), theta).astype(np.float32, copy=False)
+    if noise.edges:
+        mask, other = discontinuities(ideal, noise.edge_jump)
+        at = np.flatnonzero(mask)
+        draw = rng.random(len(at), dtype=np.float32)
+        drop = at[draw < noise.edge_dropout]
+        mixed_sel = (draw >= noise.edge_dropout) & (draw < noise.edge_dropout +
+                                                    noise.mixed_pixels)
+        mixed = at[mixed_sel]
+        flat, other_flat = z.reshape(-1), other.reshape(-1)
+        t = rng.random(len(mixed), dtype=np.float32)
+        flat[mixed] += t * (other_flat[mixed] - flat[mixed])
+        flat[drop] = np.nan
+    if noise.axial:
+        with np.errstate(invalid="ignore"):
+            sigma = axial_sigma(z, theta)
+        z += fast_normal(rng, z.shape) * sigma
+    if noise.quantization:
+        with np.errstate(invalid="ignore", divide="ignore"):
+            z = np.where(z > 0, quantize(z, focal, noise.baseline, noise.subpixel),
+                         np.float32(np.nan))
+    if noise.grazing:
+        z[theta > np.float32(np.deg2rad(noise.grazing_angle))] = np.nan
+    if noise.range_limits:
+        with np.errstate(invalid="ignore"):
+            z[(z < noise.min_range) | (z > noise.max_range)] = np.nan
+    return z.astype(np.float32, copy=False)
