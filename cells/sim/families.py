@@ -84,13 +84,24 @@ def _tabletop_object(rng: np.random.Generator) -> tuple[list[Part], float, str, 
              cylinder_part(r * 0.4, 0.05, (0, 0, h + 0.025))], r, "bottle", "composite")
 
 
+def _in_view(camera: Camera, point: np.ndarray, margin: int = 24) -> bool:
+    """Whether a world point projects inside the image, ``margin`` px from its border."""
+    k = camera.intrinsics
+    cam = np.linalg.inv(camera.matrix) @ np.append(point, 1.0)
+    if cam[2] <= 0.1:
+        return False
+    u, v = k.fx * cam[0] / cam[2] + k.cx, k.fy * cam[1] / cam[2] + k.cy
+    return margin <= u < k.width - margin and margin <= v < k.height - margin
+
+
 def _place_on_table(rng: np.random.Generator, n: int, half: tuple[float, float],
-                    height: float, camera_xy: np.ndarray, prefix: str = "object"
+                    height: float, camera: Camera, prefix: str = "object"
                     ) -> list[SceneObject]:
-    """Objects standing on the table top; some touching, some in front of others."""
+    """Objects standing on the table top, in view; some touching, some in front of others."""
+    camera_xy = np.asarray(camera.pose)[:2, 3]
     placed: list[tuple[np.ndarray, float]] = []
     objs: list[SceneObject] = []
-    for i in range(n * 20):
+    for _ in range(n * 40):
         if len(objs) == n:
             break
         parts, radius, model, category = _tabletop_object(rng)
@@ -110,6 +121,9 @@ def _place_on_table(rng: np.random.Generator, n: int, half: tuple[float, float],
         if np.any(np.abs(xy) > np.asarray(half) - radius - 0.01):
             continue
         if any(np.linalg.norm(xy - c) < r + radius - 1e-6 for c, r in placed):
+            continue
+        if not all(_in_view(camera, np.array([xy[0] + dx, xy[1] + dy, height]))
+                   for dx in (-radius, radius) for dy in (-radius, radius)):
             continue
         placed.append((xy, radius))
         pose = translation(xy[0], xy[1], height) @ rot_z(rng.uniform(0, np.pi))
@@ -140,9 +154,8 @@ def tabletop(seed: int) -> Scene:
     objs.append(_obj("table_legs", legs, np.eye(4), [0.4, 0.3, 0.2], "background",
                      "table_legs", "table"))
     camera = _robot_head_camera(rng, np.array([0.0, 0.0, height]), head)
-    cam_xy = np.asarray(camera.pose)[:2, 3]
     n = int(rng.integers(2, 11))
-    objs += _place_on_table(rng, n, (length / 2, width / 2), height, cam_xy)
+    objs += _place_on_table(rng, n, (length / 2, width / 2), height, camera)
     return Scene(family="tabletop", seed=seed, camera=camera, objects=objs)
 
 

@@ -1,0 +1,96 @@
+"""What every Kinect backend provides: frames read by index, with optional ground truth."""
+
+from __future__ import annotations
+
+import glob
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from cells.errors import DataError
+from cells.types import GroundTruth, Intrinsics, PointCloud, RGBDFrame
+
+
+@dataclass
+class Sample:
+    """One frame from a backend: the RGB-D frame (None for an unorganized cloud), the
+    cloud (organized when the frame is), ground truth (None when unknown)."""
+
+    frame: RGBDFrame | None
+    cloud: PointCloud
+    truth: GroundTruth | None = None
+    timestamp: float | None = None  # seconds, as recorded; None when unknown
+
+
+class FrameSource(ABC):
+    """A backend. ``open`` does the I/O set-up; ``read(i)`` returns frame ``i`` (0-based)."""
+
+    def open(self) -> None:
+        """Acquire files or devices; raise :class:`DataError`/:class:`DeviceError`."""
+
+    @abstractmethod
+    def __len__(self) -> int | None:  # pragma: no cover - interface
+        """Number of frames, or None for an endless stream."""
+
+    @abstractmethod
+    def read(self, index: int) -> Sample:  # pragma: no cover - interface
+        """Frame ``index``; ``IndexError`` past the end."""
+
+    def close(self) -> None:
+        """Release what ``open`` acquired."""
+
+
+def expand_paths(path: str | list[str] | None, suffixes: tuple[str, ...]) -> list[Path]:
+    """Files named by ``path``: a file, a folder (its files with ``suffixes``), a glob, or a
+    list of those; sorted within each entry. Raises :class:`DataError` when none exist."""
+    if path is None:
+        raise DataError("this backend needs 'path' (a file, folder, glob or list of them)")
+    entries = [path] if isinstance(path, str) else list(path)
+    files: list[Path] = []
+    for entry in entries:
+        p = Path(entry).expanduser()
+        if p.is_dir():
+            found = sorted(f for f in p.iterdir() if f.suffix.lower() in suffixes)
+            if not found:
+                raise DataError(f"folder '{entry}' holds no {'/'.join(suffixes)} files")
+            files += found
+        elif any(ch in entry for ch in "*?["):
+            found = sorted(Path(f) for f in glob.glob(str(p)))
+            if not found:
+                raise DataError(f"no files match '{entry}'")
+            files += found
+        elif p.exists():
+            files.append(p)
+        else:
+            raise DataError(f"file '{entry}' does not exist")
+    return files
+
+
+def estimate_intrinsics(points: np.ndarray) -> Intrinsics:
+    """Pinhole intrinsics that project an organized cloud (H, W, 3) onto its own grid,
+    by least squares of u = fx·x/z + cx and v = fy·y/z + cy over the finite points.
+    Falls back to the Kinect v1 intrinsics when fewer than 10 points are finite."""
+    h, w = points.shape[:2]
+    valid = np.isfinite(points).all(axis=-1) & (points[..., 2] > 0)
+    if valid.sum() < 10:
+        return Intrinsics.kinect_v1(w, h)
+    rows, cols = np.nonzero(valid)
+    p = points[valid].astype(np.float64)
+    xs, ys = p[:, 0] / p[:, 2], p[:, 1] / p[:, 2]
+    fx, cx = np.linalg.lstsq(np.stack([xs, np.ones_like(xs)], 1), cols, rcond=None)[0]
+    fy, cy = np.linalg.lstsq(np.stack([ys, np.ones_like(ys)], 1), rows, rcond=None)[0]
+    if not (fx > 0 and fy > 0):
+        return Intrinsics.kinect_v1(w, h)
+    return Intrinsics(w, h, float(fx), float(fy), float(cx), float(cy))
+
+
+def frame_from_cloud(cloud: PointCloud, index: int, timestamp: float = 0.0
+                     ) -> RGBDFrame | None:
+    """An RGB-D frame (depth = z) from an organized cloud; None for an unorganized one."""
+    if not cloud.organized:
+        return None
+    depth = np.where(cloud.valid_mask(), cloud.points[..., 2], np.nan).astype(np.float32)
+    return RGBDFrame(depth, estimate_intrinsics(cloud.points), cloud.colors, None,
+                     timestamp, index)

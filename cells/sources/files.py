@@ -1,0 +1,72 @@
+"""File backends: PCD and PLY point clouds, one frame per file."""
+
+from __future__ import annotations
+
+from abc import abstractmethod
+from pathlib import Path
+
+import numpy as np
+
+from cells.errors import DataError
+from cells.io.pcd import read_pcd
+from cells.sources.base import FrameSource, Sample, expand_paths, frame_from_cloud
+from cells.types import GroundTruth, PointCloud
+
+
+class FileListSource(FrameSource):
+    """Frames from a list of files; subclasses read one file into a cloud."""
+
+    suffixes: tuple[str, ...] = ()
+
+    def __init__(self, path: str | list[str] | None):
+        self.path = path
+        self.files: list[Path] = []
+
+    def open(self) -> None:
+        self.files = expand_paths(self.path, self.suffixes)
+
+    def __len__(self) -> int:
+        return len(self.files)
+
+    @abstractmethod
+    def read_cloud(self, path: Path) -> PointCloud:  # pragma: no cover - interface
+        """Read one file into a cloud; raise :class:`DataError` naming the file."""
+
+    def read(self, index: int) -> Sample:
+        path = self.files[index]
+        cloud = self.read_cloud(path)
+        truth = GroundTruth(cloud.labels) if cloud.labels is not None else None
+        return Sample(frame_from_cloud(cloud, index), cloud, truth)
+
+
+class PcdSource(FileListSource):
+    """PCD files (organized or not); a ``label`` field becomes the ground truth."""
+
+    suffixes = (".pcd",)
+
+    def read_cloud(self, path: Path) -> PointCloud:
+        return read_pcd(path)
+
+
+class PlySource(FileListSource):
+    """PLY point clouds (or the vertices of PLY meshes), read with Open3D; unorganized."""
+
+    suffixes = (".ply",)
+
+    def read_cloud(self, path: Path) -> PointCloud:
+        from cells.o3d import open3d as o3d
+        if not path.is_file():
+            raise DataError(f"{path}: not a file")
+        pc = o3d.io.read_point_cloud(str(path))
+        if not pc.has_points():
+            mesh = o3d.io.read_triangle_mesh(str(path))
+            if not mesh.has_vertices():
+                raise DataError(f"{path}: no points could be read (not a PLY point cloud "
+                                "or mesh?)")
+            pc = o3d.geometry.PointCloud(mesh.vertices)
+            if mesh.has_vertex_colors():
+                pc.colors = mesh.vertex_colors
+        cloud = PointCloud.from_open3d(pc)
+        if not np.isfinite(cloud.points).any():
+            raise DataError(f"{path}: holds no finite points")
+        return cloud

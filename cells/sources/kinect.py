@@ -1,0 +1,160 @@
+"""``KinectSource``: the one source cell every pipeline starts from, with a ``backend`` param.
+
+Backends: ``sim`` (default: simulated Kinect v1 with ground truth), ``pcd``, ``ply``,
+``rgbd`` (depth PNG folders), ``rosbag`` (ROS 1/2 bags), ``dataset`` (folders written by
+``tools/make_dataset.py``), ``freenect`` (a live Kinect v1). Every shipped graph names this
+cell ``kinect``, so ``--set kinect.backend=pcd --set kinect.path=FILE`` works on all of them.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any, Literal
+
+import pydantic
+from pydantic import Field
+
+from cells.sim.kinect_model import KinectNoise
+from cells.sources.base import FrameSource
+from cells.types import GroundTruth, PointCloud, RGBDFrame
+from graphkit import Cell, EndOfStream, Output, Params
+
+Backend = Literal["sim", "pcd", "ply", "rgbd", "rosbag", "dataset", "freenect"]
+FILE_BACKENDS = ("pcd", "ply", "rgbd", "rosbag", "dataset")
+
+
+class KinectParams(Params):
+    backend: Backend = Field("sim", description="Where frames come from.")
+    path: str | list[str] | None = Field(
+        None, description="pcd/ply: files, folders or globs (or a list); rgbd: a folder; "
+        "rosbag: a .bag file or ROS 2 bag folder; dataset: a dataset folder. Relative to "
+        "the working directory.")
+    loop: bool = Field(False, description="Start again after the last frame.")
+    realtime: bool = Field(False, description="Pace frames at their recorded times (or "
+                           "'rate' when unknown) instead of as fast as possible.")
+    rate: float = Field(30.0, gt=0, description="Frames per second for realtime playback "
+                        "when the data has no timestamps, and for sim timestamps.")
+    family: Literal["tabletop", "bin", "occlusion", "office"] = Field(
+        "tabletop", description="sim: scene family.")
+    seed: int = Field(0, ge=0, description="sim: seed of the first scene.")
+    scenes: int | None = Field(10, ge=1, description="sim: number of scenes (null: endless).")
+    frames_per_scene: int = Field(1, ge=1, description="sim: noisy frames of each scene.")
+    scene_file: str | list[str] | None = Field(None, description="sim: render these scene "
+                                               "files (JSON/YAML) instead of generating.")
+    noise: KinectNoise = Field(default_factory=KinectNoise,
+                               description="sim: Kinect v1 error model switches.")
+    width: int = Field(640, ge=16, le=4096, description="sim: image width (px).")
+    height: int = Field(480, ge=16, le=4096, description="sim: image height (px).")
+    truth: bool = Field(True, description="sim: compute ground truth.")
+    depth_scale: float | Literal["mm", "tum"] = Field(
+        "mm", description="rgbd: depth PNG units: 'mm' (1/1000 m), 'tum' (1/5000 m) or "
+        "units per metre.")
+    intrinsics: str | None = Field(None, description="rgbd: intrinsics JSON path or "
+                                   "'kinect_v1' (default: <folder>/intrinsics.json).")
+    topic: str | None = Field(None, description="rosbag: PointCloud2 or depth Image topic "
+                              "(default: the first one found).")
+    info_topic: str | None = Field(None, description="rosbag: CameraInfo topic for depth "
+                                   "images (default: the first one).")
+    device: int = Field(0, ge=0, description="freenect: device index.")
+
+    @pydantic.model_validator(mode="after")
+    def _consistent(self) -> KinectParams:
+        if self.backend in FILE_BACKENDS and self.path is None:
+            raise ValueError(f"backend '{self.backend}' needs 'path'")
+        return self
+
+
+def make_backend(p: KinectParams) -> FrameSource:
+    """The backend object for validated params (no I/O until ``open``)."""
+    if p.backend == "sim":
+        from cells.sources.sim import SimSource
+        files = [p.scene_file] if isinstance(p.scene_file, str) else p.scene_file
+        return SimSource(p.family, p.seed, p.scenes, p.frames_per_scene, p.noise, p.truth,
+                         files, p.width, p.height, p.rate)
+    if p.backend == "pcd":
+        from cells.sources.files import PcdSource
+        return PcdSource(p.path)
+    if p.backend == "ply":
+        from cells.sources.files import PlySource
+        return PlySource(p.path)
+    if p.backend == "rgbd":
+        from cells.sources.rgbd import RgbdFolderSource
+        return RgbdFolderSource(_one(p), p.depth_scale, p.intrinsics)
+    if p.backend == "rosbag":
+        from cells.sources.rosbag import RosbagSource
+        return RosbagSource(_one(p), p.topic, p.info_topic)
+    if p.backend == "dataset":
+        from cells.sources.dataset import DatasetSource
+        return DatasetSource(_one(p))
+    from cells.sources.freenect import FreenectSource
+    return FreenectSource(p.device)
+
+
+def _one(p: KinectParams) -> str:
+    if isinstance(p.path, list):
+        if len(p.path) != 1:
+            raise ValueError(f"backend '{p.backend}' takes one path; got {len(p.path)}")
+        return p.path[0]
+    return p.path
+
+
+class KinectSource(Cell):
+    """Frames from a (simulated, recorded or live) Kinect v1, with ground truth if known."""
+
+    outputs = (
+        Output("frame", RGBDFrame | None, "depth (H, W) float32 m, color, intrinsics, pose; "
+               "None for an unorganized cloud"),
+        Output("cloud", PointCloud, "organized (H, W, 3) float32 m in the camera frame "
+               "(NaN: no return), or unorganized (N, 3) for unorganized files"),
+        Output("truth", GroundTruth | None, "labels (0 none, 1 plane, ≥2 objects), object "
+               "poses, meshes; None when unknown"),
+    )
+    Params = KinectParams
+
+    def __init__(self, params: Any = None, **kwargs: Any):
+        super().__init__(params, **kwargs)
+        self._backend: FrameSource | None = None
+        self._index = 0
+        self._emitted = 0
+        self._t0: float | None = None
+        self._first_stamp: float | None = None
+
+    def start(self) -> None:
+        self._backend = make_backend(self.params)
+        self._backend.open()
+        self._index = self._emitted = 0
+        self._t0 = self._first_stamp = None
+
+    def process(self) -> dict[str, Any]:
+        backend = self._backend
+        n = len(backend)
+        if n is not None and self._index >= n:
+            if not self.params.loop or n == 0:
+                raise EndOfStream
+            self._index = 0
+        try:
+            sample = backend.read(self._index)
+        except IndexError:
+            raise EndOfStream from None
+        self._index += 1
+        if self.params.realtime:
+            self._pace(sample.timestamp)
+        self._emitted += 1
+        return {"frame": sample.frame, "cloud": sample.cloud, "truth": sample.truth}
+
+    def _pace(self, stamp: float | None) -> None:
+        now = time.monotonic()
+        if self._t0 is None:
+            self._t0, self._first_stamp = now, stamp
+            return
+        if stamp is not None and self._first_stamp is not None and stamp >= self._first_stamp:
+            due = self._t0 + (stamp - self._first_stamp)
+        else:
+            due = self._t0 + self._emitted / self.params.rate
+        if due > now:
+            time.sleep(due - now)
+
+    def stop(self) -> None:
+        if self._backend is not None:
+            self._backend.close()
+            self._backend = None

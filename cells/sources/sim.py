@@ -1,0 +1,61 @@
+"""The simulated Kinect: seeded procedural scenes rendered with the Kinect v1 error model."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cells.sim.families import make_scene
+from cells.sim.kinect_model import KinectNoise
+from cells.sim.render import SceneRenderer
+from cells.sim.scene import Scene
+from cells.sources.base import FrameSource, Sample
+
+
+class SimSource(FrameSource):
+    """Frames of scene ``seed + k`` (k = 0, 1, …), ``frames_per_scene`` noisy frames each.
+
+    Scene k is generated from (family, seed + k); frame j of it draws its noise from the
+    seed sequence (seed + k, j), so any frame is reproducible on its own. With
+    ``scene_files`` the listed scene descriptions are rendered instead.
+    """
+
+    def __init__(self, family: str, seed: int, scenes: int | None, frames_per_scene: int,
+                 noise: KinectNoise, truth: bool = True, scene_files: list[str] | None = None,
+                 width: int = 640, height: int = 480, rate: float = 30.0):
+        self.family, self.seed, self.scenes = family, seed, scenes
+        self.frames_per_scene, self.noise, self.truth = frames_per_scene, noise, truth
+        self.scene_files = scene_files
+        self.width, self.height, self.rate = width, height, rate
+        self._renderer: tuple[int, SceneRenderer] | None = None
+        self._loaded: list[Scene] = []
+
+    def open(self) -> None:
+        if self.scene_files:
+            self._loaded = [Scene.load(f) for f in self.scene_files]
+            self.scenes = len(self._loaded)
+
+    def __len__(self) -> int | None:
+        return None if self.scenes is None else self.scenes * self.frames_per_scene
+
+    def scene(self, k: int) -> Scene:
+        scene = self._loaded[k] if self._loaded else make_scene(self.family, self.seed + k)
+        if (scene.camera.width, scene.camera.height) != (self.width, self.height):
+            cam = scene.camera.model_copy(update={
+                "width": self.width, "height": self.height,
+                "focal": scene.camera.focal * self.width / scene.camera.width})
+            scene = scene.model_copy(update={"camera": cam})
+        return scene
+
+    def read(self, index: int) -> Sample:
+        n = len(self)
+        if n is not None and index >= n:
+            raise IndexError(index)
+        k, j = divmod(index, self.frames_per_scene)
+        if self._renderer is None or self._renderer[0] != k:
+            self._renderer = (k, SceneRenderer(self.scene(k)))
+        renderer = self._renderer[1]
+        rng = np.random.default_rng([self.seed + k, j])
+        frame, truth = renderer.render(self.noise, rng, index=index,
+                                       timestamp=index / self.rate, truth=self.truth)
+        cloud = frame.to_cloud(None if truth is None else truth.labels)
+        return Sample(frame, cloud, truth, frame.timestamp)
