@@ -31,7 +31,7 @@ class FrameSource(ABC):
         """Acquire files or devices; raise :class:`DataError`/:class:`DeviceError`."""
 
     @abstractmethod
-    def __len__(self) -> int | None:  # pragma: no cover - interface
+    def count(self) -> int | None:  # pragma: no cover - interface
         """Number of frames, or None for an endless stream."""
 
     @abstractmethod

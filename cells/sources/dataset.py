@@ -21,7 +21,7 @@ class DatasetSource(FrameSource):
     def open(self) -> None:
         self.count = int(read_manifest(self.root).get("count", 0))
 
-    def __len__(self) -> int:
+    def count(self) -> int:
         return self.count
 
     def read(self, index: int) -> Sample:

@@ -25,7 +25,7 @@ class FileListSource(FrameSource):
     def open(self) -> None:
         self.files = expand_paths(self.path, self.suffixes)
 
-    def __len__(self) -> int:
+    def count(self) -> int:
         return len(self.files)
 
     @abstractmethod

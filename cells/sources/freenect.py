@@ -65,7 +65,7 @@ class FreenectSource(FrameSource):
         got = fn.sync_get_depth(self.device)
         return None if got is None else (got[0], False)
 
-    def __len__(self) -> None:
+    def count(self) -> None:
         return None
 
     def read(self, index: int) -> Sample:

@@ -127,7 +127,7 @@ class KinectSource(Cell):
 
     def process(self) -> dict[str, Any]:
         backend = self._backend
-        n = len(backend)
+        n = backend.count()
         if n is not None and self._index >= n:
             if not self.params.loop or n == 0:
                 raise EndOfStream

@@ -118,7 +118,7 @@ class RgbdFolderSource(FrameSource):
         if not self.pairs:
             raise DataError(f"'{f}' holds no depth images")
 
-    def __len__(self) -> int:
+    def count(self) -> int:
         return len(self.pairs)
 
     def read(self, index: int) -> Sample:

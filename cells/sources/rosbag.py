@@ -159,7 +159,7 @@ class RosbagSource(FrameSource):
         self._iter = iter(self._reader.messages(connections=[self._conn]))
         self._next = 0
 
-    def __len__(self) -> int:
+    def count(self) -> int:
         return self._count
 
     def read(self, index: int) -> Sample:

@@ -34,7 +34,7 @@ class SimSource(FrameSource):
             self._loaded = [Scene.load(f) for f in self.scene_files]
             self.scenes = len(self._loaded)
 
-    def __len__(self) -> int | None:
+    def count(self) -> int | None:
         return None if self.scenes is None else self.scenes * self.frames_per_scene
 
     def scene(self, k: int) -> Scene:
@@ -47,7 +47,7 @@ class SimSource(FrameSource):
         return scene
 
     def read(self, index: int) -> Sample:
-        n = len(self)
+        n = self.count()
         if n is not None and index >= n:
             raise IndexError(index)
         k, j = divmod(index, self.frames_per_scene)

@@ -1,0 +1,113 @@
+"""Scene families: seeded, in the documented ranges, reproducible from their description."""
+
+import numpy as np
+import pytest
+
+from cells.sim.families import FAMILIES, make_scene
+from cells.sim.kinect_model import KinectNoise
+from cells.sim.render import SceneRenderer
+from cells.sim.scene import Scene
+
+
+@pytest.mark.parametrize("family", sorted(FAMILIES))
+def test_same_seed_same_scene(family):
+    assert make_scene(family, 11) == make_scene(family, 11)
+    assert make_scene(family, 11) != make_scene(family, 12)
+
+
+def test_unknown_family_names_the_families():
+    with pytest.raises(ValueError, match="unknown scene family 'kitchen'; families: tabletop"):
+        make_scene("kitchen", 0)
+
+
+def _objects(scene: Scene):
+    return [o for o in scene.objects if o.role == "object"]
+
+
+def test_tabletop_has_2_to_10_objects_and_a_robot_head_camera():
+    counts, heads = [], set()
+    for seed in range(12):
+        s = make_scene("tabletop", seed)
+        counts.append(len(_objects(s)))
+        heads.add(round(float(np.asarray(s.camera.pose)[2, 3]), 2))
+        assert sum(o.role == "support" for o in s.objects) == 1
+    assert min(counts) >= 2 and max(counts) <= 10 and len(set(counts)) > 3
+    assert heads == {0.7, 1.3}
+
+
+def test_tabletop_objects_touch_and_hide_each_other_sometimes():
+    touching = hidden = 0
+    for seed in range(12):
+        frame, truth = SceneRenderer(make_scene("tabletop", seed)).render(
+            KinectNoise(), np.random.default_rng(0))
+        hidden += sum(0 < o.visible_fraction < 0.9 for o in truth.objects)
+        labels = truth.labels
+        for a in range(2, labels.max() + 1):
+            ring = np.zeros_like(labels, bool)
+            m = labels == a
+            ring[1:] |= m[:-1]
+            ring[:-1] |= m[1:]
+            ring[:, 1:] |= m[:, :-1]
+            ring[:, :-1] |= m[:, 1:]
+            touching += int(np.any((labels[ring & ~m] >= 2)))
+    assert touching > 0 and hidden > 0
+
+
+def test_bin_parts_rest_without_interpenetration():
+    from cells.sim.meshes import object_mesh
+    for seed in range(3):
+        s = make_scene("bin", seed)
+        parts = [o for o in _objects(s)]
+        assert 5 <= len(parts) <= 20
+        assert 2 <= len({p.model for p in parts}) <= 4
+        floor_top = 0.01
+        for p in parts:
+            v = object_mesh(p).transformed(p.matrix).vertices
+            assert v[:, 2].min() >= floor_top - 2e-3, "a part sinks into the bin floor"
+            assert v[:, 2].min() < 0.25, "a part floats above the pile"
+        cam = np.asarray(s.camera.pose)
+        assert 1.0 <= cam[2, 3] <= 1.2 and cam[2, 2] < -0.99  # looking straight down
+
+
+def test_office_scenes_with_and_without_tables():
+    kinds = [{o.category for o in _objects(make_scene("office", s))} for s in range(12)]
+    assert any("table" in k for k in kinds) and any("table" not in k for k in kinds)
+    assert any("chair" in k for k in kinds)
+    heights = [np.asarray(make_scene("office", s).camera.pose)[2, 3] for s in range(5)]
+    assert all(0.4 <= h <= 0.5 for h in heights)
+
+
+def test_occlusion_target_is_partly_hidden():
+    fractions = []
+    for seed in range(6):
+        _, truth = SceneRenderer(make_scene("occlusion", seed)).render(
+            KinectNoise(), np.random.default_rng(0))
+        target = next(o for o in truth.objects if o.label == 2)
+        fractions.append(target.visible_fraction)
+    assert min(fractions) < 0.9 and max(fractions) > 0.0
+
+
+def test_scene_file_round_trip_renders_the_same_frame(tmp_path):
+    scene = make_scene("tabletop", 4)
+    for name in ("s.json", "s.yaml"):
+        again = Scene.load(scene.save(tmp_path / name))
+        assert again == scene
+    a, _ = SceneRenderer(scene).render(KinectNoise(), np.random.default_rng(9))
+    b, _ = SceneRenderer(Scene.load(tmp_path / "s.json")).render(KinectNoise(),
+                                                                 np.random.default_rng(9))
+    np.testing.assert_array_equal(a.depth, b.depth)
+
+
+def test_ground_truth_poses_and_visible_fraction():
+    scene = make_scene("tabletop", 5)
+    renderer = SceneRenderer(scene)
+    _, truth = renderer.render(KinectNoise(), np.random.default_rng(0))
+    world_to_cam = np.linalg.inv(scene.camera.matrix)
+    by_name = {o.name: o for o in scene.objects}
+    labels = scene.labels()
+    for obj in truth.objects:
+        name = next(n for n, lab in labels.items() if lab == obj.label)
+        np.testing.assert_allclose(obj.pose, world_to_cam @ by_name[name].matrix, atol=1e-9)
+        assert 0.0 <= obj.visible_fraction <= 1.0
+        assert obj.mesh is not None and len(obj.mesh.triangles) > 0
+        assert obj.pixels == int((renderer.ideal()["labels"] == obj.label).sum())
