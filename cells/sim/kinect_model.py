@@ -25,8 +25,8 @@ class KinectNoise(Params):
 
     quantization: bool = Field(True, description="Quantize disparity to 1/subpixel px.")
     axial: bool = Field(True, description="Axial (depth) Gaussian noise, Nguyen 2012.")
-    lateral: bool = Field(True, description="Lateral noise: each pixel reports a "
-                          "neighbour's depth, sigma_L = 0.8 + 0.035·θ/(π/2−θ) px.")
+    lateral: bool = Field(True, description="Lateral noise at depth edges: a pixel "
+                          "reports a neighbour's depth, sigma_L = 0.8 + 0.035·θ/(π/2−θ) px.")
     shadows: bool = Field(True, description="No return where the projector cannot see.")
     shadow_method: Literal["epipolar", "raycast"] = Field(
         "epipolar", description="'epipolar': from the depth image, per row (fast); "
@@ -110,23 +110,37 @@ def expected_std(z: float, theta: float = 0.0, focal: float = 580.0,
     return float(np.sqrt(axial_sigma(np.float64(z), np.float64(theta)) ** 2 + step ** 2 / 12))
 
 
-def resample_lateral(sigma: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Flat source-pixel index per pixel for lateral noise: each pixel takes the reading of
-    the pixel nearest to a Gaussian offset of std ``sigma`` (pixels, see
-    :func:`lateral_sigma`). Returns (H, W) int32 indices into the flattened image."""
+def resample_lateral(sigma: np.ndarray, rng: np.random.Generator,
+                     where: np.ndarray | None = None) -> np.ndarray:
+    """Source pixels for lateral noise: each pixel takes the reading of the pixel nearest
+    to a Gaussian offset of std ``sigma`` (pixels, see :func:`lateral_sigma`).
+
+    sigma : (H, W) float32. where : flat indices of the pixels to move (default: all).
+    Returns int64 flat source indices, one per pixel of ``where`` (or (H, W) for all).
+    """
     h, w = sigma.shape
-    off = fast_normal(rng, (2, h, w))
-    off *= sigma
+    flat = np.arange(h * w) if where is None else np.asarray(where)
+    s = sigma.reshape(-1)[flat]
+    off = fast_normal(rng, (2, len(flat)))
+    off *= s
     np.rint(off, out=off)
-    idx = off.astype(np.int32)
-    rows, cols = idx[0], idx[1]
-    rows += np.arange(h, dtype=np.int32)[:, None]
-    np.clip(rows, 0, h - 1, out=rows)
-    cols += np.arange(w, dtype=np.int32)[None, :]
-    np.clip(cols, 0, w - 1, out=cols)
-    rows *= w
-    rows += cols
-    return rows
+    rows = np.clip(flat // w + off[0].astype(np.int64), 0, h - 1)
+    cols = np.clip(flat % w + off[1].astype(np.int64), 0, w - 1)
+    src = rows * w + cols
+    return src.reshape(h, w) if where is None else src
+
+
+def dilate(mask: np.ndarray, radius: int) -> np.ndarray:
+    """Grow a bool image by ``radius`` steps of its 4-neighbourhood (cross dilation)."""
+    out = mask.copy()
+    for _ in range(radius):
+        grown = out.copy()
+        grown[1:] |= out[:-1]
+        grown[:-1] |= out[1:]
+        grown[:, 1:] |= out[:, :-1]
+        grown[:, :-1] |= out[:, 1:]
+        out = grown
+    return out
 
 
 def epipolar_shadows(depth: np.ndarray, focal: float, baseline: float) -> np.ndarray:

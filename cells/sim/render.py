@@ -14,8 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from cells.sim.kinect_model import (KinectNoise, apply_depth_noise, epipolar_shadows,
-                                     lateral_sigma, resample_lateral)
+from cells.sim.kinect_model import (KinectNoise, apply_depth_noise, dilate, discontinuities,
+                                     epipolar_shadows, lateral_sigma, resample_lateral)
 from cells.sim.meshes import add_to_raycasting, object_mesh
 from cells.sim.scene import Scene
 from cells.types import GroundTruth, Mesh, ObjectTruth, RGBDFrame
@@ -61,6 +61,10 @@ class SceneRenderer:
         self._ideal: dict[str, np.ndarray] | None = None
         self._objects: list[ObjectTruth] | None = None
 
+    def reset(self) -> None:
+        """Forget the cached noise-free render (as after the camera moved)."""
+        self._ideal = None
+
     def ideal(self) -> dict[str, np.ndarray]:
         """Noise-free render (cached): depth, labels, incidence angle, color."""
         if self._ideal is None:
@@ -96,6 +100,20 @@ class SceneRenderer:
                 ideal[key] = epipolar_shadows(depth, self.intrinsics.fx, baseline)
             else:
                 ideal[key] = self._raycast_shadows(baseline)
+        return ideal[key]
+
+    def near_edges(self, jump: float, radius: int = 2) -> np.ndarray:
+        """Flat indices of the pixels within ``radius`` px of a depth discontinuity (cached).
+
+        Lateral noise is applied only there: it is the uncertainty of where an edge lies
+        (Nguyen 2012 measure it on plane borders); inside a smooth surface the axial model,
+        measured on planes, already holds all of the error.
+        """
+        key = f"near-edges-{jump}-{radius}"
+        ideal = self.ideal()
+        if key not in ideal:
+            mask, _ = discontinuities(ideal["depth"], jump)
+            ideal[key] = np.flatnonzero(dilate(mask, radius))
         return ideal[key]
 
     def _raycast_shadows(self, baseline: float) -> np.ndarray:
@@ -176,8 +194,12 @@ class SceneRenderer:
             noisy[self.shadow_mask(noise.shadow_method, noise.baseline)] = np.nan
         labels = ideal["labels"]
         if noise.lateral:
-            src = resample_lateral(ideal["lateral_sigma"], rng)
-            noisy, labels = noisy.ravel()[src], labels.ravel()[src]
+            near = self.near_edges(noise.edge_jump)
+            src = resample_lateral(ideal["lateral_sigma"], rng, near)
+            moved = noisy.reshape(-1)[src]
+            noisy.reshape(-1)[near] = moved
+            labels = labels.copy()
+            labels.reshape(-1)[near] = labels.reshape(-1)[src]
         frame = RGBDFrame(noisy, self.intrinsics, ideal["color"], self.cam_pose,
                           timestamp, index)
         if not truth:
