@@ -224,7 +224,10 @@ def _print_table(stats: Any) -> None:
         table.add_column(col, justify="left" if i < 2 else "right")
     for row in stats.table_rows():
         table.add_row(*row)
-    Console(stderr=True).print(table)
+    console = Console(stderr=True)
+    if not console.is_terminal:
+        console = Console(stderr=True, width=120)
+    console.print(table)
 
 
 def cmd_cells(opts: argparse.Namespace) -> int:

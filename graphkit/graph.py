@@ -291,7 +291,10 @@ def param_problems(node_id: str, cls: type[Cell], err: pydantic.ValidationError,
             for old, new in (("Input should be", "must be"), ("Value error, ", ""),
                              ("Input should", "must")):
                 text = text.replace(old, new)
-            msg = f"param '{name}{sub}' of {label} {text[:1].lower()}{text[1:]}; " \
-                  f"got {e.get('input')!r}"
+            if not name:  # a rule about several params together
+                msg = f"{label} params: {text}"
+            else:
+                msg = f"param '{name}{sub}' of {label} {text[:1].lower()}{text[1:]}; " \
+                      f"got {e.get('input')!r}"
         problems.append(Problem("invalid-param", msg, where(name)))
     return problems

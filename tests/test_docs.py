@@ -1,12 +1,15 @@
 """Run the examples in README.md and docs/*.md, so the docs cannot drift from the code.
 
-In each Markdown file, in order and in one temporary folder (with ``graphs/`` linked in):
+In each Markdown file, in order, in a temporary folder laid out like a checkout (``graphs/``
+and ``tools/`` linked in, ``../shared/data`` beside it):
 
 * ```` ```yaml file=NAME ```` blocks are written to NAME;
 * ```` ```python ```` blocks are executed (one namespace per file);
-* ```` ```console ```` blocks hold ``$ graphkit ...`` commands, each followed by its
+* ```` ```console ```` blocks hold ``$ graphkit ...`` (or ``$ python tools/...``) commands,
+  each followed by its
   expected output (stdout and stderr together): lines must match in order, ``...`` on a
-  line of its own stands for any number of lines, and ``[exit N]`` gives the exit code
+  line of its own stands for any number of lines (inside a line, for any text), and
+  ``[exit N]`` gives the exit code
   (default 0).
 
 Blocks of other languages (``sh`` set-up commands) are not run here.
@@ -19,6 +22,8 @@ import io
 import os
 import re
 import shlex
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -39,6 +44,15 @@ def blocks(path: Path) -> list[tuple[str, str, str, int]]:
     return out
 
 
+def line_matches(expected: str, actual: str) -> bool:
+    """Equal after trimming; '...' inside a line matches any text."""
+    expected, actual = expected.rstrip(), actual.rstrip()
+    if "..." not in expected:
+        return expected == actual
+    pattern = ".*".join(re.escape(part) for part in expected.split("..."))
+    return re.fullmatch(pattern, actual) is not None
+
+
 def lines_match(expected: list[str], actual: list[str]) -> bool:
     """Match with '...' as a wildcard for any number of lines."""
     memo: dict[tuple[int, int], bool] = {}
@@ -52,8 +66,7 @@ def lines_match(expected: list[str], actual: list[str]) -> bool:
         elif expected[i] == "...":
             ok = any(go(i + 1, k) for k in range(j, len(actual) + 1))
         else:
-            ok = j < len(actual) and actual[j].rstrip() == expected[i].rstrip() and go(i + 1,
-                                                                                     j + 1)
+            ok = j < len(actual) and line_matches(expected[i], actual[j]) and go(i + 1, j + 1)
         memo[key] = ok
         return ok
     return go(0, 0)
@@ -68,15 +81,20 @@ def run_console(block: str, where: str) -> None:
             commands[-1][1].append(line)
     for command, expected in commands:
         argv = shlex.split(command)
-        assert argv[0] == "graphkit", f"{where}: only graphkit commands run here: {command}"
+        assert argv[0] in ("graphkit", "python"), f"{where}: cannot run `{command}` here"
         code_expected = 0
         if expected and re.fullmatch(r"\[exit \d+\]", expected[-1].strip()):
             code_expected = int(expected.pop().strip()[6:-1])
         expected = [e for e in expected if e.strip()]
-        buffer = io.StringIO()
-        with contextlib.redirect_stdout(buffer), contextlib.redirect_stderr(buffer):
-            code = main(argv[1:])
-        output = buffer.getvalue()
+        if argv[0] == "python":  # a tool: run it as the user would
+            proc = subprocess.run([sys.executable, *argv[1:]], capture_output=True,
+                                  text=True, check=False)
+            code, output = proc.returncode, proc.stdout + proc.stderr
+        else:
+            buffer = io.StringIO()
+            with contextlib.redirect_stdout(buffer), contextlib.redirect_stderr(buffer):
+                code = main(argv[1:])
+            output = buffer.getvalue()
         actual = [a for a in output.splitlines() if a.strip()]
         assert code == code_expected, f"{where}: `{command}` exited {code}:\n{output}"
         assert lines_match(expected, actual), (
@@ -85,8 +103,13 @@ def run_console(block: str, where: str) -> None:
 
 @pytest.mark.parametrize("doc", DOCS, ids=[d.name for d in DOCS])
 def test_doc_examples_run(doc: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.chdir(tmp_path)
-    os.symlink(REPO / "graphs", tmp_path / "graphs")
+    project = tmp_path / "project"  # laid out like a checkout: ../shared/data beside it
+    project.mkdir()
+    for name in ("graphs", "tools"):
+        os.symlink(REPO / name, project / name)
+    os.symlink(REPO.parent / "shared", tmp_path / "shared")
+    monkeypatch.chdir(project)
+    tmp_path = project
     namespace: dict[str, object] = {"__name__": f"doc_{doc.stem}"}
     ran = 0
     for lang, info, body, line in blocks(doc):
@@ -108,3 +131,4 @@ def test_line_matcher_wildcards() -> None:
     assert not lines_match(["a", "c"], ["a", "b", "c"])
     assert lines_match(["...", "c"], ["a", "c"])
     assert not lines_match(["a"], ["a", "b"])
+    assert lines_match(["took ... s"], ["took 2.5 s"])

@@ -81,7 +81,7 @@ def _parse_header(raw: bytes, name: str) -> tuple[PcdHeader, int]:
         counts = [int(c) for c in values.get("COUNT", ["1"] * n)]
         width, height = int(values["WIDTH"][0]), int(values["HEIGHT"][0])
         points = int(values["POINTS"][0]) if "POINTS" in values else width * height
-        viewpoint = [float(v) for v in values.get("VIEWPOINT", "0 0 0 1 0 0 0".split())]
+        viewpoint = [float(v) for v in values.get("VIEWPOINT", ["0", "0", "0", "1", "0", "0", "0"])]
     except (ValueError, IndexError) as err:
         raise PcdError(f"{name}: malformed header number ({err})") from err
     types = values["TYPE"]

@@ -12,8 +12,18 @@ from collections.abc import Callable
 
 import numpy as np
 
-from cells.sim.scene import (Camera, Part, Scene, SceneObject, box_part, cylinder_part,
-                             look_at, rot_z, sphere_part, translation)
+from cells.sim.scene import (
+    Camera,
+    Part,
+    Scene,
+    SceneObject,
+    box_part,
+    cylinder_part,
+    look_at,
+    rot_z,
+    sphere_part,
+    translation,
+)
 
 PALETTE = [(0.85, 0.2, 0.2), (0.2, 0.6, 0.85), (0.95, 0.75, 0.2), (0.3, 0.75, 0.35),
            (0.7, 0.35, 0.8), (0.95, 0.5, 0.15), (0.2, 0.8, 0.75), (0.9, 0.9, 0.85),

@@ -14,8 +14,15 @@ from typing import Any
 
 import numpy as np
 
-from cells.sim.kinect_model import (KinectNoise, apply_depth_noise, dilate, discontinuities,
-                                     epipolar_shadows, lateral_sigma, resample_lateral)
+from cells.sim.kinect_model import (
+    KinectNoise,
+    apply_depth_noise,
+    dilate,
+    discontinuities,
+    epipolar_shadows,
+    lateral_sigma,
+    resample_lateral,
+)
 from cells.sim.meshes import add_to_raycasting, object_mesh
 from cells.sim.scene import Scene
 from cells.types import GroundTruth, Mesh, ObjectTruth, RGBDFrame

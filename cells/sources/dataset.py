@@ -16,16 +16,16 @@ class DatasetSource(FrameSource):
         if path is None:
             raise DataError("the dataset backend needs 'path': a dataset folder")
         self.root = Path(path)
-        self.count = 0
+        self._frames = 0
 
     def open(self) -> None:
-        self.count = int(read_manifest(self.root).get("count", 0))
+        self._frames = int(read_manifest(self.root).get("count", 0))
 
     def count(self) -> int:
-        return self.count
+        return self._frames
 
     def read(self, index: int) -> Sample:
-        if index >= self.count:
+        if index >= self._frames:
             raise IndexError(index)
         frame, cloud, truth = read_frame(self.root, index)
         return Sample(frame, cloud, truth, frame.timestamp)

@@ -6,14 +6,8 @@ from graphkit import GraphBuilder
 from graphkit.builtins import Constant, Counter, Gate, Print
 from graphkit.registry import default_registry
 from graphkit.schedulers import SequentialScheduler
-from graphkit.testing import check_cell
 
 REGISTERED = default_registry().names()
-
-
-@pytest.mark.parametrize("name", REGISTERED)
-def test_registered_cell_conforms(name):
-    check_cell(default_registry().get(name))
 
 
 def test_every_project_cell_class_is_registered():

@@ -49,7 +49,7 @@ def test_tabletop_objects_touch_and_hide_each_other_sometimes():
             ring[:-1] |= m[1:]
             ring[:, 1:] |= m[:, :-1]
             ring[:, :-1] |= m[:, 1:]
-            touching += int(np.any((labels[ring & ~m] >= 2)))
+            touching += int(np.any(labels[ring & ~m] >= 2))
     assert touching > 0 and hidden > 0
 
 

@@ -3,8 +3,14 @@
 import numpy as np
 import pytest
 
-from cells.sim.kinect_model import (KinectNoise, axial_sigma, depth_step, expected_std,
-                                    fast_normal, quantize)
+from cells.sim.kinect_model import (
+    KinectNoise,
+    axial_sigma,
+    depth_step,
+    expected_std,
+    fast_normal,
+    quantize,
+)
 from cells.sim.render import SceneRenderer
 from tests.cells.conftest import facing_scene
 

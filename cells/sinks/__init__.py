@@ -1,0 +1,1 @@
+"""Sinks: cells that write what flows into them to the run's output folder."""

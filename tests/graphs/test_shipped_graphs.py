@@ -1,0 +1,23 @@
+"""Every graph file in graphs/ passes its checks, and names its Kinect source 'kinect'."""
+
+import pytest
+
+from graphkit import load_graph
+from tests.conftest import REPO
+
+GRAPHS = sorted((REPO / "graphs").glob("*.yaml"))
+
+
+@pytest.mark.parametrize("path", GRAPHS, ids=[g.name for g in GRAPHS])
+def test_shipped_graph_checks_clean(path):
+    graph = load_graph(path)
+    assert graph.warnings == (), graph.warnings
+    sources = [nid for nid, n in graph.nodes.items() if n.cls.name == "KinectSource"]
+    assert sources in ([], ["kinect"])
+
+
+@pytest.mark.parametrize("path", [p for p in GRAPHS if "KinectSource" in p.read_text()],
+                         ids=lambda p: p.name)
+def test_kinect_graphs_accept_file_backends(path):
+    load_graph(path, overrides=["kinect.backend=pcd",
+                                "kinect.path=any.pcd"])
