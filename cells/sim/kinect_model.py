@@ -153,7 +153,7 @@ def epipolar_shadows(depth: np.ndarray, focal: float, baseline: float) -> np.nda
     per row. Occluders the camera does not see cast no shadow here; ``SceneRenderer`` can
     instead cast a second ray from the projector (``shadow_method='raycast'``).
     """
-    h, w = depth.shape
+    w = depth.shape[1]
     valid = np.isfinite(depth)
     with np.errstate(divide="ignore", invalid="ignore"):
         proj_col = np.arange(w, dtype=np.float32)[None, :] - np.float32(focal * baseline) / depth
