@@ -116,7 +116,9 @@ class PointCloud:
 
     def valid_mask(self) -> np.ndarray:
         """bool mask of the leading shape: True where the point is finite."""
-        return np.isfinite(self.points).all(axis=-1)
+        p = self.points
+        with np.errstate(invalid="ignore", over="ignore"):
+            return np.isfinite(p[..., 0] + p[..., 1] + p[..., 2])
 
     def flat(self) -> PointCloud:
         """An unorganized view (no copy) of the same arrays."""

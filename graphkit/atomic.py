@@ -15,16 +15,21 @@ from typing import IO
 
 
 @contextlib.contextmanager
-def atomic_open(path: str | Path, mode: str = "wb") -> Iterator[IO]:
-    """Open a temporary file for writing that becomes ``path`` when the block succeeds."""
+def atomic_open(path: str | Path, mode: str = "wb", durable: bool = False) -> Iterator[IO]:
+    """Open a temporary file for writing that becomes ``path`` when the block succeeds.
+
+    ``durable`` also flushes it to disk (fsync) before the rename, which survives a power
+    cut but costs milliseconds; without it a killed process still leaves no partial file.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, mode) as handle:
             yield handle
-            handle.flush()
-            os.fsync(handle.fileno())
+            if durable:
+                handle.flush()
+                os.fsync(handle.fileno())
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):

@@ -84,14 +84,12 @@ def _tabletop_object(rng: np.random.Generator) -> tuple[list[Part], float, str, 
     if kind == "sphere":
         r = rng.uniform(0.03, 0.06)
         return [sphere_part(r, (0, 0, r))], r, "sphere", "sphere"
-    if kind == "stacked":
+    if kind == "stacked":  # a box with a smaller box on it: two objects (see below)
         a = rng.uniform(0.08, 0.14, 3) * (1, 1, 0.6)
-        b = a * rng.uniform(0.6, 0.9, 3)
-        return ([box_part(*a, (0, 0, a[2] / 2)), box_part(*b, (0, 0, a[2] + b[2] / 2))],
-                np.hypot(a[0], a[1]) / 2, "stacked_boxes", "stacked")
-    r, h = rng.uniform(0.03, 0.045), rng.uniform(0.12, 0.2)
-    return ([cylinder_part(r, h, (0, 0, h / 2)),
-             cylinder_part(r * 0.4, 0.05, (0, 0, h + 0.025))], r, "bottle", "composite")
+        return [box_part(*a, (0, 0, a[2] / 2))], np.hypot(a[0], a[1]) / 2, "box", "stacked"
+    r, h = rng.uniform(0.03, 0.045), rng.uniform(0.10, 0.18)  # a capsule-topped bottle
+    return ([cylinder_part(r, h, (0, 0, h / 2)), sphere_part(r, (0, 0, h))], r, "bottle",
+            "composite")
 
 
 def _in_view(camera: Camera, point: np.ndarray, margin: int = 24) -> bool:
@@ -139,6 +137,12 @@ def _place_on_table(rng: np.random.Generator, n: int, half: tuple[float, float],
         pose = translation(xy[0], xy[1], height) @ rot_z(rng.uniform(0, np.pi))
         objs.append(_obj(f"{prefix}{len(objs)}", parts, pose, _color(rng),
                          model=model, category=category))
+        if category == "stacked" and len(objs) < n:  # a second, smaller box on top
+            base = parts[0].size
+            top = [b * f for b, f in zip(base, rng.uniform(0.55, 0.85, 3))]
+            top_pose = pose @ translation(0, 0, base[2]) @ rot_z(rng.uniform(-0.4, 0.4))
+            objs.append(_obj(f"{prefix}{len(objs)}", [box_part(*top, (0, 0, top[2] / 2))],
+                             top_pose, _color(rng), model="box", category="stacked"))
     return objs
 
 

@@ -1,0 +1,230 @@
+"""Segmentation cells: support plane, prism extraction, clustering, label handling.
+
+Labels follow PCL and mOSD everywhere: an integer image (or vector) of the cloud's leading
+shape, 0 nothing, 1 the supporting plane, 2.. objects (largest first).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from pydantic import Field
+
+from cells.segmentation.organized import concave_creases, depth_breaks, label_segments
+from cells.segmentation.plane import Plane, inside_hull, plane_hull, ransac_plane
+from cells.sim.kinect_model import dilate
+from cells.types import PointCloud, RGBDFrame
+from graphkit import Cell, Input, Output, Params
+
+LABELS_DOC = "uint32 of the cloud's leading shape: 0 none, 1 plane, 2.. objects"
+
+
+def up_vector(frame: RGBDFrame | None, default: list[float]) -> tuple[np.ndarray, bool]:
+    """World "up" in the camera frame from the frame's pose; else ``default``. The flag
+    says whether the pose was known."""
+    if frame is not None and frame.pose is not None:
+        return frame.pose[:3, :3].T @ np.array([0.0, 0.0, 1.0]), True
+    up = np.asarray(default, np.float64)
+    return up / np.linalg.norm(up), False
+
+
+class SupportPlane(Cell):
+    """The operating surface: the largest RANSAC plane whose normal is near "up".
+
+    "Up" comes from the frame's camera pose when known (normal within ``max_angle``,
+    default ±5°, and the surface ``surface_height`` above the world's z = 0, so the floor
+    is not taken for a table); without a pose, ``default_up`` (camera −y: the image's up)
+    is used with the wider ``fallback_angle``.
+    """
+
+    inputs = (Input("cloud", PointCloud, "organized or unorganized, metres; normals used "
+                    "when present"),
+              Input("frame", RGBDFrame | None, "its camera pose gives 'up'", default=None))
+    outputs = (Output("plane", Plane | None, "normal, offset, inlier mask, hull; None when "
+                      "no plane"),)
+
+    class Params(Params):
+        threshold: float = Field(0.012, gt=0, description="Inlier distance, metres.")
+        iterations: int = Field(200, ge=1, description="RANSAC hypotheses.")
+        max_angle: float = Field(5.0, gt=0, le=90, description="Max normal-to-up angle "
+                                 "when the camera pose is known, degrees.")
+        fallback_angle: float = Field(60.0, gt=0, le=90, description="The same without a "
+                                      "pose, around default_up, degrees.")
+        default_up: list[float] = Field([0.0, -1.0, 0.0], description="'Up' in the camera "
+                                        "frame when the pose is unknown.")
+        normal_agreement: float = Field(0.8, ge=0, le=1, description="Min cos between a "
+                                        "point's normal and the plane's, for plane points.")
+        seed: int = Field(0, ge=0, description="RANSAC random seed (runs are repeatable).")
+        min_inliers: int = Field(200, ge=3, description="Fewer inliers: no plane.")
+        surface_height: list[float] = Field([0.2, 1.6], min_length=2, max_length=2,
+                                            description="World heights (m) the operating "
+                                            "surface may have, when the pose is known.")
+
+    def process(self, cloud: PointCloud, frame: RGBDFrame | None) -> dict[str, Any]:
+        p = self.params
+        up, known = up_vector(frame, p.default_up)
+        valid = cloud.valid_mask()
+        offsets = None
+        if known:  # offset = camera height above the plane
+            cam_h = float(frame.pose[2, 3])
+            offsets = (cam_h - p.surface_height[1], cam_h - p.surface_height[0])
+        found = ransac_plane(cloud.points[valid][::2], up, p.max_angle if known
+                             else p.fallback_angle, p.threshold, p.iterations,
+                             np.random.default_rng(p.seed), offset_range=offsets)
+        if found is None:
+            return {"plane": None}
+        normal, offset = found
+        normal = normal.astype(np.float32)
+        with np.errstate(invalid="ignore"):
+            inliers = valid & (np.abs(cloud.points @ normal + np.float32(offset)) < p.threshold)
+            if cloud.normals is not None:
+                inliers &= ~(cloud.normals @ normal < p.normal_agreement)
+        if inliers.sum() < p.min_inliers:
+            return {"plane": None}
+        hull = plane_hull(cloud.points[inliers], normal, offset, max_points=6000,
+                          rng=np.random.default_rng(p.seed))
+        return {"plane": Plane(normal, offset, inliers, hull)}
+
+
+class PrismExtraction(Cell):
+    """Points above the plane, between ``min_height`` and ``max_height``, whose projection
+    lies inside the plane's convex hull (PCL's ExtractPolygonalPrismData)."""
+
+    inputs = (Input("cloud", PointCloud, "the cloud the plane was found in, metres"),
+              Input("plane", Plane | None, "support plane"))
+    outputs = (Output("mask", np.ndarray, "bool of the cloud's leading shape: object "
+                      "candidates"),)
+
+    class Params(Params):
+        min_height: float = Field(0.006, ge=0, description="Metres above the plane.")
+        max_height: float = Field(0.5, gt=0, description="Metres above the plane.")
+
+    def process(self, cloud: PointCloud, plane: Plane | None) -> dict[str, Any]:
+        if plane is None:
+            return {"mask": np.zeros(cloud.shape, bool)}
+        with np.errstate(invalid="ignore"):
+            h = plane.height(cloud.points)
+            mask = (h > self.params.min_height) & (h < self.params.max_height) & ~plane.inliers
+        idx = np.flatnonzero(mask)
+        inside = inside_hull(cloud.points.reshape(-1, 3)[idx], plane.normal, plane.hull)
+        mask.reshape(-1)[idx[~inside]] = False
+        return {"mask": mask}
+
+
+def _compose(plane: Plane | None, objects: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    labels = np.zeros(shape, np.uint32)
+    if plane is not None:
+        labels[plane.inliers] = 1
+    labels[objects > 0] = objects[objects > 0].astype(np.uint32) + 1
+    return labels
+
+
+class OrganizedObjectSegmentation(Cell):
+    """Split object candidates of an organized cloud into objects on the pixel grid: cut at
+    depth discontinuities and concave creases, then connected components."""
+
+    inputs = (Input("cloud", PointCloud, "organized (H, W, 3) with normals"),
+              Input("mask", np.ndarray, "bool (H, W) object candidates"),
+              Input("plane", Plane | None, "support plane (its inliers get label 1)"))
+    outputs = (Output("labels", np.ndarray, LABELS_DOC),)
+
+    class Params(Params):
+        curvature: float = Field(20.0, gt=0, description="Concave curvature (1/m) that "
+                                 "separates two surfaces.")
+        crease_step: int = Field(2, ge=1, description="Pixel distance of the curvature "
+                                 "test.")
+        depth_jump: float = Field(0.02, gt=0, description="Relative depth step that "
+                                  "separates surfaces.")
+        min_size: int = Field(60, ge=1, description="Smallest object, pixels.")
+        regrow: int = Field(2, ge=0, description="Cut pixels rejoin a segment this close "
+                            "(pixels) on the same surface.")
+        cut_dilation: int = Field(1, ge=0, description="Widen cuts by this many pixels "
+                                  "(closes one-pixel leaks between objects).")
+
+    def process(self, cloud: PointCloud, mask: np.ndarray, plane: Plane | None
+                ) -> dict[str, Any]:
+        if not cloud.organized or cloud.normals is None:
+            raise ValueError("OrganizedObjectSegmentation needs an organized cloud with "
+                             "normals (put OrganizedNormals before it)")
+        p = self.params
+        cut = depth_breaks(cloud.points, p.depth_jump) | concave_creases(
+            cloud.points, cloud.normals, p.crease_step, p.curvature)
+        if p.cut_dilation:
+            cut = dilate(cut, p.cut_dilation)
+        objects = label_segments(mask, cut, cloud.points, p.min_size, p.regrow, p.depth_jump)
+        return {"labels": _compose(plane, objects, cloud.shape)}
+
+
+class EuclideanClustering(Cell):
+    """Clusters of object candidates closer than ``tolerance`` (KD-tree; PCL's
+    EuclideanClusterExtraction), optionally with the tolerance growing with range."""
+
+    inputs = (Input("cloud", PointCloud, "organized or unorganized, metres"),
+              Input("mask", np.ndarray, "bool object candidates of the leading shape"),
+              Input("plane", Plane | None, "support plane (its inliers get label 1)",
+                    default=None))
+    outputs = (Output("labels", np.ndarray, LABELS_DOC),)
+
+    class Params(Params):
+        tolerance: float = Field(0.02, gt=0, description="Link distance, metres (at 1 m "
+                                 "when range_scaled).")
+        range_scaled: bool = Field(False, description="Scale the tolerance with depth.")
+        min_size: int = Field(50, ge=1, description="Smallest cluster, points.")
+        max_size: int = Field(1_000_000, ge=1, description="Largest cluster, points.")
+
+    def process(self, cloud: PointCloud, mask: np.ndarray, plane: Plane | None
+                ) -> dict[str, Any]:
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+        from scipy.spatial import cKDTree
+        p = self.params
+        idx = np.flatnonzero(mask.reshape(-1) & cloud.valid_mask().reshape(-1))
+        objects = np.zeros(len(cloud), np.int64)
+        if len(idx):
+            pts = cloud.points.reshape(-1, 3)[idx]
+            radius = p.tolerance * (float(np.median(pts[:, 2])) if p.range_scaled else 1.0)
+            pairs = cKDTree(pts).query_pairs(radius, output_type="ndarray")
+            graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])),
+                               shape=(len(idx), len(idx)))
+            _, comp = connected_components(graph, directed=False)
+            sizes = np.bincount(comp)
+            order = np.argsort(-sizes)
+            rank = np.zeros(len(sizes), np.int64)
+            good = order[(sizes[order] >= p.min_size) & (sizes[order] <= p.max_size)]
+            rank[good] = np.arange(1, len(good) + 1)
+            objects[idx] = rank[comp]
+        return {"labels": _compose(plane, objects.reshape(cloud.shape), cloud.shape)}
+
+
+class UpsampleLabels(Cell):
+    """Labels computed on a down-sampled organized cloud, spread back to full resolution
+    (each full-resolution pixel takes its coarse pixel's label; NaN pixels get 0)."""
+
+    inputs = (Input("labels", np.ndarray, "coarse (h, w) labels"),
+              Input("cloud", PointCloud, "the full-resolution organized cloud"))
+    outputs = (Output("labels", np.ndarray, "(H, W) " + LABELS_DOC),)
+
+    def process(self, labels: np.ndarray, cloud: PointCloud) -> dict[str, Any]:
+        if not cloud.organized:
+            raise ValueError("UpsampleLabels needs the organized full-resolution cloud")
+        h, w = cloud.shape
+        sy, sx = -(-h // labels.shape[0]), -(-w // labels.shape[1])
+        rows = np.minimum(np.arange(h) // sy, labels.shape[0] - 1)
+        cols = np.minimum(np.arange(w) // sx, labels.shape[1] - 1)
+        full = labels.astype(np.uint32, copy=False)[rows[:, None], cols[None, :]]
+        full[~cloud.valid_mask()] = 0
+        return {"labels": full}
+
+
+class AttachLabels(Cell):
+    """The cloud with a label field, for writing (e.g. organized PCD with labels)."""
+
+    inputs = (Input("cloud", PointCloud, "any cloud"),
+              Input("labels", np.ndarray, "labels of the cloud's leading shape"))
+    outputs = (Output("cloud", PointCloud, "the same arrays plus labels"),)
+
+    def process(self, cloud: PointCloud, labels: np.ndarray) -> dict[str, Any]:
+        if labels.shape != cloud.shape:
+            raise ValueError(f"labels have shape {labels.shape}, the cloud {cloud.shape}")
+        return {"cloud": PointCloud(cloud.points, cloud.colors, cloud.normals, labels)}

@@ -1,0 +1,101 @@
+"""Organized segmentation of objects on a support plane: the pixel grid does the clustering.
+
+Objects are the points above the support plane and inside its hull. They are split where
+the surface is broken: at depth discontinuities (occlusion boundaries) and at *concave
+creases*, where two surfaces meet in a valley — two boxes side by side, a box on a box, a
+cap on a bottle. Convex edges (the edges of one box) keep a surface together. The signed
+curvature across a crease is measured from the normal field: for neighbours a and b,
+κ = (n_a − n_b)·(p_a − p_b) / |p_a − p_b|², negative in a valley (Stein et al., "Object
+Partitioning using Local Convexity", CVPR 2014, use the same sign test between supervoxels;
+here it runs per pixel on the image grid). The remaining pixels are labelled as 4-connected
+components (scipy.ndimage.label) and the cut pixels are given back to the nearest segment
+on their own surface.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+
+
+def depth_breaks(points: np.ndarray, jump: float) -> np.ndarray:
+    """bool (H, W): pixels beside a depth step larger than ``jump``·z (or beside NaN)."""
+    z = points[..., 2]
+    zf = np.where(np.isfinite(z), z, np.inf)
+    out = np.zeros(z.shape, bool)
+    with np.errstate(invalid="ignore"):
+        dh = np.abs(zf[:, 1:] - zf[:, :-1]) > jump * np.minimum(zf[:, 1:], zf[:, :-1])
+        dv = np.abs(zf[1:] - zf[:-1]) > jump * np.minimum(zf[1:], zf[:-1])
+    out[:, 1:] |= dh
+    out[:, :-1] |= dh
+    out[1:] |= dv
+    out[:-1] |= dv
+    return out
+
+
+def concave_creases(points: np.ndarray, normals: np.ndarray, step: int,
+                    curvature: float) -> np.ndarray:
+    """bool (H, W): pixels where the surface folds into a valley sharper than
+    ``curvature`` (1/m) along rows or columns, measured ``step`` pixels apart."""
+    out = np.zeros(points.shape[:2], bool)
+    s = step
+    for axis in (0, 1):
+        a = [slice(None)] * 2
+        b = [slice(None)] * 2
+        a[axis], b[axis] = slice(2 * s, None), slice(None, -2 * s)
+        dp = points[tuple(a)] - points[tuple(b)]
+        dn = normals[tuple(a)] - normals[tuple(b)]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            k = np.einsum("ijk,ijk->ij", dn, dp) / np.einsum("ijk,ijk->ij", dp, dp)
+        mid = [slice(None)] * 2
+        mid[axis] = slice(s, -s)
+        with np.errstate(invalid="ignore"):
+            out[tuple(mid)] |= k < -curvature
+    return out
+
+
+def label_segments(mask: np.ndarray, cut: np.ndarray, points: np.ndarray, min_size: int,
+                   regrow: int, jump: float) -> np.ndarray:
+    """Connected components of ``mask & ~cut``; cut pixels of ``mask`` join the nearest
+    segment within ``regrow`` px when their depth agrees; segments under ``min_size``
+    pixels are dropped. Returns (H, W) int32 labels 1..K, largest first."""
+    core = mask & ~cut
+    labels, n = ndimage.label(core)
+    if n == 0:
+        return labels.astype(np.int32)
+    sizes = np.bincount(labels.ravel(), minlength=n + 1)
+    keep = sizes >= max(1, min_size // 2)
+    keep[0] = False
+    labels[~keep[labels]] = 0
+    if regrow > 0:
+        labels = _regrow(labels, mask, points[..., 2], regrow, jump)
+    sizes = np.bincount(labels.ravel(), minlength=n + 1)
+    sizes[0] = 0
+    order = np.argsort(-sizes)
+    rank = np.zeros(n + 1, np.int32)
+    big = order[sizes[order] >= min_size]
+    rank[big] = np.arange(1, len(big) + 1, dtype=np.int32)
+    return rank[labels]
+
+
+def _regrow(labels: np.ndarray, mask: np.ndarray, z: np.ndarray, steps: int,
+            jump: float) -> np.ndarray:
+    """Give unlabelled ``mask`` pixels the label of a labelled 4-neighbour at a similar
+    depth, ``steps`` times (a constrained dilation)."""
+    labels = labels.copy()
+    zf = np.where(np.isfinite(z), z, np.float32(np.inf))
+    for _ in range(steps):
+        todo = mask & (labels == 0)
+        if not todo.any():
+            break
+        grown = labels.copy()
+        for src, dst in (((slice(None), slice(1, None)), (slice(None), slice(None, -1))),
+                         ((slice(None), slice(None, -1)), (slice(None), slice(1, None))),
+                         ((slice(1, None), slice(None)), (slice(None, -1), slice(None))),
+                         ((slice(None, -1), slice(None)), (slice(1, None), slice(None)))):
+            with np.errstate(invalid="ignore"):
+                ok = (todo[dst] & (labels[src] > 0) & (grown[dst] == 0)
+                      & (np.abs(zf[src] - zf[dst]) <= jump * zf[dst]))
+            grown[dst][ok] = labels[src][ok]
+        labels = grown
+    return labels

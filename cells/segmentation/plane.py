@@ -1,0 +1,143 @@
+"""Support-plane detection: RANSAC with an axis constraint, largest such plane wins.
+
+Candidate planes come from random point triples (all hypotheses scored at once with numpy);
+only those whose normal lies within ``max_angle`` of the ``up`` direction count, and the
+one with most inliers on a sample of the cloud wins; it is then refitted by least squares
+(SVD) to all its inliers. Reference: Fischler & Bolles, "Random Sample Consensus", CACM
+1981; the axis constraint is PCL's SACMODEL_PERPENDICULAR_PLANE idea.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(eq=False)
+class Plane:
+    """A plane n·p + d = 0 with unit normal ``n`` pointing to the camera side (metres).
+
+    inliers : bool mask of the cloud's leading shape; hull : (K, 3) convex hull of the
+    inliers on the plane (metres, camera frame), in order.
+    """
+
+    normal: np.ndarray
+    offset: float
+    inliers: np.ndarray
+    hull: np.ndarray
+
+    @property
+    def coefficients(self) -> np.ndarray:
+        return np.append(self.normal, self.offset)
+
+    def height(self, points: np.ndarray) -> np.ndarray:
+        """Signed distance of points (..., 3) above the plane (towards the camera), m."""
+        return points @ self.normal + np.float32(self.offset)
+
+
+def _refit(points: np.ndarray) -> tuple[np.ndarray, float]:
+    centre = points.mean(axis=0)
+    normal = np.linalg.svd(points - centre, full_matrices=False)[2][-1]
+    return normal, float(-normal @ centre)
+
+
+def ransac_plane(points: np.ndarray, up: np.ndarray | None, max_angle_deg: float,
+                 threshold: float, iterations: int, rng: np.random.Generator,
+                 sample: int = 2000, refine_sample: int = 20000,
+                 offset_range: tuple[float, float] | None = None
+                 ) -> tuple[np.ndarray, float] | None:
+    """Best (normal, offset) among ``iterations`` hypotheses on finite points (N, 3).
+
+    Normals are oriented towards the camera (origin), so the offset is the camera's
+    distance to the plane; ``offset_range`` (metres) bounds it. None if no hypothesis
+    satisfies the constraints.
+    """
+    n = len(points)
+    if n < 3:
+        return None
+    score_pts = points[rng.choice(n, size=min(sample, n), replace=False)].astype(np.float64)
+    tri = points[rng.integers(0, n, size=(iterations, 3))].astype(np.float64)
+    normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    length = np.linalg.norm(normals, axis=1)
+    ok = length > 1e-9
+    normals, tri = normals[ok] / length[ok, None], tri[ok]
+    offsets = -np.einsum("ij,ij->i", normals, tri[:, 0])
+    flip = offsets < 0  # camera (origin) on the positive side
+    normals[flip] *= -1
+    offsets[flip] *= -1
+    if up is not None:
+        cos = normals @ (np.asarray(up, np.float64) / np.linalg.norm(up))
+        keep = cos >= np.cos(np.deg2rad(max_angle_deg))
+        normals, offsets = normals[keep], offsets[keep]
+    if offset_range is not None:
+        keep = (offsets >= offset_range[0]) & (offsets <= offset_range[1])
+        normals, offsets = normals[keep], offsets[keep]
+    if not len(normals):
+        return None
+    dist = np.abs(score_pts @ normals.T + offsets)
+    best = int(np.argmax((dist < threshold).sum(axis=0)))
+    normal, offset = normals[best], float(offsets[best])
+    refine = points if n <= refine_sample else points[rng.choice(n, refine_sample,
+                                                                  replace=False)]
+    for _ in range(2):  # least-squares refinement on the inliers
+        inl = np.abs(refine @ normal + offset) < threshold
+        if inl.sum() < 3:
+            break
+        normal, offset = _refit(refine[inl].astype(np.float64))
+        if offset < 0:
+            normal, offset = -normal, -offset
+    return normal, offset
+
+
+def plane_hull(points_on_plane: np.ndarray, normal: np.ndarray, offset: float,
+               max_points: int = 20000, rng: np.random.Generator | None = None
+               ) -> np.ndarray:
+    """(K, 3) convex hull, on the plane, of the given inlier points (metres)."""
+    from scipy.spatial import ConvexHull, QhullError
+    pts = points_on_plane
+    if len(pts) > max_points:
+        rng = rng or np.random.default_rng(0)
+        pts = pts[rng.choice(len(pts), max_points, replace=False)]
+    basis = _plane_basis(normal)
+    uv = pts @ basis.T
+    try:
+        hull = ConvexHull(uv)
+    except (QhullError, ValueError):
+        return np.empty((0, 3))
+    ring = uv[hull.vertices]
+    return (ring @ basis - normal * offset).astype(np.float64)
+
+
+def _plane_basis(normal: np.ndarray) -> np.ndarray:
+    """(2, 3) orthonormal in-plane axes."""
+    a = np.array([1.0, 0, 0]) if abs(normal[0]) < 0.9 else np.array([0, 1.0, 0])
+    u = np.cross(normal, a)
+    u /= np.linalg.norm(u)
+    return np.stack([u, np.cross(normal, u)])
+
+
+def inside_hull(points: np.ndarray, normal: np.ndarray, hull: np.ndarray) -> np.ndarray:
+    """bool per point (..., 3): whether its projection on the plane lies in the convex hull.
+
+    O(N log K): each point's angle about the hull's centroid picks the hull edge facing it
+    (binary search), then one cross product decides.
+    """
+    if len(hull) < 3:
+        return np.zeros(points.shape[:-1], bool)
+    basis = _plane_basis(normal)
+    ring = hull @ basis.T
+    centre = ring.mean(axis=0)
+    ang = np.arctan2(ring[:, 1] - centre[1], ring[:, 0] - centre[0])
+    order = np.argsort(ang)
+    ring, ang = ring[order], ang[order]
+    flat = points.reshape(-1, 3)
+    finite = np.isfinite(flat).all(axis=1)
+    uv = np.where(finite[:, None], flat, 0) @ basis.T - centre
+    a = np.arctan2(uv[:, 1], uv[:, 0])
+    i = (np.searchsorted(ang, a) - 1) % len(ring)
+    j = (i + 1) % len(ring)
+    p0, p1 = ring[i] - centre, ring[j] - centre
+    cross = (p1[:, 0] - p0[:, 0]) * (uv[:, 1] - p0[:, 1]) - (p1[:, 1] - p0[:, 1]) * (
+        uv[:, 0] - p0[:, 0])
+    return ((cross >= 0) & finite).reshape(points.shape[:-1])

@@ -1,0 +1,52 @@
+graph: tabletop
+doc: >
+  Table-top segmentation and recognition (ORK's Tabletop). Finds the supporting plane,
+  extracts what stands on it inside its hull, splits it into objects at depth
+  discontinuities and concave creases, describes each object (centroid, upright box,
+  best primitive) and recognizes it against upright models. Works on a half-resolution
+  image (stride 2) and writes full-resolution labels. Writes per frame an organized PCD
+  with a label field (0 nothing, 1 plane, 2.. objects) and a JSON list of objects.
+cells:
+  kinect:
+    cell: KinectSource
+    discard: [truth]
+  half:
+    cell: OrganizedDownsample
+    params: {stride: 2}
+  normals:
+    cell: OrganizedNormals
+    params: {step: 2, smooth: 1}
+  plane:
+    cell: SupportPlane
+  prism:
+    cell: PrismExtraction
+  segment:
+    cell: OrganizedObjectSegmentation
+    params: {curvature: 60.0, crease_step: 1, depth_jump: 0.01, min_size: 60, regrow: 2,
+             cut_dilation: 1}
+  full_labels:
+    cell: UpsampleLabels
+  describe:
+    cell: DescribeObjects
+  recognize:
+    cell: RecognizeUpright
+  labelled:
+    cell: AttachLabels
+  write_labels:
+    cell: PcdWriter
+    params: {prefix: "labels/frame_"}
+  write_objects:
+    cell: ObjectsJsonWriter
+    params: {prefix: "objects/frame_"}
+connections:
+  - kinect.cloud -> [half.cloud, full_labels.cloud, labelled.cloud]
+  - kinect.frame -> plane.frame
+  - half.cloud -> normals.cloud
+  - normals.cloud -> [plane.cloud, prism.cloud, segment.cloud, describe.cloud]
+  - plane.plane -> [prism.plane, segment.plane, describe.plane]
+  - prism.mask -> segment.mask
+  - segment.labels -> [full_labels.labels, describe.labels]
+  - full_labels.labels -> labelled.labels
+  - describe.objects -> [recognize.objects, write_objects.objects]
+  - recognize.detections -> write_objects.detections
+  - labelled.cloud -> write_labels.cloud

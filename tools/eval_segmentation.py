@@ -1,0 +1,130 @@
+"""Segmentation quality of a graph: overlap P/R/F (Hungarian) and the share of objects with
+F ≥ 0.75, per scene and per category, on the mOSD scenes and on simulated table tops.
+
+mOSD (../shared/data/mosd, labels: 1–9 table, 20.. object parts, label // 10 = object) is
+scored twice: per part (every label ≥ 20 its own object) and per object. The simulated
+scenes are ``--sim N`` table tops (seeds ``--seed`` …) scored against their ground truth.
+The graph runs through graphkit with ``kinect`` switched to the pcd / sim backend and its
+``segment``-stage labels read from ``--labels CELL.PORT`` (default ``full_labels.labels``).
+
+``--json`` ends with one JSON object: ``F``, ``P``, ``R``, ``f75`` (mOSD per part), and
+``mosd_object``, ``sim`` (same keys), ``per_scene``, ``per_category``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cells.evaluation.overlap import mosd_objects, overlap_score
+from graphkit import RunContext, load_graph
+from graphkit.schedulers import ABSENT, SequentialScheduler
+
+ROOT = Path(__file__).resolve().parents[1]
+MOSD = ROOT.parent / "shared" / "data" / "mosd"
+CATEGORIES = [(0, 16, "boxes"), (17, 24, "stacked boxes"), (25, 32, "occluded objects"),
+              (33, 44, "cylindrical objects")]
+
+
+def category(name: str) -> str:
+    n = int("".join(ch for ch in name if ch.isdigit()))
+    return next((c for lo, hi, c in CATEGORIES if lo <= n <= hi), "other")
+
+
+def run_graph(graph_file: Path, overrides: list[str], labels_port: str,
+              extra_collect: tuple[str, ...] = ()) -> dict[str, list[Any]]:
+    graph = load_graph(graph_file, overrides=overrides)
+    with tempfile.TemporaryDirectory() as out:
+        result = SequentialScheduler().run(graph, context=RunContext(out, graph.name),
+                                           collect=[labels_port, *extra_collect])
+    return result.collected
+
+
+def summarize(scores: list[Any]) -> dict[str, float]:
+    per_object = [f for s in scores for f in s.per_object_f]
+    return {"F": float(np.mean([s.f for s in scores])) if scores else 0.0,
+            "P": float(np.mean([s.precision for s in scores])) if scores else 0.0,
+            "R": float(np.mean([s.recall for s in scores])) if scores else 0.0,
+            "f75": float(np.mean([f >= 0.75 for f in per_object])) if per_object else 0.0,
+            "scenes": len(scores), "objects": len(per_object)}
+
+
+def eval_mosd(graph_file: Path, labels_port: str, folder: Path) -> dict[str, Any]:
+    files = sorted(folder.glob("learn*.pcd"), key=lambda p: int(p.stem[5:]))
+    if not files:
+        raise SystemExit(f"no learn*.pcd in {folder}")
+    from cells.io.pcd import read_pcd
+    collected = run_graph(graph_file, ["kinect.backend=pcd",
+                                       "kinect.path=" + json.dumps([str(f) for f in files])],
+                          labels_port)[labels_port]
+    part, obj, per_scene = [], [], {}
+    by_cat: dict[str, list[Any]] = defaultdict(list)
+    for f, labels in zip(files, collected):
+        truth = read_pcd(f)
+        valid = truth.valid_mask()
+        pred = np.where(labels >= 2, labels, 0)
+        sp = overlap_score(pred, mosd_objects(truth.labels, False), valid)
+        so = overlap_score(pred, mosd_objects(truth.labels, True), valid)
+        part.append(sp)
+        obj.append(so)
+        by_cat[category(f.stem)].append(sp)
+        per_scene[f.stem] = {"part": sp.as_dict(), "object": so.as_dict(),
+                             "category": category(f.stem)}
+    return {"part": summarize(part), "object": summarize(obj), "per_scene": per_scene,
+            "per_category": {c: summarize(v) for c, v in by_cat.items()}}
+
+
+def eval_sim(graph_file: Path, labels_port: str, n: int, seed: int) -> dict[str, Any]:
+    collected = run_graph(graph_file, ["kinect.backend=sim", f"kinect.scenes={n}",
+                                       f"kinect.seed={seed}", "kinect.family=tabletop"],
+                          labels_port, ("kinect.truth",))
+    scores = []
+    for labels, truth in zip(collected[labels_port], collected["kinect.truth"]):
+        if labels is ABSENT:
+            continue
+        valid = truth.labels > 0
+        gt = np.where(truth.labels >= 2, truth.labels, 0)
+        scores.append(overlap_score(np.where(labels >= 2, labels, 0), gt, valid))
+    return summarize(scores)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--graph", type=Path, default=ROOT / "graphs" / "tabletop.yaml")
+    parser.add_argument("--labels", default="full_labels.labels",
+                        help="the output holding the labels (cell.port)")
+    parser.add_argument("--mosd", type=Path, default=MOSD)
+    parser.add_argument("--sim", type=int, default=50, help="simulated scenes (0: none)")
+    parser.add_argument("--seed", type=int, default=1000)
+    parser.add_argument("--json", action="store_true")
+    opts = parser.parse_args(argv)
+    mosd = eval_mosd(opts.graph, opts.labels, opts.mosd)
+    sim = eval_sim(opts.graph, opts.labels, opts.sim, opts.seed) if opts.sim else None
+    print(f"{'scene':<10}{'category':<22}{'F part':>8}{'F obj':>8}{'f75':>7}")
+    for name, s in mosd["per_scene"].items():
+        print(f"{name:<10}{s['category']:<22}{s['part']['F']:>8.3f}{s['object']['F']:>8.3f}"
+              f"{s['part']['f75']:>7.2f}")
+    for c, s in mosd["per_category"].items():
+        print(f"category {c:<23} F {s['F']:.3f}  f75 {s['f75']:.2f}  ({s['objects']} parts)")
+    for name, s in (("mOSD per part", mosd["part"]), ("mOSD per object", mosd["object"]),
+                    ("simulated", sim)):
+        if s:
+            print(f"{name:<16} F {s['F']:.3f}  P {s['P']:.3f}  R {s['R']:.3f}  "
+                  f"f75 {s['f75']:.3f}  ({s['scenes']} scenes, {s['objects']} objects)")
+    if opts.json:
+        out = dict(mosd["part"])
+        out.update({"mosd_object": mosd["object"], "sim": sim,
+                    "per_scene": mosd["per_scene"], "per_category": mosd["per_category"]})
+        print(json.dumps(out))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
