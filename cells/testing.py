@@ -31,6 +31,8 @@ def check_empty_cloud(cls: type[Cell]) -> None:
         cell.start()
         try:
             empty = PointCloud(np.zeros((0, 3), np.float32))
-            cell.process(**{p.name: empty for p in required})
+            inputs = {p.name: p.default for p in cls.inputs if not p.required}
+            inputs.update({p.name: empty for p in required})
+            cell.process(**inputs)
         finally:
             cell.stop()
