@@ -56,12 +56,13 @@ def summarize(scores: list[Any]) -> dict[str, float]:
             "scenes": len(scores), "objects": len(per_object)}
 
 
-def eval_mosd(graph_file: Path, labels_port: str, folder: Path) -> dict[str, Any]:
+def eval_mosd(graph_file: Path, labels_port: str, folder: Path, sets: list[str]
+              ) -> dict[str, Any]:
     files = sorted(folder.glob("learn*.pcd"), key=lambda p: int(p.stem[5:]))
     if not files:
         raise SystemExit(f"no learn*.pcd in {folder}")
     from cells.io.pcd import read_pcd
-    collected = run_graph(graph_file, ["kinect.backend=pcd",
+    collected = run_graph(graph_file, [*sets, "kinect.backend=pcd",
                                        "kinect.path=" + json.dumps([str(f) for f in files])],
                           labels_port)[labels_port]
     part, obj, per_scene = [], [], {}
@@ -81,8 +82,9 @@ def eval_mosd(graph_file: Path, labels_port: str, folder: Path) -> dict[str, Any
             "per_category": {c: summarize(v) for c, v in by_cat.items()}}
 
 
-def eval_sim(graph_file: Path, labels_port: str, n: int, seed: int) -> dict[str, Any]:
-    collected = run_graph(graph_file, ["kinect.backend=sim", f"kinect.scenes={n}",
+def eval_sim(graph_file: Path, labels_port: str, n: int, seed: int, sets: list[str]
+             ) -> dict[str, Any]:
+    collected = run_graph(graph_file, [*sets, "kinect.backend=sim", f"kinect.scenes={n}",
                                        f"kinect.seed={seed}", "kinect.family=tabletop"],
                           labels_port, ("kinect.truth",))
     scores = []
@@ -103,10 +105,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--mosd", type=Path, default=MOSD)
     parser.add_argument("--sim", type=int, default=50, help="simulated scenes (0: none)")
     parser.add_argument("--seed", type=int, default=1000)
+    parser.add_argument("--set", dest="sets", action="append", default=[],
+                        metavar="CELL.PARAM=V", help="override a param of the graph "
+                        "(as graphkit run --set); repeatable")
+    parser.add_argument("--no-mosd", action="store_true", help="simulated scenes only")
     parser.add_argument("--json", action="store_true")
     opts = parser.parse_args(argv)
-    mosd = eval_mosd(opts.graph, opts.labels, opts.mosd)
-    sim = eval_sim(opts.graph, opts.labels, opts.sim, opts.seed) if opts.sim else None
+    mosd = (eval_mosd(opts.graph, opts.labels, opts.mosd, opts.sets) if not opts.no_mosd
+            else {"part": None, "object": None, "per_scene": {}, "per_category": {}})
+    sim = (eval_sim(opts.graph, opts.labels, opts.sim, opts.seed, opts.sets) if opts.sim
+           else None)
     print(f"{'scene':<10}{'category':<22}{'F part':>8}{'F obj':>8}{'f75':>7}")
     for name, s in mosd["per_scene"].items():
         print(f"{name:<10}{s['category']:<22}{s['part']['F']:>8.3f}{s['object']['F']:>8.3f}"
@@ -119,7 +127,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{name:<16} F {s['F']:.3f}  P {s['P']:.3f}  R {s['R']:.3f}  "
                   f"f75 {s['f75']:.3f}  ({s['scenes']} scenes, {s['objects']} objects)")
     if opts.json:
-        out = dict(mosd["part"])
+        out = dict(mosd["part"] or {})
         out.update({"mosd_object": mosd["object"], "sim": sim,
                     "per_scene": mosd["per_scene"], "per_category": mosd["per_category"]})
         print(json.dumps(out))

@@ -20,21 +20,6 @@ def finite_points(points: np.ndarray) -> np.ndarray:
     return np.isfinite(points[..., 0] + points[..., 1] + points[..., 2])
 
 
-def _box_mean(planes: list[np.ndarray], valid: np.ndarray, radius: int) -> list[np.ndarray]:
-    """Per-plane mean over a (2r+1)² window of the ``valid`` pixels (NaN where none)."""
-    size = 2 * radius + 1
-    count = uniform_filter(valid.astype(np.float32), size, mode="constant")
-    empty = count < 1e-6
-    count[empty] = 1.0
-    out = []
-    for plane in planes:
-        m = uniform_filter(np.where(valid, plane, np.float32(0)), size, mode="constant")
-        m /= count
-        m[empty] = np.nan
-        out.append(m)
-    return out
-
-
 def organized_normals(points: np.ndarray, step: int = 2, smooth: int = 2,
                       max_depth_change: float = 0.02) -> np.ndarray:
     """(H, W, 3) float32 unit normals (NaN where undefined) of an organized cloud.
@@ -69,12 +54,13 @@ def organized_normals(points: np.ndarray, step: int = 2, smooth: int = 2,
                         np.float32(-1), np.float32(1))  # face the camera at the origin
         scale = sign / norm
     comps = [nx * scale, ny * scale, nz * scale]
-    if smooth > 0:
-        valid = np.isfinite(comps[0])
-        comps = _box_mean(comps, valid, smooth)
+    if smooth > 0:  # the direction of a window's summed unit normals is their mean's
+        size = 2 * smooth + 1
+        comps = [uniform_filter(np.nan_to_num(c, nan=0.0), size, mode="constant")
+                 for c in comps]
         with np.errstate(invalid="ignore", divide="ignore"):
             inv = 1.0 / np.sqrt(comps[0] ** 2 + comps[1] ** 2 + comps[2] ** 2)
-        comps = [c * inv for c in comps]
+            comps = [c * inv for c in comps]
     for i, c in enumerate(comps):
         out[inner + (i,)] = c
     out[~finite_points(p)] = np.nan

@@ -48,8 +48,8 @@ def upright_box(pts: np.ndarray, up: np.ndarray, base_offset: float | None
     heights = pts @ up
     flat = pts - np.outer(heights, up)
     centred = flat - flat.mean(axis=0)
-    _, _, vt = np.linalg.svd(centred, full_matrices=False)
-    major = vt[0] - (vt[0] @ up) * up
+    major = np.linalg.eigh(centred.T @ centred)[1][:, -1]  # largest footprint spread
+    major = major - (major @ up) * up
     major /= np.linalg.norm(major)
     minor = np.cross(up, major)
     axes = np.stack([up, major, minor])
@@ -63,8 +63,8 @@ def upright_box(pts: np.ndarray, up: np.ndarray, base_offset: float | None
 
 
 def _fit_plane(pts: np.ndarray, tol: float) -> tuple[dict[str, Any], float]:
-    c = pts.mean(axis=0)
-    n = np.linalg.svd(pts - c, full_matrices=False)[2][-1]
+    from cells.segmentation.plane import smallest_axis
+    c, n = smallest_axis(pts)
     q = float((np.abs((pts - c) @ n) < tol).mean())
     return {"normal": n.tolist(), "offset": float(-n @ c)}, q
 

@@ -33,7 +33,7 @@ class DescribeObjects(Cell):
     class Params(Params):
         tolerance: float = Field(0.006, gt=0, description="Surface distance counted as "
                                  "on a primitive, metres.")
-        max_points: int = Field(3000, ge=10, description="Points per object used for the "
+        max_points: int = Field(1000, ge=10, description="Points per object used for the "
                                 "fits (a seeded random subset).")
 
     def process(self, cloud: PointCloud, labels: np.ndarray, plane: Plane | None
@@ -44,19 +44,22 @@ class DescribeObjects(Cell):
         pts_all = cloud.points.reshape(-1, 3)
         up = plane.normal.astype(np.float64) if plane is not None else np.array([0, -1.0, 0])
         offset = None if plane is None else float(plane.offset)
-        order = np.argsort(flat, kind="stable")
-        bounds = np.searchsorted(flat[order], np.arange(flat.max(initial=0) + 2))
         rng = np.random.default_rng(0)
         out = []
+        objects = np.flatnonzero(flat >= 2)
+        object_labels = flat[objects]
         for lab in range(2, int(flat.max(initial=0)) + 1):
-            idx = order[bounds[lab]:bounds[lab + 1]]
-            pts = pts_all[idx].astype(np.float64)
-            pts = pts[np.isfinite(pts).all(axis=1)]
-            if len(pts) < 4:
+            idx = objects[object_labels == lab]
+            pts = pts_all[idx]
+            pts = pts[np.isfinite(pts[:, 2])]
+            count = len(pts)
+            if count < 4:
                 continue
-            if len(pts) > self.params.max_points:
-                pts = pts[rng.choice(len(pts), self.params.max_points, replace=False)]
-            out.append(describe(pts, lab, up, offset, self.params.tolerance))
+            if count > self.params.max_points:
+                pts = pts[rng.choice(count, self.params.max_points, replace=False)]
+            desc = describe(pts.astype(np.float64), lab, up, offset, self.params.tolerance)
+            desc.points = count
+            out.append(desc)
         return {"objects": out}
 
 

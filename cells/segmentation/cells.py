@@ -69,7 +69,8 @@ class SupportPlane(Cell):
         if known:  # offset = camera height above the plane
             cam_h = float(frame.pose[2, 3])
             offsets = (cam_h - p.surface_height[1], cam_h - p.surface_height[0])
-        found = ransac_plane(cloud.points[valid][::2], up, p.max_angle if known
+        pick = np.flatnonzero(valid.reshape(-1))[::3]
+        found = ransac_plane(cloud.points.reshape(-1, 3)[pick], up, p.max_angle if known
                              else p.fallback_angle, p.threshold, p.iterations,
                              np.random.default_rng(p.seed), offset_range=offsets)
         if found is None:
@@ -82,7 +83,7 @@ class SupportPlane(Cell):
                 inliers &= ~(cloud.normals @ normal < p.normal_agreement)
         if inliers.sum() < p.min_inliers:
             return {"plane": None}
-        hull = plane_hull(cloud.points[inliers], normal, offset, max_points=6000,
+        hull = plane_hull(cloud.points[inliers], normal, offset, max_points=3000,
                           rng=np.random.default_rng(p.seed))
         return {"plane": Plane(normal, offset, inliers, hull)}
 

@@ -43,10 +43,15 @@ def concave_creases(points: np.ndarray, normals: np.ndarray, step: int,
         a = [slice(None)] * 2
         b = [slice(None)] * 2
         a[axis], b[axis] = slice(2 * s, None), slice(None, -2 * s)
-        dp = points[tuple(a)] - points[tuple(b)]
-        dn = normals[tuple(a)] - normals[tuple(b)]
+        pa, pb, na, nb = points[tuple(a)], points[tuple(b)], normals[tuple(a)], normals[tuple(b)]
+        num = np.zeros(pa.shape[:2], np.float32)
+        den = np.zeros(pa.shape[:2], np.float32)
+        for c in range(3):
+            dp = pa[..., c] - pb[..., c]
+            num += (na[..., c] - nb[..., c]) * dp
+            den += dp * dp
         with np.errstate(invalid="ignore", divide="ignore"):
-            k = np.einsum("ijk,ijk->ij", dn, dp) / np.einsum("ijk,ijk->ij", dp, dp)
+            k = num / den
         mid = [slice(None)] * 2
         mid[axis] = slice(s, -s)
         with np.errstate(invalid="ignore"):

@@ -36,15 +36,23 @@ class Plane:
         return points @ self.normal + np.float32(self.offset)
 
 
-def _refit(points: np.ndarray) -> tuple[np.ndarray, float]:
+def smallest_axis(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(centroid, unit direction of least variance) of points (N, 3), via the 3×3
+    covariance (much cheaper than an SVD of the points)."""
     centre = points.mean(axis=0)
-    normal = np.linalg.svd(points - centre, full_matrices=False)[2][-1]
+    x = points - centre
+    _, vecs = np.linalg.eigh(x.T @ x)
+    return centre, vecs[:, 0]
+
+
+def _refit(points: np.ndarray) -> tuple[np.ndarray, float]:
+    centre, normal = smallest_axis(points)
     return normal, float(-normal @ centre)
 
 
 def ransac_plane(points: np.ndarray, up: np.ndarray | None, max_angle_deg: float,
                  threshold: float, iterations: int, rng: np.random.Generator,
-                 sample: int = 2000, refine_sample: int = 20000,
+                 sample: int = 2000, refine_sample: int = 8000,
                  offset_range: tuple[float, float] | None = None
                  ) -> tuple[np.ndarray, float] | None:
     """Best (normal, offset) among ``iterations`` hypotheses on finite points (N, 3).
