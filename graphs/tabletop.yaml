@@ -2,7 +2,9 @@ graph: tabletop
 doc: >
   Table-top segmentation and recognition (ORK's Tabletop). Finds the supporting plane,
   extracts what stands on it inside its hull, splits it into objects at depth
-  discontinuities and concave creases, describes each object (centroid, upright box,
+  discontinuities and concave creases into surface parts (segment.labels), groups the
+  parts into objects (objects.labels: a mug's inside and handle join its body),
+  describes each object (centroid, upright box,
   best primitive) and recognizes it against upright models. Works on a half-resolution
   image (stride 2) and writes full-resolution labels. Writes per frame an organized PCD
   with a label field (0 nothing, 1 plane, 2.. objects) and a JSON list of objects.
@@ -24,6 +26,8 @@ cells:
     cell: OrganizedObjectSegmentation
     params: {curvature: 60.0, crease_step: 1, depth_jump: 0.01, min_size: 60, regrow: 2,
              cut_dilation: 1}
+  objects:
+    cell: MergeParts
   full_labels:
     cell: UpsampleLabels
   describe:
@@ -42,10 +46,11 @@ connections:
   - kinect.cloud -> [half.cloud, full_labels.cloud, labelled.cloud]
   - kinect.frame -> plane.frame
   - half.cloud -> normals.cloud
-  - normals.cloud -> [plane.cloud, prism.cloud, segment.cloud, describe.cloud]
-  - plane.plane -> [prism.plane, segment.plane, describe.plane]
+  - normals.cloud -> [plane.cloud, prism.cloud, segment.cloud, objects.cloud, describe.cloud]
+  - plane.plane -> [prism.plane, segment.plane, objects.plane, describe.plane]
   - prism.mask -> segment.mask
-  - segment.labels -> [full_labels.labels, describe.labels]
+  - segment.labels -> objects.labels
+  - objects.labels -> [full_labels.labels, describe.labels]
   - full_labels.labels -> labelled.labels
   - describe.objects -> [recognize.objects, write_objects.objects]
   - recognize.detections -> write_objects.detections

@@ -4,8 +4,11 @@ F ≥ 0.75, per scene and per category, on the mOSD scenes and on simulated tabl
 mOSD (../shared/data/mosd, labels: 1–9 table, 20.. object parts, label // 10 = object) is
 scored twice: per part (every label ≥ 20 its own object) and per object. The simulated
 scenes are ``--sim N`` table tops (seeds ``--seed`` …) scored against their ground truth.
-The graph runs through graphkit with ``kinect`` switched to the pcd / sim backend and its
-``segment``-stage labels read from ``--labels CELL.PORT`` (default ``full_labels.labels``).
+The graph runs through graphkit with ``kinect`` switched to the pcd / sim backend. Object
+labels are read from ``--labels CELL.PORT`` (default ``full_labels.labels``) and scored
+against per-object and simulated truth; part labels from ``--part-labels`` (default
+``segment.labels``, brought to full resolution by pixel replication) against mOSD's
+per-part truth. The same port may be given for both.
 
 ``--json`` ends with one JSON object: ``F``, ``P``, ``R``, ``f75`` (mOSD per part), and
 ``mosd_object``, ``sim`` (same keys), ``per_scene``, ``per_category``.
@@ -56,22 +59,29 @@ def summarize(scores: list[Any]) -> dict[str, float]:
             "scenes": len(scores), "objects": len(per_object)}
 
 
-def eval_mosd(graph_file: Path, labels_port: str, folder: Path, sets: list[str]
-              ) -> dict[str, Any]:
+def _full_resolution(labels: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    sy, sx = -(-shape[0] // labels.shape[0]), -(-shape[1] // labels.shape[1])
+    return np.repeat(np.repeat(labels, sy, 0), sx, 1)[:shape[0], :shape[1]]
+
+
+def eval_mosd(graph_file: Path, labels_port: str, part_port: str, folder: Path,
+              sets: list[str]) -> dict[str, Any]:
     files = sorted(folder.glob("learn*.pcd"), key=lambda p: int(p.stem[5:]))
     if not files:
         raise SystemExit(f"no learn*.pcd in {folder}")
     from cells.io.pcd import read_pcd
     collected = run_graph(graph_file, [*sets, "kinect.backend=pcd",
                                        "kinect.path=" + json.dumps([str(f) for f in files])],
-                          labels_port)[labels_port]
+                          labels_port, (part_port,) if part_port != labels_port else ())
     part, obj, per_scene = [], [], {}
     by_cat: dict[str, list[Any]] = defaultdict(list)
-    for f, labels in zip(files, collected):
+    for f, labels, parts in zip(files, collected[labels_port], collected[part_port]):
         truth = read_pcd(f)
         valid = truth.valid_mask()
         pred = np.where(labels >= 2, labels, 0)
-        sp = overlap_score(pred, mosd_objects(truth.labels, False), valid)
+        parts = _full_resolution(parts, truth.shape)
+        sp = overlap_score(np.where(parts >= 2, parts, 0), mosd_objects(truth.labels, False),
+                           valid)
         so = overlap_score(pred, mosd_objects(truth.labels, True), valid)
         part.append(sp)
         obj.append(so)
@@ -101,7 +111,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--graph", type=Path, default=ROOT / "graphs" / "tabletop.yaml")
     parser.add_argument("--labels", default="full_labels.labels",
-                        help="the output holding the labels (cell.port)")
+                        help="the output holding the object labels (cell.port)")
+    parser.add_argument("--part-labels", default="segment.labels",
+                        help="the output holding the part labels (cell.port)")
     parser.add_argument("--mosd", type=Path, default=MOSD)
     parser.add_argument("--sim", type=int, default=50, help="simulated scenes (0: none)")
     parser.add_argument("--seed", type=int, default=1000)
@@ -111,7 +123,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-mosd", action="store_true", help="simulated scenes only")
     parser.add_argument("--json", action="store_true")
     opts = parser.parse_args(argv)
-    mosd = (eval_mosd(opts.graph, opts.labels, opts.mosd, opts.sets) if not opts.no_mosd
+    mosd = (eval_mosd(opts.graph, opts.labels, opts.part_labels, opts.mosd, opts.sets)
+            if not opts.no_mosd
             else {"part": None, "object": None, "per_scene": {}, "per_category": {}})
     sim = (eval_sim(opts.graph, opts.labels, opts.sim, opts.seed, opts.sets) if opts.sim
            else None)

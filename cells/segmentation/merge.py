@@ -1,0 +1,124 @@
+"""Group surface parts into objects: a mug's inside and handle join its body; a box on a
+box stays a box on a box.
+
+Part segmentation (cut at concave creases) splits an object wherever its surface folds
+inwards. A part B joins a neighbouring part A (touching in the image within ``gap``
+pixels) when B lies within A's height range above the support plane (± ``tolerance``)
+and either most of B's footprint on the plane falls inside A's footprint (an inside, a
+lid, a bowl's inner wall; a round A's footprint is its fitted circle) or B is small next
+to A's object (a handle, under ``small_share`` of its points). Stacked objects are not merged: the upper one lies above the lower one's
+height range. Parts merge into the largest first, transitively.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from pydantic import Field
+from scipy import ndimage
+
+from cells.segmentation.plane import Plane, _plane_basis, inside_hull, plane_hull
+from cells.types import PointCloud
+from graphkit import Cell, Input, Output, Params
+
+
+def _adjacent_pairs(objects: np.ndarray, gap: int) -> set[tuple[int, int]]:
+    grown = ndimage.grey_dilation(objects, size=(2 * gap + 1, 2 * gap + 1))
+    both = (objects > 0) & (grown > 0) & (grown != objects)
+    a, b = objects[both].astype(np.int64), grown[both].astype(np.int64)
+    codes = np.unique(np.minimum(a, b) * 1_000_000 + np.maximum(a, b))
+    return {(int(c // 1_000_000), int(c % 1_000_000)) for c in codes}
+
+
+def _inside_footprint(a: np.ndarray, b: np.ndarray, plane: Plane, tol: float) -> float:
+    """Share of b's points whose foot on the plane lies inside a's footprint: the circle
+    fitted to a's foot points (Kåsa 1976) when a is round — the visible front of a mug
+    gives its whole circle — else the convex hull of a's feet."""
+    basis = _plane_basis(plane.normal.astype(np.float64))
+    ua, ub = a @ basis.T, b @ basis.T
+    m = np.column_stack([2 * ua, np.ones(len(ua))])
+    sol = np.linalg.lstsq(m, (ua ** 2).sum(axis=1), rcond=None)[0]
+    centre, r2 = sol[:2], sol[2] + sol[:2] @ sol[:2]
+    if r2 > 0:
+        r = float(np.sqrt(r2))
+        on_circle = np.abs(np.linalg.norm(ua - centre, axis=1) - r) < max(tol, 0.1 * r)
+        if on_circle.mean() > 0.7 and r < 0.3:
+            return float((np.linalg.norm(ub - centre, axis=1) < r + tol).mean())
+    hull = plane_hull(a, plane.normal, plane.offset)
+    return float(inside_hull(b, plane.normal, hull).mean()) if len(hull) >= 3 else 0.0
+
+
+class MergeParts(Cell):
+    """Merge surface parts into objects (labels stay 0 none, 1 plane, 2.. objects)."""
+
+    inputs = (Input("cloud", PointCloud, "organized cloud the part labels belong to"),
+              Input("labels", np.ndarray, "part labels: 0 none, 1 plane, 2.. parts"),
+              Input("plane", Plane | None, "support plane"))
+    outputs = (Output("labels", np.ndarray, "object labels, largest first"),)
+
+    class Params(Params):
+        gap: int = Field(4, ge=1, description="Parts this close (pixels) are neighbours.")
+        tolerance: float = Field(0.01, ge=0, description="Height-range slack, metres.")
+        inside_share: float = Field(0.6, gt=0, le=1, description="Share of a part's "
+                                    "footprint inside its neighbour's to join it.")
+        small_share: float = Field(0.2, gt=0, le=1, description="A part this small "
+                                   "next to a bigger object (share of its points) joins "
+                                   "it.")
+
+    def process(self, cloud: PointCloud, labels: np.ndarray, plane: Plane | None
+                ) -> dict[str, Any]:
+        if plane is None or labels.max(initial=0) < 3:
+            return {"labels": labels}
+        p = self.params
+        objects = np.where(labels >= 2, labels - 1, 0).astype(np.int32)
+        n = int(objects.max())
+        flat_obj = objects.reshape(-1)
+        pts = cloud.points.reshape(-1, 3)
+        heights = plane.height(pts)
+        info: dict[int, dict[str, Any]] = {}
+        for k in range(1, n + 1):
+            idx = np.flatnonzero(flat_obj == k)
+            idx = idx[np.isfinite(heights[idx])]
+            if len(idx) < 3:
+                continue
+            h = heights[idx]
+            info[k] = {"size": len(idx), "lo": float(h.min()), "hi": float(h.max()),
+                       "pts": pts[idx][:: max(1, len(idx) // 400)]}
+        parent = list(range(n + 1))
+
+        def root(k: int) -> int:
+            while parent[k] != k:
+                parent[k] = parent[parent[k]]
+                k = parent[k]
+            return k
+
+        pairs = sorted(_adjacent_pairs(objects, p.gap),
+                       key=lambda ab: -max(info.get(ab[0], {}).get("size", 0),
+                                           info.get(ab[1], {}).get("size", 0)))
+        group = {k: v["size"] for k, v in info.items()}  # points per merged group (root)
+        for a, b in pairs:
+            if a not in info or b not in info or root(a) == root(b):
+                continue
+            big, small = (a, b) if info[a]["size"] >= info[b]["size"] else (b, a)
+            A, B = info[big], info[small]
+            if B["lo"] < A["lo"] - p.tolerance or B["hi"] > A["hi"] + p.tolerance:
+                continue
+            joins = group[root(small)] < p.small_share * group[root(big)]
+            if not joins:
+                joins = _inside_footprint(A["pts"], B["pts"], plane,
+                                          p.tolerance) >= p.inside_share
+            if joins:
+                rb, rs = root(big), root(small)
+                parent[rs] = rb
+                group[rb] += group.pop(rs)
+        roots = np.array([root(k) for k in range(n + 1)])
+        merged = roots[objects]
+        sizes = np.bincount(merged.reshape(-1), minlength=n + 1)
+        sizes[0] = 0
+        order = np.argsort(-sizes)
+        rank = np.zeros(n + 1, np.uint32)
+        keep = order[sizes[order] > 0]
+        rank[keep] = np.arange(2, len(keep) + 2, dtype=np.uint32)
+        out = np.where(objects > 0, rank[merged], labels).astype(np.uint32)
+        return {"labels": out}
