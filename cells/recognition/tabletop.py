@@ -33,7 +33,7 @@ class DescribeObjects(Cell):
     class Params(Params):
         tolerance: float = Field(0.006, gt=0, description="Surface distance counted as "
                                  "on a primitive, metres.")
-        max_points: int = Field(1000, ge=10, description="Points per object used for the "
+        max_points: int = Field(500, ge=10, description="Points per object used for the "
                                 "fits (a seeded random subset).")
 
     def process(self, cloud: PointCloud, labels: np.ndarray, plane: Plane | None

@@ -46,7 +46,7 @@ class SupportPlane(Cell):
 
     class Params(Params):
         threshold: float = Field(0.012, gt=0, description="Inlier distance, metres.")
-        iterations: int = Field(200, ge=1, description="RANSAC hypotheses.")
+        iterations: int = Field(100, ge=1, description="RANSAC hypotheses.")
         max_angle: float = Field(5.0, gt=0, le=90, description="Max normal-to-up angle "
                                  "when the camera pose is known, degrees.")
         fallback_angle: float = Field(60.0, gt=0, le=90, description="The same without a "

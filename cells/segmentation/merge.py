@@ -24,7 +24,9 @@ from graphkit import Cell, Input, Output, Params
 
 
 def _adjacent_pairs(objects: np.ndarray, gap: int) -> set[tuple[int, int]]:
-    grown = ndimage.grey_dilation(objects, size=(2 * gap + 1, 2 * gap + 1))
+    size = 2 * gap + 1  # a square max filter, as two 1-D passes
+    grown = ndimage.maximum_filter1d(ndimage.maximum_filter1d(objects, size, axis=0),
+                                     size, axis=1)
     both = (objects > 0) & (grown > 0) & (grown != objects)
     a, b = objects[both].astype(np.int64), grown[both].astype(np.int64)
     codes = np.unique(np.minimum(a, b) * 1_000_000 + np.maximum(a, b))
@@ -77,8 +79,11 @@ class MergeParts(Cell):
         pts = cloud.points.reshape(-1, 3)
         heights = plane.height(pts)
         info: dict[int, dict[str, Any]] = {}
+        members = np.flatnonzero(flat_obj > 0)
+        members = members[np.argsort(flat_obj[members], kind="stable")]
+        bounds = np.searchsorted(flat_obj[members], np.arange(1, n + 2))
         for k in range(1, n + 1):
-            idx = np.flatnonzero(flat_obj == k)
+            idx = members[bounds[k - 1]:bounds[k]]
             idx = idx[np.isfinite(heights[idx])]
             if len(idx) < 3:
                 continue
