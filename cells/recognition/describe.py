@@ -48,9 +48,10 @@ def upright_box(pts: np.ndarray, up: np.ndarray, base_offset: float | None
     heights = pts @ up
     flat = pts - np.outer(heights, up)
     centred = flat - flat.mean(axis=0)
-    major = np.linalg.eigh(centred.T @ centred)[1][:, -1]  # largest footprint spread
-    major = major - (major @ up) * up
-    major /= np.linalg.norm(major)
+    seed_axis = np.linalg.eigh(centred.T @ centred)[1][:, -1]
+    seed_axis = seed_axis - (seed_axis @ up) * up
+    seed_axis /= np.linalg.norm(seed_axis)
+    major = _min_area_axis(flat, up, seed_axis)
     minor = np.cross(up, major)
     axes = np.stack([up, major, minor])
     coords = pts @ axes.T
@@ -60,6 +61,28 @@ def upright_box(pts: np.ndarray, up: np.ndarray, base_offset: float | None
     extents = hi - lo
     centre = ((lo + hi) / 2) @ axes
     return centre, axes, extents
+
+
+def _min_area_axis(flat: np.ndarray, up: np.ndarray, seed_axis: np.ndarray) -> np.ndarray:
+    """Long side of the minimum-area rectangle around the footprint (rotating calipers
+    over its convex hull: Freeman & Shapira 1975); the PCA axis if the hull fails."""
+    from scipy.spatial import ConvexHull, QhullError
+    other = np.cross(up, seed_axis)
+    uv = np.column_stack([flat @ seed_axis, flat @ other])
+    try:
+        ring = uv[ConvexHull(uv).vertices]
+    except (QhullError, ValueError):
+        return seed_axis
+    edges = np.roll(ring, -1, axis=0) - ring
+    ang = np.arctan2(edges[:, 1], edges[:, 0])
+    c, s = np.cos(ang), np.sin(ang)
+    u = ring @ np.stack([c, s])  # (K points, K angles)
+    v = ring @ np.stack([-s, c])
+    du, dv = np.ptp(u, axis=0), np.ptp(v, axis=0)
+    best = int(np.argmin(du * dv))
+    a = ang[best] if du[best] >= dv[best] else ang[best] + np.pi / 2
+    axis = np.cos(a) * seed_axis + np.sin(a) * other
+    return axis / np.linalg.norm(axis)
 
 
 def _fit_plane(pts: np.ndarray, tol: float) -> tuple[dict[str, Any], float]:
