@@ -228,6 +228,14 @@ def _add_cell(ctx: _Context, sourced: SourcedData, cid: str, full: str, cspec: A
         ctx.broken.add(full)
         return
     discard = tuple(cspec.discard)
+    if type_name != cspec.cell:  # swapped: the file's params for the old cell may not apply
+        fields = cls.Params.model_fields
+        for name in [k for k in params if k not in fields and k not in set_params]:
+            del params[name]
+            ctx.problems.append(Problem(
+                "param-dropped", f"param '{name}' of cell '{full}' does not apply to "
+                f"{type_name} (set by --set {full}.cell={type_name}); dropped",
+                sourced.where(("cells", cid, "params", name)), severity="warning"))
     if unresolved:  # already reported; params are checked once the argument is fixed
         ctx.nodes[full] = Node(full, cls, cls.Params.model_construct(), where, cspec.doc,
                                discard)

@@ -45,11 +45,19 @@ def test_stats_json_has_per_cell_timing(tmp_path, capsys):
     assert cells["show"]["calls"] == 5
 
 
-def test_swapped_cell_type_must_fit_the_connections(capsys):
-    assert main(["check", HELLO, "--set", "show.cell=Counter"]) == 2
+def test_swapped_cell_type_drops_params_that_do_not_apply(capsys):
+    assert main(["check", HELLO, "--set", "show.cell=Passthrough"]) == 0
     err = capsys.readouterr().err
-    assert "hello.yaml:11:14: cell 'show' (Counter) has no param 'format'" in err
-    assert "(cell type set by --set show.cell=Counter)" in err
+    assert ("hello.yaml:11:14: warning: param 'format' of cell 'show' does not apply to "
+            "Passthrough (set by --set show.cell=Passthrough); dropped") in err
+
+
+def test_swapped_cell_type_still_checks_explicit_params(capsys):
+    assert main(["check", HELLO, "--set", "show.cell=Gate", "--set", "show.invert=3"]) == 2
+    err = capsys.readouterr().err
+    assert "--set show.invert=3: param 'invert' of cell 'show' (Gate) must be a valid " \
+           "boolean" in err
+    assert "(cell type set by --set show.cell=Gate)" in err
 
 
 def test_swapped_cell_type_ports_checked(tmp_path, capsys):
