@@ -101,22 +101,29 @@ class MergeParts(Cell):
         pairs = sorted(_adjacent_pairs(objects, p.gap),
                        key=lambda ab: -max(info.get(ab[0], {}).get("size", 0),
                                            info.get(ab[1], {}).get("size", 0)))
-        group = {k: v["size"] for k, v in info.items()}  # points per merged group (root)
+        # per merged group (keyed by root): points and height range above the plane
+        group = {k: [v["size"], v["lo"], v["hi"]] for k, v in info.items()}
         for a, b in pairs:
             if a not in info or b not in info or root(a) == root(b):
                 continue
-            big, small = (a, b) if info[a]["size"] >= info[b]["size"] else (b, a)
+            if group[root(a)][0] >= group[root(b)][0]:
+                big, small = a, b
+            else:
+                big, small = b, a
             A, B = info[big], info[small]
-            if B["lo"] < A["lo"] - p.tolerance or B["hi"] > A["hi"] + p.tolerance:
+            _, lo, hi = group[root(big)]
+            if B["lo"] < lo - p.tolerance or B["hi"] > hi + p.tolerance:
                 continue
-            joins = group[root(small)] < p.small_share * group[root(big)]
+            joins = group[root(small)][0] < p.small_share * group[root(big)][0]
             if not joins:
                 joins = _inside_footprint(A["pts"], B["pts"], plane,
                                           p.tolerance) >= p.inside_share
             if joins:
                 rb, rs = root(big), root(small)
                 parent[rs] = rb
-                group[rb] += group.pop(rs)
+                size, lo2, hi2 = group.pop(rs)
+                group[rb] = [group[rb][0] + size, min(group[rb][1], lo2),
+                             max(group[rb][2], hi2)]
         roots = np.array([root(k) for k in range(n + 1)])
         merged = roots[objects]
         sizes = np.bincount(merged.reshape(-1), minlength=n + 1)
