@@ -28,6 +28,18 @@ def _with_mask(cloud: PointCloud, keep: np.ndarray) -> PointCloud:
     return PointCloud(points, cloud.colors, normals, cloud.labels)
 
 
+def _open3d_filter(cloud: PointCloud, min_points: int, run: Any) -> PointCloud:
+    """Apply an Open3D outlier filter (``run(pc) -> (pc, kept indices)``) to the finite
+    points and map the result back onto ``cloud`` (NaN for removed organized points)."""
+    valid = cloud.valid_mask().reshape(-1)
+    if valid.sum() < min_points:
+        return cloud
+    _, kept = run(cloud.finite().to_open3d())
+    keep = np.zeros(len(valid), bool)
+    keep[np.flatnonzero(valid)[np.asarray(kept, dtype=np.int64)]] = True
+    return _with_mask(cloud, keep.reshape(cloud.shape))
+
+
 class PassThrough(Cell):
     """Keep points whose coordinate on ``axis`` lies in [min, max] (organization kept)."""
 
@@ -104,14 +116,8 @@ class StatisticalOutlierRemoval(Cell):
         std_ratio: float = Field(1.0, gt=0, description="Threshold in standard deviations.")
 
     def process(self, cloud: PointCloud) -> dict[str, Any]:
-        valid = cloud.valid_mask().reshape(-1)
-        if valid.sum() <= self.params.k:
-            return {"cloud": cloud}
-        _, kept = cloud.finite().to_open3d().remove_statistical_outlier(self.params.k,
-                                                                        self.params.std_ratio)
-        keep = np.zeros(len(valid), bool)
-        keep[np.flatnonzero(valid)[np.asarray(kept, dtype=np.int64)]] = True
-        return {"cloud": _with_mask(cloud, keep.reshape(cloud.shape))}
+        return {"cloud": _open3d_filter(cloud, self.params.k + 1, lambda pc: (
+            pc.remove_statistical_outlier(self.params.k, self.params.std_ratio)))}
 
 
 class RadiusOutlierRemoval(Cell):
@@ -125,11 +131,5 @@ class RadiusOutlierRemoval(Cell):
         min_neighbors: int = Field(5, ge=1, description="Neighbours needed to stay.")
 
     def process(self, cloud: PointCloud) -> dict[str, Any]:
-        valid = cloud.valid_mask().reshape(-1)
-        if not valid.any():
-            return {"cloud": cloud}
-        _, kept = cloud.finite().to_open3d().remove_radius_outlier(self.params.min_neighbors,
-                                                                   self.params.radius)
-        keep = np.zeros(len(valid), bool)
-        keep[np.flatnonzero(valid)[np.asarray(kept, dtype=np.int64)]] = True
-        return {"cloud": _with_mask(cloud, keep.reshape(cloud.shape))}
+        return {"cloud": _open3d_filter(cloud, 1, lambda pc: pc.remove_radius_outlier(
+            self.params.min_neighbors, self.params.radius))}

@@ -105,17 +105,21 @@ def _fit_sphere(pts: np.ndarray, tol: float) -> tuple[dict[str, Any], float]:
     return {"center": centre.tolist(), "radius": r}, q
 
 
+def fit_circle(uv: np.ndarray) -> tuple[np.ndarray, float] | None:
+    """Least-squares circle (centre, radius) through 2-D points (N, 2) — Kåsa 1976."""
+    a = np.column_stack([2 * uv, np.ones(len(uv))])
+    sol = np.linalg.lstsq(a, (uv ** 2).sum(axis=1), rcond=None)[0]
+    r2 = sol[2] + sol[:2] @ sol[:2]
+    return (sol[:2], float(np.sqrt(r2))) if r2 > 0 else None
+
+
 def _fit_cylinder(pts: np.ndarray, axes: np.ndarray, tol: float) -> tuple[dict[str, Any],
                                                                           float]:
     uv = pts @ axes[1:].T
-    a = np.column_stack([2 * uv, np.ones(len(uv))])
-    b = (uv ** 2).sum(axis=1)
-    sol = np.linalg.lstsq(a, b, rcond=None)[0]
-    c = sol[:2]
-    r2 = sol[2] + c @ c
-    if r2 <= 0:
+    circle = fit_circle(uv)
+    if circle is None:
         return {}, 0.0
-    r = float(np.sqrt(r2))
+    c, r = circle
     radial = np.linalg.norm(uv - c, axis=1)
     side = np.abs(radial - r) < tol
     top = pts @ axes[0]

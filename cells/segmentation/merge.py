@@ -18,6 +18,7 @@ import numpy as np
 from pydantic import Field
 from scipy import ndimage
 
+from cells.recognition.describe import fit_circle
 from cells.segmentation.plane import Plane, _plane_basis, inside_hull, plane_hull
 from cells.types import PointCloud
 from graphkit import Cell, Input, Output, Params
@@ -39,11 +40,9 @@ def _inside_footprint(a: np.ndarray, b: np.ndarray, plane: Plane, tol: float) ->
     gives its whole circle — else the convex hull of a's feet."""
     basis = _plane_basis(plane.normal.astype(np.float64))
     ua, ub = a @ basis.T, b @ basis.T
-    m = np.column_stack([2 * ua, np.ones(len(ua))])
-    sol = np.linalg.lstsq(m, (ua ** 2).sum(axis=1), rcond=None)[0]
-    centre, r2 = sol[:2], sol[2] + sol[:2] @ sol[:2]
-    if r2 > 0:
-        r = float(np.sqrt(r2))
+    circle = fit_circle(ua)
+    if circle is not None:
+        centre, r = circle
         on_circle = np.abs(np.linalg.norm(ua - centre, axis=1) - r) < max(tol, 0.1 * r)
         if on_circle.mean() > 0.7 and r < 0.3:
             return float((np.linalg.norm(ub - centre, axis=1) < r + tol).mean())
