@@ -70,9 +70,11 @@ class SupportPlane(Cell):
             cam_h = float(frame.pose[2, 3])
             offsets = (cam_h - p.surface_height[1], cam_h - p.surface_height[0])
         pick = np.flatnonzero(valid.reshape(-1))[::3]
+        normals = None if cloud.normals is None else cloud.normals.reshape(-1, 3)[pick]
         found = ransac_plane(cloud.points.reshape(-1, 3)[pick], up, p.max_angle if known
                              else p.fallback_angle, p.threshold, p.iterations,
-                             np.random.default_rng(p.seed), offset_range=offsets)
+                             np.random.default_rng(p.seed), offset_range=offsets,
+                             point_normals=normals)
         if found is None:
             return {"plane": None}
         normal, offset = found

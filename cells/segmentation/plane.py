@@ -53,24 +53,38 @@ def _refit(points: np.ndarray) -> tuple[np.ndarray, float]:
 def ransac_plane(points: np.ndarray, up: np.ndarray | None, max_angle_deg: float,
                  threshold: float, iterations: int, rng: np.random.Generator,
                  sample: int = 2000, refine_sample: int = 8000,
-                 offset_range: tuple[float, float] | None = None
+                 offset_range: tuple[float, float] | None = None,
+                 point_normals: np.ndarray | None = None
                  ) -> tuple[np.ndarray, float] | None:
     """Best (normal, offset) among ``iterations`` hypotheses on finite points (N, 3).
 
     Normals are oriented towards the camera (origin), so the offset is the camera's
-    distance to the plane; ``offset_range`` (metres) bounds it. None if no hypothesis
-    satisfies the constraints.
+    distance to the plane; ``offset_range`` (metres) bounds it. With ``point_normals``
+    (N, 3), hypotheses come from single points with a suitable normal instead of point
+    triples. None if no hypothesis satisfies the constraints.
     """
     n = len(points)
     if n < 3:
         return None
     score_pts = points[rng.choice(n, size=min(sample, n), replace=False)].astype(np.float64)
-    tri = points[rng.integers(0, n, size=(iterations, 3))].astype(np.float64)
-    normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    length = np.linalg.norm(normals, axis=1)
-    ok = length > 1e-9
-    normals, tri = normals[ok] / length[ok, None], tri[ok]
-    offsets = -np.einsum("ij,ij->i", normals, tri[:, 0])
+    if point_normals is not None and up is not None:
+        # One point and its normal make a hypothesis: draw them among the points whose
+        # normal already satisfies the axis constraint (a table seen at a grazing angle
+        # may hold a tenth of the points; three random points would rarely all be on it).
+        cos = point_normals @ (np.asarray(up, np.float64) / np.linalg.norm(up))
+        good = np.flatnonzero(np.nan_to_num(cos) >= np.cos(np.deg2rad(max_angle_deg)))
+        if len(good) < 3:
+            return None
+        pick = good[rng.integers(0, len(good), size=iterations)]
+        normals = point_normals[pick].astype(np.float64)
+        base = points[pick].astype(np.float64)
+    else:
+        tri = points[rng.integers(0, n, size=(iterations, 3))].astype(np.float64)
+        normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        length = np.linalg.norm(normals, axis=1)
+        ok = length > 1e-9
+        normals, base = normals[ok] / length[ok, None], tri[ok, 0]
+    offsets = -np.einsum("ij,ij->i", normals, base)
     flip = offsets < 0  # camera (origin) on the positive side
     normals[flip] *= -1
     offsets[flip] *= -1
