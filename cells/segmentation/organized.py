@@ -74,6 +74,21 @@ def label_segments(mask: np.ndarray, cut: np.ndarray, points: np.ndarray, min_si
     labels[~keep[labels]] = 0
     if regrow > 0:
         labels = _regrow(labels, mask, points[..., 2], regrow, jump)
+    # Small objects can be cut away entirely (their border is all edge): what is left of
+    # the candidates, away from every segment, forms segments of its own.
+    rest, m = ndimage.label(mask & (labels == 0))
+    if m:
+        rest_sizes = np.bincount(rest.ravel(), minlength=m + 1)
+        big_rest = rest_sizes >= min_size
+        near_segment = np.unique(rest[ndimage.maximum_filter(labels, size=3) > 0])
+        big_rest[near_segment] = False  # a fringe of an existing segment, not an object
+        big_rest[0] = False
+        if big_rest.any():
+            ids = np.zeros(m + 1, labels.dtype)
+            ids[big_rest] = np.arange(n + 1, n + 1 + int(big_rest.sum()))
+            add = ids[rest]
+            labels = np.where(add > 0, add, labels)
+            n += int(big_rest.sum())
     sizes = np.bincount(labels.ravel(), minlength=n + 1)
     sizes[0] = 0
     order = np.argsort(-sizes)
