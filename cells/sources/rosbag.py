@@ -119,11 +119,12 @@ class RosbagSource(FrameSource):
         if not self.path.exists():
             raise DataError(f"bag '{self.path}' does not exist")
         try:
-            self._reader = AnyReader([self.path])
-            self._reader.open()
+            reader = AnyReader([self.path])
+            reader.open()
         except Exception as err:  # rosbags raises its own family for corrupt bags
             raise DataError(f"{self.path}: not a readable ROS bag ({type(err).__name__}: "
                             f"{err})") from err
+        self._reader = reader
         conns = self._reader.connections
         by_topic = {c.topic: c for c in conns}
         if self.topic is not None:
@@ -170,11 +171,18 @@ class RosbagSource(FrameSource):
                 conn, t_ns, raw = next(self._iter)
             except StopIteration:
                 raise IndexError(index) from None
+            except Exception as err:  # a corrupt chunk or index
+                raise DataError(f"{self.path}: message {self._next} is unreadable "
+                                f"({type(err).__name__}: {err})") from err
             i = self._next
             self._next += 1
             if i == index:
                 break
-        msg = self._reader.deserialize(raw, conn.msgtype)
+        try:
+            msg = self._reader.deserialize(raw, conn.msgtype)
+        except Exception as err:
+            raise DataError(f"{self.path}: message {index} on {conn.topic} does not decode "
+                            f"as {conn.msgtype} ({type(err).__name__}: {err})") from err
         stamp = _stamp(msg, t_ns)
         if self._kind == CLOUD:
             cloud = cloud_from_msg(msg)
@@ -189,6 +197,6 @@ class RosbagSource(FrameSource):
         return Sample(frame, frame.to_cloud(), None, stamp)
 
     def close(self) -> None:
-        if self._reader is not None:
-            self._reader.close()
-            self._reader = None
+        reader, self._reader = self._reader, None
+        if reader is not None:
+            reader.close()

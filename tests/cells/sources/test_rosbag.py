@@ -125,3 +125,13 @@ def test_corrupt_bag_is_a_data_error(tmp_path):
     path.write_bytes(b"#ROSBAG V2.0\n" + b"\x07" * 100)
     with pytest.raises(DataError, match=r"bad.bag: not a readable ROS bag"):
         KinectSource(backend="rosbag", path=str(path)).start()
+
+
+def test_truncated_bag_is_a_data_error_and_stops_cleanly(tmp_path):
+    path = tmp_path / "cut.bag"
+    _write(path, "ros1", _clouds(2))
+    path.write_bytes(path.read_bytes()[:13])  # found by the fuzz tests: a reader left open
+    cell = KinectSource(backend="rosbag", path=str(path))
+    with pytest.raises(DataError, match="not a readable ROS bag"):
+        cell.start()
+    cell.stop()
