@@ -179,10 +179,10 @@ def _load_file(ctx: _Context, path: Path, prefix: str, passed_args: dict[str, An
         spec = GraphSpec.model_validate(sourced.data)
     except pydantic.ValidationError as err:
         for e in err.errors():
-            loc = tuple(x for x in e["loc"] if x not in ("str", "list[str]", "function-after"))
+            loc = tuple(e["loc"])  # where() falls back to the nearest located ancestor
             what = ".".join(str(x) for x in loc) or "file"
             text_msg = e["msg"].replace("Value error, ", "")
-            if e["type"] == "extra_forbidden":
+            if e["type"] == "extra_forbidden" and loc:
                 text_msg = (f"unknown key '{loc[-1]}'"
                             f"{did_you_mean(str(loc[-1]), _allowed_keys(loc))}")
             ctx.problems.append(Problem("bad-graph-file", f"{what}: {text_msg}",

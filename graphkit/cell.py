@@ -61,11 +61,29 @@ class RunContext:
     paths that escape it (``../x``), unless absolute paths were explicitly allowed.
     """
 
+    MAX_WARNINGS = 1000  # distinct (cell, message) pairs kept; repeats are counted
+
     def __init__(self, out_dir: Path | str, graph_name: str = "graph",
                  allow_outside: bool = False):
         self.out_dir = Path(out_dir)
         self.graph_name = graph_name
         self.allow_outside = allow_outside
+        self.frame = -1  # the iteration being run, set by the scheduler
+        self.warnings: dict[tuple[str, str], list[int]] = {}  # -> [count, first frame]
+
+    def warn(self, cell_id: str, message: str) -> None:
+        """Record a cell's warning for this frame (repeats are counted, memory bounded)."""
+        entry = self.warnings.get((cell_id, message))
+        if entry is not None:
+            entry[0] += 1
+        elif len(self.warnings) < self.MAX_WARNINGS:
+            self.warnings[(cell_id, message)] = [1, self.frame]
+
+    def warning_lines(self) -> list[str]:
+        """One line per distinct warning: cell, message, first frame and count."""
+        return [f"cell '{cell}': {msg} (frame {first}" +
+                (f", {count} frames)" if count > 1 else ")")
+                for (cell, msg), (count, first) in self.warnings.items()]
 
     def output_path(self, name: str | Path) -> Path:
         path = Path(name)
@@ -119,6 +137,7 @@ class Cell:
     name: ClassVar[str] = "Cell"
 
     context: RunContext | None = None
+    node_id: str = ""  # the cell's id in the running graph, set by the scheduler
 
     def __init_subclass__(cls, **kwargs: Any):
         super().__init_subclass__(**kwargs)
@@ -160,6 +179,15 @@ class Cell:
 
     def stop(self) -> None:
         """Release resources. Called once at the end of a run, also after a failure."""
+
+    def warn(self, message: str) -> None:
+        """Report something the user should know about this frame (an empty result, a
+        fallback taken); the run goes on and the warning is summarized at the end."""
+        if self.context is not None:
+            self.context.warn(self.node_id or type(self).name, message)
+        else:
+            import warnings
+            warnings.warn(f"{type(self).name}: {message}", stacklevel=2)
 
     # -- introspection --------------------------------------------------------------------
     @classmethod

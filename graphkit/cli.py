@@ -172,9 +172,13 @@ def cmd_run(opts: argparse.Namespace) -> int:
     if opts.stats:
         result.stats.write_json(opts.stats, {"graph": graph.name, "stopped_by":
                                              result.stopped_by,
-                                             "failures": [str(f) for f in result.failures]})
+                                             "failures": [str(f) for f in result.failures],
+                                             "warnings": result.warnings})
     if not opts.quiet and not opts.no_timing:
         _print_table(result.stats)
+    if not opts.quiet:
+        for line in result.warnings:
+            print(f"warning: {line}", file=sys.stderr)
     for f in result.failures:
         if f is not failure:
             print(f"graphkit: {f}", file=sys.stderr)

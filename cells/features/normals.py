@@ -31,8 +31,11 @@ class OrganizedNormals(Cell):
                                         np.zeros(cloud.points.shape, np.float32),
                                         cloud.labels)}
         if not cloud.organized:
-            raise ValueError("OrganizedNormals needs an organized cloud; use Normals for "
-                             f"an unorganized one (got shape {cloud.shape})")
+            self.warn(f"needs an organized cloud, got {len(cloud)} unorganized points: "
+                      "normals left undefined (use Normals for unorganized clouds)")
+            return {"cloud": PointCloud(cloud.points, cloud.colors,
+                                        np.full(cloud.points.shape, np.nan, np.float32),
+                                        cloud.labels)}
         if min(cloud.shape) <= 2 * self.params.step:
             normals = np.full(cloud.points.shape, np.nan, np.float32)
         else:

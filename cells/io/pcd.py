@@ -153,7 +153,7 @@ def read_pcd_fields(path: str | Path) -> tuple[PcdHeader, np.ndarray]:
     except Exception as err:  # pypcd4/lzf/numpy raise many kinds on corrupt data
         raise PcdError(f"{path}: corrupt {header.data} data ({type(err).__name__}: "
                        f"{err})") from err
-    data = pc.pc_data
+    data = np.atleast_1d(pc.pc_data)  # ASCII files of one point load as a scalar record
     if len(data) != header.points:
         raise PcdError(f"{path}: holds {len(data)} points, the header says {header.points}")
     return header, data

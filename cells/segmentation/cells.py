@@ -76,6 +76,7 @@ class SupportPlane(Cell):
                              np.random.default_rng(p.seed), offset_range=offsets,
                              point_normals=normals)
         if found is None:
+            self.warn("no support plane found")
             return {"plane": None}
         normal, offset = found
         normal = normal.astype(np.float32)
@@ -84,6 +85,8 @@ class SupportPlane(Cell):
             if cloud.normals is not None:
                 inliers &= ~(cloud.normals @ normal < p.normal_agreement)
         if inliers.sum() < p.min_inliers:
+            self.warn(f"no support plane found (best has {int(inliers.sum())} inliers, "
+                      f"fewer than {p.min_inliers})")
             return {"plane": None}
         hull = plane_hull(cloud.points[inliers], normal, offset, max_points=3000,
                           rng=np.random.default_rng(p.seed))
@@ -148,14 +151,17 @@ class OrganizedObjectSegmentation(Cell):
     def process(self, cloud: PointCloud, mask: np.ndarray, plane: Plane | None
                 ) -> dict[str, Any]:
         if not cloud.organized or cloud.normals is None:
-            raise ValueError("OrganizedObjectSegmentation needs an organized cloud with "
-                             "normals (put OrganizedNormals before it)")
+            self.warn("needs an organized cloud with normals (OrganizedNormals before it): "
+                      "no objects")
+            return {"labels": _compose(plane, np.zeros(cloud.shape, np.int32), cloud.shape)}
         p = self.params
         cut = depth_breaks(cloud.points, p.depth_jump) | concave_creases(
             cloud.points, cloud.normals, p.crease_step, p.curvature)
         if p.cut_dilation:
             cut = dilate(cut, p.cut_dilation)
         objects = label_segments(mask, cut, cloud.points, p.min_size, p.regrow, p.depth_jump)
+        if plane is not None and not objects.any():
+            self.warn("no objects on the support plane")
         return {"labels": _compose(plane, objects, cloud.shape)}
 
 
@@ -209,8 +215,12 @@ class UpsampleLabels(Cell):
     outputs = (Output("labels", np.ndarray, "(H, W) " + LABELS_DOC),)
 
     def process(self, labels: np.ndarray, cloud: PointCloud) -> dict[str, Any]:
-        if not cloud.organized:
-            raise ValueError("UpsampleLabels needs the organized full-resolution cloud")
+        if labels.shape == cloud.shape:
+            return {"labels": labels.astype(np.uint32, copy=False)}
+        if not cloud.organized or labels.ndim != 2 or 0 in labels.shape:
+            self.warn(f"labels of shape {labels.shape} do not fit a cloud of shape "
+                      f"{cloud.shape}: all 0")
+            return {"labels": np.zeros(cloud.shape, np.uint32)}
         h, w = cloud.shape
         sy, sx = -(-h // labels.shape[0]), -(-w // labels.shape[1])
         rows = np.minimum(np.arange(h) // sy, labels.shape[0] - 1)

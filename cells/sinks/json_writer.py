@@ -5,7 +5,9 @@ from __future__ import annotations
 import json
 from typing import Any
 
-from pydantic import Field
+from pydantic import Field, field_validator
+
+from cells.sinks.paths import check_prefix
 
 from graphkit import Cell, Input, Params
 from graphkit.atomic import atomic_write_text
@@ -20,6 +22,8 @@ class ObjectsJsonWriter(Cell):
 
     class Params(Params):
         prefix: str = Field("objects_", description="File name prefix in the run folder.")
+
+        _prefix = field_validator("prefix")(classmethod(lambda cls, v: check_prefix(v)))
 
     def __init__(self, params: Any = None, **kwargs: Any):
         super().__init__(params, **kwargs)

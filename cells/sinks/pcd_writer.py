@@ -7,6 +7,7 @@ from typing import Any, Literal
 from pydantic import Field, field_validator
 
 from cells.io.pcd import write_pcd
+from cells.sinks.paths import check_prefix
 from cells.types import PointCloud
 from graphkit import Cell, Input, Params
 
@@ -23,12 +24,7 @@ class PcdWriter(Cell):
         encoding: Literal["binary_compressed", "binary", "ascii"] = Field(
             "binary_compressed", description="PCD DATA encoding.")
 
-        @field_validator("prefix")
-        @classmethod
-        def _relative(cls, prefix: str) -> str:
-            if not prefix or prefix.endswith("/"):
-                raise ValueError("must name a file prefix, e.g. 'frame_' or 'clouds/f_'")
-            return prefix
+        _prefix = field_validator("prefix")(classmethod(lambda cls, v: check_prefix(v)))
 
     def __init__(self, params: Any = None, **kwargs: Any):
         super().__init__(params, **kwargs)

@@ -184,6 +184,14 @@ class RosbagSource(FrameSource):
             raise DataError(f"{self.path}: message {index} on {conn.topic} does not decode "
                             f"as {conn.msgtype} ({type(err).__name__}: {err})") from err
         stamp = _stamp(msg, t_ns)
+        try:
+            return self._sample(msg, index, stamp)
+        except (ValueError, TypeError, IndexError, AttributeError) as err:
+            raise DataError(f"{self.path}: message {index} on {conn.topic} is not a "
+                            f"consistent {conn.msgtype} ({type(err).__name__}: {err})"
+                            ) from err
+
+    def _sample(self, msg: Any, index: int, stamp: float) -> Sample:
         if self._kind == CLOUD:
             cloud = cloud_from_msg(msg)
             truth = GroundTruth(cloud.labels) if cloud.labels is not None else None

@@ -36,6 +36,7 @@ class RunResult:
     failures: list[CellFailure] = field(default_factory=list)
     stats: RunStats = field(default_factory=RunStats)
     collected: dict[str, list[Any]] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
 
     @property
     def ok(self) -> bool:
@@ -98,13 +99,14 @@ class SequentialScheduler:
         try:
             for step in plan.steps:
                 step.cell.context = context
+                step.cell.node_id = step.node_id
                 try:
                     step.cell.start()
                 except Exception as err:
                     raise CellFailure(step.node_id, type(step.cell).name, -1, "start", "",
                                       err) from err
                 started.append(step)
-            self._loop(plan, frames, result, collect_slots, flag, on_frame)
+            self._loop(plan, frames, result, collect_slots, flag, on_frame, context)
         except CellFailure as err:
             result.stopped_by = "error"
             result.failures.append(err)
@@ -114,6 +116,7 @@ class SequentialScheduler:
         finally:
             if restore is not None:
                 restore()
+            result.warnings = context.warning_lines()
         self._stop(started, result)
         return result
 
@@ -129,7 +132,7 @@ class SequentialScheduler:
 
     def _loop(self, plan: Plan, frames: int | None, result: RunResult,
               collect_slots: list[tuple[str, int]], flag: StopFlag,
-              on_frame: Callable[[int], None] | None) -> None:
+              on_frame: Callable[[int], None] | None, context: RunContext) -> None:
         slots: list[Any] = [ABSENT] * plan.n_slots
         steps = plan.steps
         stats = result.stats
@@ -137,6 +140,7 @@ class SequentialScheduler:
         clock = time.perf_counter_ns
         frame = 0
         while frames is None or frame < frames:
+            context.frame = frame
             t0 = clock()
             status = run_iteration(steps, slots, frame, flag, timing)
             if isinstance(status, CellFailure):

@@ -34,6 +34,8 @@ CASES = [
     ("object_tag.yaml", "yaml-tag", 3, r"tag '!!python/object/apply:os.system' is not "
                                        r"allowed"),
     ("import_os.yaml", "import-refused", 3, r"names code 'os:system' outside the registry"),
+    ("escape_path.yaml", "invalid-param", 7, r"param 'prefix' of cell 'write' \(PcdWriter\) "
+                                              r"must stay inside the run folder"),
 ]
 
 
@@ -163,3 +165,12 @@ def test_alias_bomb_is_bounded(tmp_path):
     f.write_text("\n".join(lines) + "\n")
     with pytest.raises(GraphCheckError, match=r"expands to more than"):
         load_graph(f)
+
+
+def test_key_named_like_a_pydantic_tag(tmp_path):
+    f = tmp_path / "g.yaml"  # found by fuzzing: a top-level key 'str'
+    f.write_text("str: null\n")
+    with pytest.raises(GraphCheckError) as info:
+        load_graph(f)
+    text = str(info.value)
+    assert "unknown key 'str'" in text and "cells: Field required" in text

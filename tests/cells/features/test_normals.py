@@ -26,9 +26,13 @@ def test_normals_of_a_tilted_plane(cell):
     assert (inner @ expected > 0).all()
 
 
-def test_organized_normals_reject_unorganized_clouds():
-    with pytest.raises(ValueError, match="needs an organized cloud"):
-        OrganizedNormals().process(cloud=PointCloud(np.zeros((5, 3))))
+def test_organized_normals_warn_on_unorganized_clouds(tmp_path):
+    from graphkit import RunContext
+    cell = OrganizedNormals()
+    cell.context, cell.node_id = RunContext(tmp_path), "normals"
+    out = cell.process(cloud=PointCloud(np.zeros((5, 3))))["cloud"]
+    assert np.isnan(out.normals).all()
+    assert any("needs an organized cloud" in w for w in cell.context.warning_lines())
 
 
 def test_normals_undefined_across_depth_jumps():

@@ -108,3 +108,8 @@ def test_hostile_files_give_clear_errors(tmp_path, raw, message):
 def test_missing_file(tmp_path):
     with pytest.raises(PcdError, match=r"nope.pcd: cannot read"):
         read_pcd_fields(tmp_path / "nope.pcd")
+
+
+def test_ascii_file_with_one_point(tmp_path):
+    path = write_pcd(tmp_path / "one.pcd", PointCloud(np.ones((1, 3))), "ascii")
+    assert read_pcd(path).shape == (1,)  # found by fuzzing: one record loads as a scalar

@@ -22,11 +22,16 @@ def test_writes_numbered_files_inside_the_run_folder(tmp_path):
 
 
 def test_refuses_to_escape_the_run_folder(tmp_path):
-    cell = PcdWriter(prefix="../out")
+    with pytest.raises(ValueError, match=r"must stay inside the run folder \(no '..'\)"):
+        PcdWriter(prefix="../out")
+    cell = PcdWriter(prefix=str(tmp_path / "abs_"))
     cell.context = RunContext(tmp_path / "run")
     cell.start()
-    with pytest.raises(UsageError, match="escapes the run folder"):
+    with pytest.raises(UsageError, match="is absolute; sinks write inside the run folder"):
         cell.process(cloud=PointCloud(np.zeros((1, 3))))
+    cell.context = RunContext(tmp_path / "run", allow_outside=True)
+    cell.process(cloud=PointCloud(np.zeros((1, 3))))
+    assert (tmp_path / "abs_000000.pcd").exists()
 
 
 def test_prefix_must_name_a_file():

@@ -135,3 +135,21 @@ def test_truncated_bag_is_a_data_error_and_stops_cleanly(tmp_path):
     with pytest.raises(DataError, match="not a readable ROS bag"):
         cell.start()
     cell.stop()
+
+
+def test_inconsistent_cloud_message_is_a_data_error(tmp_path):
+    from rosbags.rosbag1 import Writer
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    pts, rgb = _clouds(1)[0]
+    msg = _cloud_msg(ts, pts, rgb, 10**9, "ros1")
+    bad = ts.types["sensor_msgs/msg/PointField"](name="x", offset=250, datatype=7, count=1)
+    msg.fields[0] = bad  # found by fuzzing: a field beyond point_step
+    path = tmp_path / "bad.bag"
+    with Writer(path) as w:
+        conn = w.add_connection("/pts", msg.__msgtype__, typestore=ts)
+        w.write(conn, 10**9, ts.serialize_ros1(msg, conn.msgtype))
+    cell = KinectSource(backend="rosbag", path=str(path))
+    cell.start()
+    with pytest.raises(DataError, match="message 0 on /pts is not a consistent"):
+        cell.process()
+    cell.stop()
