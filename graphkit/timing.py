@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import statistics
+from array import array
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -15,23 +16,35 @@ from typing import Any
 KEEP = 10_000
 
 
-@dataclass
 class CellTiming:
-    """Durations of one cell's ``process`` calls, in nanoseconds."""
+    """Durations of one cell's ``process`` calls, in nanoseconds.
 
-    cell_id: str
-    cell_type: str
-    calls: int = 0
-    total_ns: int = 0
-    samples: list[int] = field(default_factory=list)
+    Counts and totals are exact; the newest ``KEEP`` durations sit in a preallocated ring
+    of 8-byte integers (80 kB per cell), so memory does not grow with the run.
+    """
+
+    __slots__ = ("cell_id", "cell_type", "calls", "total_ns", "_ring")
+
+    def __init__(self, cell_id: str, cell_type: str):
+        self.cell_id = cell_id
+        self.cell_type = cell_type
+        self.calls = 0
+        self.total_ns = 0
+        self._ring = array("q", bytes(8 * KEEP))
 
     def record(self, ns: int) -> None:
+        self._ring[self.calls % KEEP] = ns
         self.calls += 1
         self.total_ns += ns
-        samples = self.samples
-        samples.append(ns)
-        if len(samples) > 2 * KEEP:
-            del samples[:-KEEP]
+
+    @property
+    def samples(self) -> list[int]:
+        """The newest durations (at most KEEP), oldest first."""
+        n = self.calls
+        if n <= KEEP:
+            return self._ring[:n].tolist()
+        i = n % KEEP
+        return (self._ring[i:] + self._ring[:i]).tolist()
 
     def add_samples(self, samples: list[int]) -> None:
         """Add durations recorded elsewhere (another process or thread)."""
@@ -39,7 +52,7 @@ class CellTiming:
             self.record(ns)
 
     def summary(self, frame_total_ns: int) -> dict[str, Any]:
-        recent = self.samples[-KEEP:]
+        recent = self.samples
         ms = 1e-6
         p95 = (statistics.quantiles(recent, n=20, method="inclusive")[18]
                if len(recent) >= 2 else (recent[0] if recent else 0))
@@ -60,19 +73,21 @@ class RunStats:
     """Timings of a whole run: one :class:`CellTiming` per cell plus frame wall times."""
 
     cells: dict[str, CellTiming] = field(default_factory=dict)
-    frame_ns: list[int] = field(default_factory=list)
-    frames_total_ns: int = 0
-    frames: int = 0
+    frame_timing: CellTiming = field(default_factory=lambda: CellTiming("frame", "frame"))
+
+    @property
+    def frames(self) -> int:
+        return self.frame_timing.calls
+
+    @property
+    def frames_total_ns(self) -> int:
+        return self.frame_timing.total_ns
 
     def record_frame(self, ns: int) -> None:
-        self.frames += 1
-        self.frames_total_ns += ns
-        self.frame_ns.append(ns)
-        if len(self.frame_ns) > 2 * KEEP:
-            del self.frame_ns[:-KEEP]
+        self.frame_timing.record(ns)
 
     def as_dict(self) -> dict[str, Any]:
-        recent = self.frame_ns[-KEEP:]
+        recent = self.frame_timing.samples
         return {
             "frames": self.frames,
             "frame_total_ms": self.frames_total_ns * 1e-6,
