@@ -54,6 +54,12 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--on-error", choices=("stop", "skip"), default="stop",
                      help="a failing cell stops the run (default) or skips the frame")
     run.add_argument("--no-timing", action="store_true", help="do not time cells")
+    run.add_argument("--scheduler", choices=("sequential", "dask"), default="sequential",
+                     help="sequential (default) or dask: frames spread over workers")
+    run.add_argument("--workers", type=int, metavar="N",
+                     help="dask: processes of the local cluster (default 2)")
+    run.add_argument("--address", metavar="tcp://HOST:PORT",
+                     help="dask: join a running scheduler instead of a local cluster")
     run.add_argument("--quiet", "-q", action="store_true",
                      help="no warnings, progress bar or timing table")
     run.add_argument("--allow-absolute-paths", action="store_true",
@@ -156,8 +162,17 @@ def cmd_run(opts: argparse.Namespace) -> int:
             print(str(w), file=sys.stderr)
     out_dir = Path(opts.out) if opts.out else _default_out(graph.name)
     context = RunContext(out_dir, graph.name, allow_outside=opts.allow_absolute_paths)
-    scheduler = SequentialScheduler(timing=not opts.no_timing, on_error=opts.on_error)
-    progress = None if opts.quiet else _progress(opts.frames)
+    if opts.scheduler == "dask":
+        from graphkit.schedulers.dask_scheduler import DaskScheduler
+        if opts.workers is not None and opts.workers < 1:
+            raise UsageError(f"--workers must be >= 1; got {opts.workers}")
+        scheduler: Any = DaskScheduler(opts.workers, opts.address, opts.on_error,
+                                       not opts.no_timing)
+    else:
+        if opts.workers is not None or opts.address is not None:
+            raise UsageError("--workers and --address need --scheduler dask")
+        scheduler = SequentialScheduler(timing=not opts.no_timing, on_error=opts.on_error)
+    progress = None if opts.quiet or opts.scheduler == "dask" else _progress(opts.frames)
     failure: CellFailure | None = None
     try:
         result = scheduler.run(graph, frames=opts.frames, context=context,
@@ -166,6 +181,9 @@ def cmd_run(opts: argparse.Namespace) -> int:
     except CellFailure as err:
         failure = err
         result = err.result  # type: ignore[attr-defined]
+    except GraphkitError as err:  # the dask scheduler's stop at a failing frame
+        print(f"graphkit: {err}", file=sys.stderr)
+        return EXIT_FAILED
     finally:
         if progress:
             progress.close()

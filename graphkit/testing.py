@@ -119,6 +119,12 @@ class Source(Cell):
         self.i += 1
         return {"value": self.i - 1}
 
+    def frame_count(self) -> int:
+        return self.params.count
+
+    def seek(self, index: int) -> None:
+        self.i = index
+
 
 class AddOne(Cell):
     """x + 1."""

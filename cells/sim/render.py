@@ -10,6 +10,7 @@ angle and shading) and the object hit (ground-truth labels). Projector shadows u
 
 from __future__ import annotations
 
+import os
 from typing import Any
 
 import numpy as np
@@ -29,6 +30,15 @@ from cells.types import GroundTruth, Mesh, ObjectTruth, RGBDFrame
 
 BACKGROUND_RGB = np.array([40, 40, 46], np.uint8)
 SHADE_LEVELS = 64
+
+
+def thread_budget() -> int:
+    """Threads for Open3D ray casting: ``OMP_NUM_THREADS`` when set (as Dask workers and
+    batch systems set it), else 0 = all cores."""
+    try:
+        return max(0, int(os.environ.get("OMP_NUM_THREADS", "0")))
+    except ValueError:
+        return 0
 
 
 class SceneRenderer:
@@ -76,7 +86,7 @@ class SceneRenderer:
         """Noise-free render (cached): depth, labels, incidence angle, color."""
         if self._ideal is None:
             h, w = self.intrinsics.height, self.intrinsics.width
-            ans = self._rc.cast_rays(self._rays)
+            ans = self._rc.cast_rays(self._rays, nthreads=thread_budget())
             t = ans["t_hit"].numpy()
             hit = np.isfinite(t)
             # Misses have the invalid id 2^32 - 1: clamp them onto the extra "no hit" entry.
@@ -136,8 +146,8 @@ class SceneRenderer:
         rays = np.empty((len(points), 6), np.float32)
         rays[:, :3] = projector
         rays[:, 3:] = points - projector  # t = 1 at the point itself
-        blocked = self._rc.test_occlusions(o3d.core.Tensor(rays), tnear=0.0,
-                                           tfar=0.999).numpy().astype(bool)
+        blocked = self._rc.test_occlusions(o3d.core.Tensor(rays), tnear=0.0, tfar=0.999,
+                                           nthreads=thread_budget()).numpy().astype(bool)
         out = np.zeros(t.size, bool)
         out[np.flatnonzero(valid)] = blocked
         return out.reshape(ideal["depth"].shape)
@@ -165,7 +175,8 @@ class SceneRenderer:
             region = self._bbox_pixels(world.vertices)
             covered = 0
             if region.size:
-                t = alone.cast_rays(o3d.core.Tensor(rays[region]))["t_hit"].numpy()
+                t = alone.cast_rays(o3d.core.Tensor(rays[region]),
+                                    nthreads=thread_budget())["t_hit"].numpy()
                 covered = int(np.isfinite(t).sum())
             out.append(ObjectTruth(label, obj.model or obj.name, obj.category,
                                    self.world_to_cam @ obj.matrix, mesh,

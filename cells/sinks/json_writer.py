@@ -32,6 +32,11 @@ class ObjectsJsonWriter(Cell):
     def start(self) -> None:
         self._frame = 0
 
+    def _number(self) -> int:
+        """The run's frame index (so parallel runs name files alike), else a count."""
+        frame = self.context.frame if self.context is not None else -1
+        return frame if frame >= 0 else self._frame
+
     def process(self, objects: list, detections: list | None) -> None:
         entries = []
         for i, obj in enumerate(objects):
@@ -41,6 +46,6 @@ class ObjectsJsonWriter(Cell):
                 entry.update({"class": det.model, "score": float(det.score),
                               "pose": det.pose.tolist()})
             entries.append(entry)
-        path = self.context.output_path(f"{self.params.prefix}{self._frame:06d}.json")
+        path = self.context.output_path(f"{self.params.prefix}{self._number():06d}.json")
         atomic_write_text(path, json.dumps(entries, indent=1))
         self._frame += 1

@@ -33,7 +33,12 @@ class PcdWriter(Cell):
     def start(self) -> None:
         self._frame = 0
 
+    def _number(self) -> int:
+        """The run's frame index (so parallel runs name files alike), else a count."""
+        frame = self.context.frame if self.context is not None else -1
+        return frame if frame >= 0 else self._frame
+
     def process(self, cloud: PointCloud) -> None:
-        name = f"{self.params.prefix}{self._frame:06d}.pcd"
+        name = f"{self.params.prefix}{self._number():06d}.pcd"
         write_pcd(self.context.output_path(name), cloud, self.params.encoding)
         self._frame += 1

@@ -142,6 +142,19 @@ class KinectSource(Cell):
         self._emitted += 1
         return {"frame": sample.frame, "cloud": sample.cloud, "truth": sample.truth}
 
+    # -- frame addressing (used by schedulers that spread frames over workers) ----------
+    def frame_count(self) -> int | None:
+        """Frames this source will give (None: endless or unknown; loop counts once)."""
+        if self._backend is None:
+            raise RuntimeError("frame_count() needs start() first")
+        if self.params.backend in ("rosbag", "freenect") or self.params.loop:
+            return None  # read in order only, or endless
+        return self._backend.count()
+
+    def seek(self, index: int) -> None:
+        """Make the next ``process`` return frame ``index``."""
+        self._index = index
+
     def _pace(self, stamp: float | None) -> None:
         now = time.monotonic()
         if self._t0 is None:

@@ -1,0 +1,60 @@
+"""The dask scheduler on a LocalCluster of processes: same outputs as the sequential one,
+failing frames reported and skipped."""
+
+import pytest
+
+from graphkit import GraphBuilder, GraphkitError
+from graphkit.builtins import Counter
+from graphkit.schedulers import SequentialScheduler
+from graphkit.schedulers.dask_scheduler import DaskScheduler
+from graphkit.testing import AddOne, FailAt, Source, Sum2
+
+pytest.importorskip("distributed")
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    from distributed import LocalCluster
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as c:
+        yield c.scheduler_address
+
+
+def _diamond(count):
+    return (GraphBuilder("diamond").add("src", Source, count=count)
+            .add("left", AddOne).add("right", AddOne).add("join", Sum2)
+            .connect("src.value", "left.x", "right.x")
+            .connect("left.y", "join.a").connect("right.y", "join.b").build())
+
+
+def test_same_outputs_as_sequential_in_frame_order(cluster):
+    graph = _diamond(23)
+    seq = SequentialScheduler().run(graph, collect=["join.y"])
+    dist = DaskScheduler(address=cluster, chunk=3).run(graph, collect=["join.y"])
+    assert dist.collected["join.y"] == seq.collected["join.y"] == [2 * i + 2 for i in
+                                                                    range(23)]
+    assert dist.iterations == 23 and dist.stopped_by == "end-of-stream"
+    assert dist.stats.cells["join"].calls == 23  # timings merged from the workers
+
+
+def test_frames_limit(cluster):
+    dist = DaskScheduler(address=cluster).run(_diamond(50), frames=7, collect=["join.y"])
+    assert len(dist.collected["join.y"]) == 7 and dist.stopped_by == "frames"
+
+
+def test_failing_frame_is_reported_and_skipped(cluster):
+    graph = (GraphBuilder().add("src", Source, count=6).add("bad", FailAt, at=4)
+             .connect("src.value", "bad.x").build())
+    result = DaskScheduler(address=cluster, on_error="skip").run(graph, collect=["bad.y"])
+    assert [v for v in result.collected["bad.y"] if isinstance(v, int)] == [0, 1, 2, 3, 5]
+    assert len(result.failures) == 1
+    text = str(result.failures[0])
+    assert "frame 4 failed in cell 'bad'" in text and "ValueError: boom at 4" in text
+    with pytest.raises(GraphkitError, match=r"frame 4 failed in cell 'bad'"):
+        DaskScheduler(address=cluster).run(graph)
+
+
+def test_sources_that_cannot_seek_are_refused(cluster):
+    graph = GraphBuilder().add("c", Counter, stop=3, discard=["count"]).build()
+    with pytest.raises(GraphkitError, match=r"source 'c' \(Counter\) cannot address frames"):
+        DaskScheduler(address=cluster).run(graph)
