@@ -135,6 +135,7 @@ class Cell:
     outputs: ClassVar[tuple[Port, ...]] = ()
     Params: ClassVar[type[pydantic.BaseModel]] = Params
     name: ClassVar[str] = "Cell"
+    abstract: ClassVar[bool] = False  # a base for other cells, not registered itself
 
     context: RunContext | None = None
     node_id: str = ""  # the cell's id in the running graph, set by the scheduler
@@ -143,6 +144,7 @@ class Cell:
         super().__init_subclass__(**kwargs)
         if "name" not in cls.__dict__:
             cls.name = cls.__name__
+        cls.abstract = bool(cls.__dict__.get("abstract", False))
         cls.inputs = _check_ports(cls.__name__, cls.inputs, "inputs")
         cls.outputs = _check_ports(cls.__name__, cls.outputs, "outputs")
         params = cls.Params

@@ -24,6 +24,7 @@ def test_project_cells_are_registered():
     for mod in pkgutil.walk_packages(cells.__path__, "cells."):
         module = __import__(mod.name, fromlist=["_"])
         for _, obj in inspect.getmembers(module, inspect.isclass):
-            if issubclass(obj, Cell) and obj.__module__ == module.__name__:
+            if (issubclass(obj, Cell) and obj.__module__ == module.__name__
+                    and not obj.abstract):
                 found.add(obj.name)
     assert found <= set(REGISTERED), found - set(REGISTERED)

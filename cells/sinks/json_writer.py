@@ -3,17 +3,16 @@
 from __future__ import annotations
 
 import json
-from typing import Any
 
 from pydantic import Field, field_validator
 
+from cells.sinks.base import FrameFileSink
 from cells.sinks.paths import check_prefix
-
-from graphkit import Cell, Input, Params
+from graphkit import Input, Params
 from graphkit.atomic import atomic_write_text
 
 
-class ObjectsJsonWriter(Cell):
+class ObjectsJsonWriter(FrameFileSink):
     """Write ``<prefix>NNNNNN.json``: one entry per object (centroid, box, primitive) with
     its recognized class and score when detections are connected."""
 
@@ -25,18 +24,6 @@ class ObjectsJsonWriter(Cell):
 
         _prefix = field_validator("prefix")(classmethod(lambda cls, v: check_prefix(v)))
 
-    def __init__(self, params: Any = None, **kwargs: Any):
-        super().__init__(params, **kwargs)
-        self._frame = 0
-
-    def start(self) -> None:
-        self._frame = 0
-
-    def _number(self) -> int:
-        """The run's frame index (so parallel runs name files alike), else a count."""
-        frame = self.context.frame if self.context is not None else -1
-        return frame if frame >= 0 else self._frame
-
     def process(self, objects: list, detections: list | None) -> None:
         entries = []
         for i, obj in enumerate(objects):
@@ -46,6 +33,5 @@ class ObjectsJsonWriter(Cell):
                 entry.update({"class": det.model, "score": float(det.score),
                               "pose": det.pose.tolist()})
             entries.append(entry)
-        path = self.context.output_path(f"{self.params.prefix}{self._number():06d}.json")
-        atomic_write_text(path, json.dumps(entries, indent=1))
-        self._frame += 1
+        atomic_write_text(self.frame_path(".json"), json.dumps(entries, indent=1))
+        self.advance()
