@@ -43,10 +43,10 @@ def organized_normals(points: np.ndarray, step: int = 2, smooth: int = 2,
         bad = (np.abs(dx[..., 2]) > limit) | (np.abs(dy[..., 2]) > limit)
     ax, ay, az = dx[..., 0], dx[..., 1], dx[..., 2]
     bx, by, bz = dy[..., 0], dy[..., 1], dy[..., 2]
-    nx = by * az - bz * ay  # n = dy × dx
-    ny = bz * ax - bx * az
-    nz = bx * ay - by * ax
-    with np.errstate(invalid="ignore", divide="ignore"):
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        nx = by * az - bz * ay  # n = dy × dx
+        ny = bz * ax - bx * az
+        nz = bx * ay - by * ax
         norm = np.sqrt(nx * nx + ny * ny + nz * nz)
         norm[bad] = np.nan
         pc = p[inner]

@@ -72,7 +72,8 @@ def test_prism_and_euclidean_clustering_find_both_boxes():
 
 def test_no_plane_gives_empty_labels():
     cloud = PointCloud(np.random.default_rng(0).normal(size=(100, 3)).astype(np.float32))
-    assert SupportPlane(min_inliers=90).process(cloud=cloud, frame=None)["plane"] is None
+    with pytest.warns(UserWarning, match="SupportPlane: no support plane found"):
+        assert SupportPlane(min_inliers=90).process(cloud=cloud, frame=None)["plane"] is None
     assert not PrismExtraction().process(cloud=cloud, plane=None)["mask"].any()
 
 
