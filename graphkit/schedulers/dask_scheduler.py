@@ -2,7 +2,9 @@
 sequential scheduler, in frame order.
 
 Sources that can address frames by index (cells with ``frame_count()`` and ``seek(i)``:
-datasets, file lists, simulated seeds) are split across workers in contiguous chunks.
+datasets, file lists, simulated seeds) are split across workers in contiguous chunks;
+other sources (bags, devices) are read on the client and their frames sent to the
+workers, a bounded number of chunks in flight.
 Each worker process builds the graph's cells once (kept in the worker's memory under the
 run's token) and runs its frames with the sequential engine; sinks write from the workers
 into the run folder, which must be visible to them. Per-cell timings are merged on the
@@ -42,28 +44,42 @@ def _source_steps(plan: Any) -> list[Any]:
 
 
 def _worker_run(token: str, graph: Graph, out_dir: str, allow_outside: bool,
-                indices: list[int], collect: list[str], timing: bool
+                indices: list[int], collect: list[str], timing: bool,
+                injected: list[dict[int, Any]] | None = None
                 ) -> tuple[list[FrameOutcome], dict[str, list[int]], list[str]]:
-    """Run frames ``indices`` of ``graph`` on this worker (its cells built once per run)."""
+    """Run frames ``indices`` of ``graph`` on this worker (its cells built once per run).
+
+    With ``injected`` (one {slot: value} per frame, read by the client from streaming
+    sources), the sources are not run here: their outputs are the injected values.
+    """
+    streaming = injected is not None
     entry = _WORKER_PLANS.get(token)
     if entry is None:
         plan = compile_plan(graph)
         context = RunContext(out_dir, graph.name, allow_outside)
+        sources = {s.node_id for s in _source_steps(plan)}
         for step in plan.steps:
             step.cell.context = context
             step.cell.node_id = step.node_id
-            step.cell.start()
-        entry = _WORKER_PLANS[token] = (plan, context)
-    plan, context = entry
+            if not (streaming and step.node_id in sources):  # a device stays with the client
+                step.cell.start()
+        steps = [s for s in plan.steps if s.node_id not in sources] if streaming \
+            else plan.steps
+        entry = _WORKER_PLANS[token] = (plan, context, steps)
+    plan, context, steps = entry
     slots: list[Any] = [ABSENT] * plan.n_slots
     slot_of = {name: plan.slot_of[tuple(name.split(".", 1))] for name in collect}
     before = {s.node_id: s.timing.calls for s in plan.steps}
     out = []
-    for i in indices:
-        for step in _source_steps(plan):
-            step.cell.seek(i)
+    for k, i in enumerate(indices):
+        if streaming:
+            for slot, value in injected[k].items():
+                slots[slot] = value
+        else:
+            for step in _source_steps(plan):
+                step.cell.seek(i)
         context.frame = i
-        status = run_iteration(plan.steps, slots, i, StopFlag(), timing)
+        status = run_iteration(steps, slots, i, StopFlag(), timing)
         if isinstance(status, CellFailure):
             tb = "".join(traceback.format_exception(status.cause))
             out.append(FrameOutcome(i, "failed", {}, f"{status}\n{tb}", status.cell_id))
@@ -82,7 +98,7 @@ def _worker_run(token: str, graph: Graph, out_dir: str, allow_outside: bool,
 def _worker_stop(token: str) -> None:
     entry = _WORKER_PLANS.pop(token, None)
     if entry is not None:
-        for step in reversed(entry[0].steps):
+        for step in reversed(entry[2]):  # the steps that were started
             step.cell.stop()
 
 
@@ -99,29 +115,24 @@ class DaskScheduler:
         self.workers, self.address = workers, address
         self.on_error, self.timing, self.chunk = on_error, timing, chunk
 
-    def _frame_count(self, graph: Graph, frames: int | None) -> int:
+    def _frame_count(self, graph: Graph, frames: int | None) -> int | None:
+        """Frames to run when every source can seek; None when one can only stream."""
         plan = compile_plan(graph)
-        sources = _source_steps(plan)
         counts = []
-        for step in sources:
+        for step in _source_steps(plan):
             cell = step.cell
             if not (hasattr(cell, "seek") and hasattr(cell, "frame_count")):
-                raise GraphkitError(f"source '{step.node_id}' ({type(cell).name}) cannot "
-                                    "address frames by index; run it with the sequential "
-                                    "scheduler")
+                return None
             cell.start()
             try:
-                counts.append(cell.frame_count())
+                count = cell.frame_count()
             finally:
                 cell.stop()
-        known = [c for c in counts if c is not None]
-        limit = min(known) if known else None
-        if frames is not None:
-            limit = frames if limit is None else min(limit, frames)
-        if limit is None:
-            raise GraphkitError("the sources are endless (or stream in order); give "
-                                "--frames N to run them on a cluster")
-        return limit
+            if count is None:
+                return None
+            counts.append(count)
+        limit = min(counts) if counts else frames
+        return limit if frames is None else min(limit or frames, frames)
 
     def run(self, graph: Graph, *, frames: int | None = None,
             context: RunContext | None = None, collect: list[str] | tuple = (),
@@ -139,12 +150,20 @@ class DaskScheduler:
             n_workers=self.workers or 2, threads_per_worker=1, processes=True,
             dashboard_address=None)
         client = Client(self.address or cluster)
+        streamer = None
         try:
             graph_future = client.scatter(graph, broadcast=True)
-            chunks = [list(range(i, min(i + self.chunk, n))) for i in range(0, n, self.chunk)]
-            futures = [client.submit(_worker_run, token, graph_future, str(context.out_dir),
-                                     context.allow_outside, c, list(collect), self.timing,
-                                     pure=False) for c in chunks]
+            args = (token, graph_future, str(context.out_dir), context.allow_outside,
+                    list(collect), self.timing)
+            if n is not None:
+                chunks = [list(range(i, min(i + self.chunk, n)))
+                          for i in range(0, n, self.chunk)]
+                futures: Any = [client.submit(_worker_run, *args[:4], c, *args[4:],
+                                              pure=False) for c in chunks]
+            else:  # streaming sources: read here, frames handed to the workers
+                streamer = _Streamer(graph, context, frames, self.chunk, result)
+                futures = streamer.submit_all(client, args,
+                                              2 * max(1, len(client.nthreads())))
             warnings: list[str] = []
             for future in futures:  # in frame order
                 outcomes, chunk_timings, chunk_warnings = future.result()
@@ -171,9 +190,16 @@ class DaskScheduler:
                     for name in collect:
                         result.collected[name].append(o.values.get(name, ABSENT))
             result.warnings = warnings
-            result.stopped_by = "frames" if frames is not None and n == frames else \
-                "end-of-stream"
+            if streamer is not None:
+                result.stopped_by = streamer.stopped_by
+                for nid, t in streamer.timings.items():
+                    result.stats.cells[nid].add_samples(t.samples)
+            else:
+                result.stopped_by = ("frames" if frames is not None and n == frames
+                                     else "end-of-stream")
         finally:
+            if streamer is not None:
+                streamer.stop()
             try:
                 client.run(_worker_stop, token)
             finally:
@@ -181,3 +207,59 @@ class DaskScheduler:
                 if cluster is not None:
                     cluster.close()
         return result
+
+
+class _Streamer:
+    """Runs a graph's streaming sources on the client and yields worker futures, keeping
+    at most ``window`` chunks in flight (back-pressure on the source)."""
+
+    def __init__(self, graph: Graph, context: RunContext, frames: int | None, chunk: int,
+                 result: RunResult):
+        self.plan = compile_plan(graph)
+        self.sources = _source_steps(self.plan)
+        self.frames, self.chunk, self.context = frames, chunk, context
+        self.slots: list[Any] = [ABSENT] * self.plan.n_slots
+        self.out_slots = [idx for s in self.sources for _, idx in s.outs]
+        self.stopped_by = "end-of-stream"
+        self.timings = {s.node_id: s.timing for s in self.sources}
+        for step in self.sources:
+            step.cell.context = context
+            step.cell.node_id = step.node_id
+            step.cell.start()
+
+    def _read(self, frame: int) -> dict[int, Any] | None:
+        status = run_iteration(self.sources, self.slots, frame, StopFlag(), True)
+        if isinstance(status, CellFailure):
+            raise status
+        if status is ENDED:
+            return None
+        return {idx: self.slots[idx] for idx in self.out_slots}
+
+    def submit_all(self, client: Any, args: tuple, window: int) -> Any:
+        from collections import deque
+        pending: deque = deque()
+        frame = 0
+        while True:
+            indices, values = [], []
+            while len(indices) < self.chunk:
+                if self.frames is not None and frame >= self.frames:
+                    self.stopped_by = "frames"
+                    break
+                got = self._read(frame)
+                if got is None:
+                    break
+                indices.append(frame)
+                values.append(got)
+                frame += 1
+            if indices:
+                pending.append(client.submit(_worker_run, *args[:4], indices, *args[4:],
+                                             values, pure=False))
+            while pending and (len(pending) >= window or not indices or
+                               len(indices) < self.chunk):
+                yield pending.popleft()
+            if len(indices) < self.chunk:
+                return
+
+    def stop(self) -> None:
+        for step in reversed(self.sources):
+            step.cell.stop()

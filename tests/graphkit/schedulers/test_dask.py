@@ -54,7 +54,14 @@ def test_failing_frame_is_reported_and_skipped(cluster):
         DaskScheduler(address=cluster).run(graph)
 
 
-def test_sources_that_cannot_seek_are_refused(cluster):
-    graph = GraphBuilder().add("c", Counter, stop=3, discard=["count"]).build()
-    with pytest.raises(GraphkitError, match=r"source 'c' \(Counter\) cannot address frames"):
-        DaskScheduler(address=cluster).run(graph)
+def test_streaming_sources_are_read_on_the_client(cluster):
+    from graphkit.builtins import Counter
+    graph = (GraphBuilder("stream").add("c", Counter, stop=11).add("a", AddOne)
+             .connect("c.count", "a.x").build())
+    seq = SequentialScheduler().run(graph, collect=["a.y"])
+    dist = DaskScheduler(address=cluster, chunk=2).run(graph, collect=["a.y"])
+    assert dist.collected["a.y"] == seq.collected["a.y"] == list(range(1, 12))
+    assert dist.stopped_by == "end-of-stream"
+    assert dist.stats.cells["c"].calls == 12 and dist.stats.cells["a"].calls == 11
+    limited = DaskScheduler(address=cluster, chunk=3).run(graph, frames=5, collect=["a.y"])
+    assert limited.collected["a.y"] == [1, 2, 3, 4, 5] and limited.stopped_by == "frames"
