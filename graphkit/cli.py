@@ -213,7 +213,10 @@ def cmd_run(opts: argparse.Namespace) -> int:
 
 
 def _print_cause(failure: CellFailure) -> None:
+    """The traceback of an unexpected exception; our own errors already say it all."""
     import traceback
+    if isinstance(failure.cause, GraphkitError):
+        return
     tb = "".join(traceback.format_exception(failure.cause))
     print("  caused by:\n" + "\n".join("    " + line for line in tb.rstrip().splitlines()),
           file=sys.stderr)

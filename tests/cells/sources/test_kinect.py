@@ -189,3 +189,15 @@ def test_realtime_paces_at_the_rate(tmp_path):
     t0 = time.monotonic()
     assert len(_drain(cell)) == 4
     assert time.monotonic() - t0 >= 3 / 20.0 * 0.95
+
+
+def test_missing_file_in_a_run_is_one_clear_line(capsys):
+    from graphkit.cli import main
+    from tests.conftest import REPO
+    code = main(["run", str(REPO / "graphs" / "tabletop.yaml"), "-q", "--set",
+                 "kinect.backend=pcd", "--set", "kinect.path=nope.pcd"])
+    err = capsys.readouterr().err
+    assert code == 1
+    assert "cell 'kinect' (KinectSource) failed in start: DataError: file 'nope.pcd' does " \
+           "not exist" in err
+    assert "Traceback" not in err
