@@ -129,6 +129,7 @@ class Print(Cell):
     """Print the input to standard output, formatted with ``format`` (``{value}``)."""
 
     inputs = (Input("value", Any, "what to print"),)
+    placement = "client"  # prints on the console of whoever started the run
 
     class Params(Params):
         format: str = Field("{value}", description="Python format string; fields "
@@ -146,14 +147,16 @@ class Print(Cell):
 
     def __init__(self, params: Any = None, **kwargs: Any):
         super().__init__(params, **kwargs)
-        self._frame = 0
+        self._calls = 0
 
     def start(self) -> None:
-        self._frame = 0
+        self._calls = 0
 
     def process(self, value: Any) -> None:
-        sys.stdout.write(self.params.format.format(value=value, frame=self._frame) + "\n")
-        self._frame += 1
+        frame = self.context.frame if self.context is not None else -1
+        frame = frame if frame >= 0 else self._calls
+        sys.stdout.write(self.params.format.format(value=value, frame=frame) + "\n")
+        self._calls += 1
 
     @classmethod
     def examples(cls) -> list[tuple[dict[str, Any], dict[str, Any]]]:

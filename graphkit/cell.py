@@ -136,6 +136,11 @@ class Cell:
     Params: ClassVar[type[pydantic.BaseModel]] = Params
     name: ClassVar[str] = "Cell"
     abstract: ClassVar[bool] = False  # a base for other cells, not registered itself
+    #: Where a distributed scheduler runs the cell: "worker" (with the frames; sinks write
+    #: into the shared output folder) or "client" (in frame order on the machine that
+    #: started the run: console output, one file appended frame after frame). Only sinks
+    #: (cells without outputs) may run on the client.
+    placement: ClassVar[str] = "worker"
 
     context: RunContext | None = None
     node_id: str = ""  # the cell's id in the running graph, set by the scheduler
@@ -147,6 +152,12 @@ class Cell:
         cls.abstract = bool(cls.__dict__.get("abstract", False))
         cls.inputs = _check_ports(cls.__name__, cls.inputs, "inputs")
         cls.outputs = _check_ports(cls.__name__, cls.outputs, "outputs")
+        if cls.placement not in ("worker", "client"):
+            raise CellDefinitionError(f"{cls.__name__}.placement must be 'worker' or "
+                                      f"'client'; got {cls.placement!r}")
+        if cls.placement == "client" and cls.outputs:
+            raise CellDefinitionError(f"{cls.__name__}: only sinks (no outputs) may have "
+                                      "placement 'client'")
         params = cls.Params
         if not (isinstance(params, type) and issubclass(params, pydantic.BaseModel)):
             raise CellDefinitionError(f"{cls.__name__}.Params must be a pydantic model")

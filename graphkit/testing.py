@@ -18,12 +18,13 @@ against that scheduler.
 from __future__ import annotations
 
 import copy
+import tempfile
 from collections.abc import Callable
 from typing import Any
 
 import yaml
 
-from graphkit.cell import Cell, EndOfStream, Params
+from graphkit.cell import Cell, EndOfStream, Params, RunContext
 from graphkit.errors import CellFailure
 from graphkit.graph import GraphBuilder
 from graphkit.ports import Input, Output
@@ -81,14 +82,17 @@ def check_cell(cls: type[Cell]) -> None:
     for params, inputs in cls.examples():
         cell = cls(params)
         before = copy.deepcopy(inputs)
-        cell.start()
-        try:
+        with tempfile.TemporaryDirectory() as run_dir:  # sinks write here
+            cell.context = RunContext(run_dir, "check")
+            cell.node_id = "example"
+            cell.start()
             try:
-                out = cell.process(**inputs)
-            except EndOfStream:
-                out = {}
-        finally:
-            cell.stop()
+                try:
+                    out = cell.process(**inputs)
+                except EndOfStream:
+                    out = {}
+            finally:
+                cell.stop()
         assert _equal(inputs, before), f"{name}.process mutated its inputs"
         if cls.outputs:
             assert isinstance(out, dict), f"{name}.process returned {type(out).__name__}"

@@ -202,12 +202,12 @@ def run_iteration(steps: list[Step], slots: list[Any], frame: int, flag: StopFla
         except Exception as err:
             if timing:
                 step.timing.record(clock() - t0)
-            return _failure(step, frame, kwargs, err)
+            return cell_failure(step, frame, kwargs, err)
         if timing:
             step.timing.record(clock() - t0)
         if step.outs:
             if type(out) is not dict and not isinstance(out, Mapping):
-                return _failure(step, frame, kwargs, TypeError(
+                return cell_failure(step, frame, kwargs, TypeError(
                     f"process returned {type(out).__name__}, not a dict of outputs "
                     f"{[n for n, _ in step.outs]}"))
             found = 0
@@ -218,13 +218,13 @@ def run_iteration(steps: list[Step], slots: list[Any], frame: int, flag: StopFla
                 slots[idx] = value
             if found != len(out):
                 unknown = sorted(set(out) - {n for n, _ in step.outs})
-                return _failure(step, frame, kwargs, KeyError(
+                return cell_failure(step, frame, kwargs, KeyError(
                     f"process returned unknown output(s) {unknown}; declared outputs are "
                     f"{[n for n, _ in step.outs]}"))
     return OK
 
 
-def _failure(step: Step, frame: int, kwargs: dict[str, Any], err: Exception) -> CellFailure:
+def cell_failure(step: Step, frame: int, kwargs: dict[str, Any], err: Exception) -> CellFailure:
     summary = ", ".join(f"{k}={summarize_value(v)}" for k, v in kwargs.items())
     failure = CellFailure(step.node_id, type(step.cell).name, frame, "process", summary, err)
     failure.__cause__ = err

@@ -65,3 +65,57 @@ def test_streaming_sources_are_read_on_the_client(cluster):
     assert dist.stats.cells["c"].calls == 12 and dist.stats.cells["a"].calls == 11
     limited = DaskScheduler(address=cluster, chunk=3).run(graph, frames=5, collect=["a.y"])
     assert limited.collected["a.y"] == [1, 2, 3, 4, 5] and limited.stopped_by == "frames"
+
+
+def _with_client_sinks(count):
+    from cells.sinks.jsonl_writer import JsonLinesWriter
+    from graphkit.builtins import Print
+    b = (GraphBuilder("sinks").add("src", Source, count=count).add("a", AddOne)
+         .add("show", Print, format="{frame}:{value}").add("log", JsonLinesWriter)
+         .connect("src.value", "a.x").connect("a.y", "show.value", "log.value"))
+    return b.build()
+
+
+def test_client_sinks_run_in_frame_order_on_the_client(cluster, tmp_path, capfd):
+    import json
+
+    from graphkit.cell import RunContext
+    graph = _with_client_sinks(13)
+    SequentialScheduler().run(graph, context=RunContext(tmp_path / "seq"))
+    seq_out = capfd.readouterr().out
+    result = DaskScheduler(address=cluster, chunk=2).run(
+        graph, context=RunContext(tmp_path / "dist"))
+    dist_out = capfd.readouterr().out  # printed by this process, not by the workers
+    assert dist_out == seq_out == "".join(f"{i}:{i + 1}\n" for i in range(13))
+    seq_log = (tmp_path / "seq" / "log.jsonl").read_text()
+    assert (tmp_path / "dist" / "log.jsonl").read_text() == seq_log
+    assert [json.loads(x) for x in seq_log.splitlines()][2] == {"frame": 2, "value": 3}
+    assert result.stats.cells["show"].calls == 13  # timed on the client
+
+
+def test_client_sink_failure_names_cell_and_frame(cluster, tmp_path):
+    import numpy as np
+
+    from cells.sinks.jsonl_writer import JsonLinesWriter
+    from graphkit import CellFailure
+    from graphkit.cell import RunContext
+    from graphkit.functional import cell
+
+    @cell
+    def explode_at_3(x: int) -> object:
+        """Emit an array too big for JSON on frame 3."""
+        return np.zeros(20_000) if x == 3 else x
+
+    graph = (GraphBuilder("bad").add("src", Source, count=5).add("e", explode_at_3)
+             .add("log", JsonLinesWriter).connect("src.value", "e.x")
+             .connect("e.out", "log.value").build())
+    with pytest.raises(CellFailure) as info:
+        DaskScheduler(address=cluster).run(graph, context=RunContext(tmp_path / "a"))
+    assert info.value.cell_id == "log" and info.value.frame == 3
+    assert "too big for JSON" in str(info.value)
+    lines = (tmp_path / "a" / "log.jsonl").read_text().splitlines()
+    assert len(lines) == 3  # what the sink wrote before the failure is kept
+    skipped = DaskScheduler(address=cluster, on_error="skip").run(
+        graph, context=RunContext(tmp_path / "b"))
+    assert len(skipped.failures) == 1 and skipped.iterations == 5
+    assert len((tmp_path / "b" / "log.jsonl").read_text().splitlines()) == 4
