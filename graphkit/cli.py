@@ -1,4 +1,4 @@
-"""The ``graphkit`` command line: run, check, cells, inspect, viz, schema.
+"""The ``graphkit`` command line: run, compare, check, cells, inspect, viz, schema.
 
 Exit codes: 0 success; 1 a cell failed while running; 2 bad input (command line, graph
 file, params), reported before anything runs; 3 a needed external program is missing;
@@ -65,6 +65,28 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--allow-absolute-paths", action="store_true",
                      help="let sinks write outside the output folder")
 
+    compare = sub.add_parser("compare", help="run variants of a graph on the same frames "
+                             "and compare their metrics and timings")
+    compare.add_argument("file")
+    compare.add_argument("--vary", action="append", default=[], metavar="CELL.KEY=A,B",
+                         help="one variant per value (segment.cell=A,B or "
+                              "segment.min_size=40,60); several multiply; required")
+    _graph_options(compare)
+    compare.add_argument("--frames", type=int, metavar="N", help="frames per variant "
+                         "(default: until the source ends)")
+    compare.add_argument("--out", metavar="DIR", help="where compare.json, compare.md, "
+                         "compare.png and each variant's outputs (vNN/) go (default "
+                         "runs/compare-<graph>-<timestamp>/)")
+    compare.add_argument("--metric", metavar="NAME",
+                         help="the quality metric to plot against time (default F)")
+    compare.add_argument("--scheduler", choices=("sequential", "dask"), default="sequential",
+                         help="dask: every variant spread over one cluster's workers")
+    compare.add_argument("--workers", type=int, metavar="N",
+                         help="dask: processes of the local cluster (default 2)")
+    compare.add_argument("--address", metavar="tcp://HOST:PORT",
+                         help="dask: a running scheduler instead of a local cluster")
+    compare.add_argument("--quiet", "-q", action="store_true", help="no progress lines")
+
     check = sub.add_parser("check", help="check graph files without running them")
     check.add_argument("files", nargs="+")
     _graph_options(check)
@@ -118,15 +140,9 @@ def _print_problems(problems: list[Any], source: str | None = None) -> None:
 
 
 def _load(opts: argparse.Namespace, path: str):
-    from graphkit.build import load_graph, parse_arg
-    args = {}
-    for text in opts.args:
-        try:
-            name, value = parse_arg(text)
-        except ValueError as err:
-            raise UsageError(str(err)) from err
-        args[name] = value
-    return load_graph(path, args=args, overrides=opts.sets, allow_import=opts.allow_import)
+    from graphkit.build import load_graph
+    return load_graph(path, args=_graph_args(opts), overrides=opts.sets,
+                      allow_import=opts.allow_import)
 
 
 def cmd_check(opts: argparse.Namespace) -> int:
@@ -162,15 +178,12 @@ def cmd_run(opts: argparse.Namespace) -> int:
             print(str(w), file=sys.stderr)
     out_dir = Path(opts.out) if opts.out else _default_out(graph.name)
     context = RunContext(out_dir, graph.name, allow_outside=opts.allow_absolute_paths)
+    _check_cluster_options(opts)
     if opts.scheduler == "dask":
         from graphkit.schedulers.dask_scheduler import DaskScheduler
-        if opts.workers is not None and opts.workers < 1:
-            raise UsageError(f"--workers must be >= 1; got {opts.workers}")
         scheduler: Any = DaskScheduler(opts.workers, opts.address, opts.on_error,
                                        not opts.no_timing)
     else:
-        if opts.workers is not None or opts.address is not None:
-            raise UsageError("--workers and --address need --scheduler dask")
         scheduler = SequentialScheduler(timing=not opts.no_timing, on_error=opts.on_error)
     progress = None if opts.quiet or opts.scheduler == "dask" else _progress(opts.frames)
     failure: CellFailure | None = None
@@ -255,6 +268,88 @@ def _print_table(stats: Any) -> None:
     console.print(table)
 
 
+def _graph_args(opts: argparse.Namespace) -> dict[str, Any]:
+    from graphkit.build import parse_arg
+    args = {}
+    for text in opts.args:
+        try:
+            name, value = parse_arg(text)
+        except ValueError as err:
+            raise UsageError(str(err)) from err
+        args[name] = value
+    return args
+
+
+def cmd_compare(opts: argparse.Namespace) -> int:
+    from graphkit import compare
+    if opts.frames is not None and opts.frames < 1:
+        raise UsageError(f"--frames must be >= 1; got {opts.frames}")
+    _check_cluster_options(opts)
+    variants = compare.make_variants(opts.vary)
+    name = Path(opts.file).stem
+    out_dir = Path(opts.out) if opts.out else Path("runs") / (
+        f"compare-{name}-{time.strftime('%Y%m%d-%H%M%S')}")
+
+    def report(r: Any) -> None:
+        if not opts.quiet:
+            shown = ", ".join(f"{k} {v:.3f}" for k, v in r.metrics.items())
+            print(f"  {r.variant.name}: {r.frames} frame(s), {r.ms_per_frame:.1f} ms/frame"
+                  + (f", {shown}" if shown else ""), file=sys.stderr)
+
+    client = cluster = None
+    scheduler = None
+    try:
+        if opts.scheduler == "dask":
+            from distributed import Client, LocalCluster
+
+            from graphkit.schedulers.dask_scheduler import DaskScheduler
+            if opts.address is None:
+                cluster = LocalCluster(n_workers=opts.workers or 2, threads_per_worker=1,
+                                       processes=True, dashboard_address=None)
+            client = Client(opts.address or cluster)
+            scheduler = DaskScheduler(on_error="skip", client=client)
+        results = compare.run_compare(opts.file, variants, frames=opts.frames,
+                                      out_dir=out_dir, base_sets=opts.sets,
+                                      args=_graph_args(opts),
+                                      allow_import=opts.allow_import, scheduler=scheduler,
+                                      on_variant=report)
+    finally:
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+    metric = compare.choose_metric(results, opts.metric)
+    header, rows = compare.table_rows(results)
+    _print_rows(f"{opts.file}: {len(results)} variant(s)", header, rows)
+    paths = compare.write_reports(opts.file, results, metric, out_dir)
+    if metric is None:
+        print("warning: no cell emitted 'metrics' (add an evaluation cell such as "
+              "SegmentationScore); only timings were compared", file=sys.stderr)
+    print("wrote " + ", ".join(str(p) for p in paths.values()))
+    return EXIT_FAILED if any(r.failures for r in results) else EXIT_OK
+
+
+def _check_cluster_options(opts: argparse.Namespace) -> None:
+    if opts.scheduler != "dask" and (opts.workers is not None or opts.address is not None):
+        raise UsageError("--workers and --address need --scheduler dask")
+    if opts.workers is not None and opts.workers < 1:
+        raise UsageError(f"--workers must be >= 1; got {opts.workers}")
+
+
+def _print_rows(title: str, header: list[str], rows: list[list[str]]) -> None:
+    from rich.console import Console
+    from rich.table import Table
+    table = Table(title=title, title_justify="left")
+    for i, col in enumerate(header):
+        table.add_column(col, justify="left" if i == 0 else "right")
+    for row in rows:
+        table.add_row(*row)
+    console = Console()
+    if not console.is_terminal:
+        console = Console(width=140)
+    console.print(table)
+
+
 def cmd_cells(opts: argparse.Namespace) -> int:
     from graphkit.registry import default_registry
     loaded = default_registry().load_all()
@@ -298,7 +393,7 @@ def cmd_schema(opts: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-COMMANDS = {"run": cmd_run, "check": cmd_check, "cells": cmd_cells, "inspect": cmd_inspect,
+COMMANDS = {"run": cmd_run, "compare": cmd_compare, "check": cmd_check, "cells": cmd_cells, "inspect": cmd_inspect,
             "viz": cmd_viz, "schema": cmd_schema}
 
 if __name__ == "__main__":

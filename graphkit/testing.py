@@ -165,6 +165,19 @@ class FailAt(Cell):
         return {"y": x}
 
 
+class Scaled(Cell):
+    """Score x as metrics {'value': x * scale, 'count': 1}: an evaluation cell for tests."""
+
+    inputs = (Input("x", int),)
+    outputs = (Output("metrics", dict),)
+
+    class Params(Params):
+        scale: float = 1.0
+
+    def process(self, x: int) -> dict[str, Any]:
+        return {"metrics": {"value": x * self.params.scale, "count": 1}}
+
+
 class SchedulerConformance:
     """pytest mixin: every scheduler must give these results. Define ``make_scheduler``."""
 

@@ -8,6 +8,10 @@ doc: >
   best primitive) and recognizes it against upright models. Works on a half-resolution
   image (stride 2) and writes full-resolution labels. Writes per frame an organized PCD
   with a label field (0 nothing, 1 plane, 2.. objects) and a JSON list of objects.
+  Included by tabletop_eval.yaml, which scores the labels against the truth.
+outputs:
+  labels: full_labels.labels
+  truth: kinect.truth
 cells:
   kinect:
     cell: KinectSource

@@ -119,3 +119,23 @@ def test_client_sink_failure_names_cell_and_frame(cluster, tmp_path):
         graph, context=RunContext(tmp_path / "b"))
     assert len(skipped.failures) == 1 and skipped.iterations == 5
     assert len((tmp_path / "b" / "log.jsonl").read_text().splitlines()) == 4
+
+
+def test_compare_runs_its_variants_on_the_cluster(cluster, tmp_path):
+    from graphkit.compare import make_variants, run_compare
+    path = tmp_path / "scored.yaml"
+    path.write_text("""
+cells:
+  src: {cell: "graphkit.testing:Source", params: {count: 9}}
+  score: {cell: "graphkit.testing:Scaled"}
+connections: [src.value -> score.x]
+""")
+    variants = make_variants(["score.scale=1,3"])
+    local = run_compare(path, variants, frames=None, out_dir=tmp_path / "a",
+                        allow_import=True)
+    dist = run_compare(path, variants, frames=None, out_dir=tmp_path / "b",
+                       allow_import=True,
+                       scheduler=DaskScheduler(address=cluster, on_error="skip"))
+    assert [r.metrics for r in dist] == [r.metrics for r in local]
+    assert [r.metrics["value"] for r in dist] == [4.0, 12.0]
+    assert all(r.frames == 9 and r.cell_ms["score"] > 0 for r in dist)
