@@ -23,7 +23,7 @@ class CellTiming:
     of 8-byte integers (80 kB per cell), so memory does not grow with the run.
     """
 
-    __slots__ = ("cell_id", "cell_type", "calls", "total_ns", "_ring")
+    __slots__ = ("_ring", "calls", "cell_id", "cell_type", "total_ns")
 
     def __init__(self, cell_id: str, cell_type: str):
         self.cell_id = cell_id

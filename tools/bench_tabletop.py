@@ -26,8 +26,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 from graphkit import RunContext, load_graph
 from graphkit.schedulers import SequentialScheduler
 

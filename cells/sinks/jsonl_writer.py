@@ -35,7 +35,7 @@ class JsonLinesWriter(Cell):
         self._calls = 0
         path = self.context.output_path(self.params.file) if self.context else \
             self.params.file
-        self._out = open(path, "w", encoding="utf-8")
+        self._out = open(path, "w", encoding="utf-8")  # noqa: SIM115 (open for the run)
 
     def process(self, value: Any) -> None:
         if self._out is None:

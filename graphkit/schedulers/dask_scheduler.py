@@ -26,8 +26,14 @@ from graphkit.cell import RunContext
 from graphkit.errors import CellFailure, GraphkitError
 from graphkit.graph import Graph
 from graphkit.schedulers.plan import ABSENT, compile_plan
-from graphkit.schedulers.sequential import (ENDED, SKIPPED, RunResult, StopFlag, cell_failure,
-                                            run_iteration)
+from graphkit.schedulers.sequential import (
+    ENDED,
+    SKIPPED,
+    RunResult,
+    StopFlag,
+    cell_failure,
+    run_iteration,
+)
 
 _WORKER_PLANS: dict[str, Any] = {}  # per worker process: run token -> (plan, context)
 

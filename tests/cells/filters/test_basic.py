@@ -4,8 +4,13 @@ import numpy as np
 import pydantic
 import pytest
 
-from cells.filters.basic import (OrganizedDownsample, PassThrough, RadiusOutlierRemoval,
-                                 StatisticalOutlierRemoval, VoxelGrid)
+from cells.filters.basic import (
+    OrganizedDownsample,
+    PassThrough,
+    RadiusOutlierRemoval,
+    StatisticalOutlierRemoval,
+    VoxelGrid,
+)
 from cells.types import PointCloud
 
 

@@ -55,7 +55,6 @@ def test_failing_frame_is_reported_and_skipped(cluster):
 
 
 def test_streaming_sources_are_read_on_the_client(cluster):
-    from graphkit.builtins import Counter
     graph = (GraphBuilder("stream").add("c", Counter, stop=11).add("a", AddOne)
              .connect("c.count", "a.x").build())
     seq = SequentialScheduler().run(graph, collect=["a.y"])
