@@ -26,6 +26,7 @@ Example
 from __future__ import annotations
 
 import inspect
+import threading
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, ClassVar
@@ -68,8 +69,27 @@ class RunContext:
         self.out_dir = Path(out_dir)
         self.graph_name = graph_name
         self.allow_outside = allow_outside
-        self.frame = -1  # the iteration being run, set by the scheduler
+        self._local = threading.local()  # the frame each scheduler thread works on
         self.warnings: dict[tuple[str, str], list[int]] = {}  # -> [count, first frame]
+
+    @property
+    def frame(self) -> int:
+        """The iteration being run by the calling thread (set by the scheduler); -1
+        outside a run."""
+        return getattr(self._local, "frame", -1)
+
+    @frame.setter
+    def frame(self, value: int) -> None:
+        self._local.frame = value
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_local"] = None
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._local = threading.local()
 
     def warn(self, cell_id: str, message: str) -> None:
         """Record a cell's warning for this frame (repeats are counted, memory bounded)."""

@@ -54,8 +54,20 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--on-error", choices=("stop", "skip"), default="stop",
                      help="a failing cell stops the run (default) or skips the frame")
     run.add_argument("--no-timing", action="store_true", help="do not time cells")
-    run.add_argument("--scheduler", choices=("sequential", "dask"), default="sequential",
-                     help="sequential (default) or dask: frames spread over workers")
+    run.add_argument("--scheduler", choices=("sequential", "threaded", "dask"),
+                     default="sequential",
+                     help="sequential (default); threaded: branches at once, frames "
+                          "pipelined; dask: frames spread over workers")
+    run.add_argument("--threads", type=int, metavar="N",
+                     help="threaded: size of the thread pool (default one per core)")
+    run.add_argument("--queue-size", type=int, default=4, metavar="N",
+                     help="threaded: frames a connection holds (default 4)")
+    run.add_argument("--queue", dest="queues", action="append", default=[],
+                     metavar="CELL.PORT=POLICY",
+                     help="threaded: policy of the connection into CELL.PORT, block "
+                          "(default) or drop-oldest; repeatable")
+    run.add_argument("--trace", metavar="FILE.json",
+                     help="write a Chrome trace (Perfetto) with a span per cell call")
     run.add_argument("--workers", type=int, metavar="N",
                      help="dask: processes of the local cluster (default 2)")
     run.add_argument("--address", metavar="tcp://HOST:PORT",
@@ -168,7 +180,6 @@ def _default_out(graph_name: str) -> Path:
 
 def cmd_run(opts: argparse.Namespace) -> int:
     from graphkit.cell import RunContext
-    from graphkit.schedulers import SequentialScheduler
 
     if opts.frames is not None and opts.frames < 0:
         raise UsageError(f"--frames must be >= 0; got {opts.frames}")
@@ -179,12 +190,12 @@ def cmd_run(opts: argparse.Namespace) -> int:
     out_dir = Path(opts.out) if opts.out else _default_out(graph.name)
     context = RunContext(out_dir, graph.name, allow_outside=opts.allow_absolute_paths)
     _check_cluster_options(opts)
-    if opts.scheduler == "dask":
-        from graphkit.schedulers.dask_scheduler import DaskScheduler
-        scheduler: Any = DaskScheduler(opts.workers, opts.address, opts.on_error,
-                                       not opts.no_timing)
-    else:
-        scheduler = SequentialScheduler(timing=not opts.no_timing, on_error=opts.on_error)
+    scheduler, tracer = _scheduler(opts)
+    if hasattr(scheduler, "check"):
+        try:
+            scheduler.check(graph)
+        except GraphkitError as err:
+            raise UsageError(str(err)) from err
     progress = None if opts.quiet or opts.scheduler == "dask" else _progress(opts.frames)
     failure: CellFailure | None = None
     try:
@@ -200,6 +211,9 @@ def cmd_run(opts: argparse.Namespace) -> int:
     finally:
         if progress:
             progress.close()
+    if tracer is not None:
+        tracer.write(opts.trace)
+        print(f"wrote trace {opts.trace} ({len(tracer.events)} events)", file=sys.stderr)
     if opts.stats:
         result.stats.write_json(opts.stats, {"graph": graph.name, "stopped_by":
                                              result.stopped_by,
@@ -223,6 +237,46 @@ def cmd_run(opts: argparse.Namespace) -> int:
     if result.stopped_by == "interrupt":
         return EXIT_INTERRUPTED
     return EXIT_FAILED if result.failures else EXIT_OK
+
+
+def _scheduler(opts: argparse.Namespace) -> tuple[Any, Any]:
+    """The scheduler the run options ask for, and its tracer (or None)."""
+    from graphkit.schedulers import SequentialScheduler
+    threaded_only = {"--threads": opts.threads is not None, "--queue": bool(opts.queues),
+                     "--queue-size": opts.queue_size != 4}
+    if opts.scheduler != "threaded" and any(threaded_only.values()):
+        given = next(k for k, v in threaded_only.items() if v)
+        raise UsageError(f"{given} needs --scheduler threaded")
+    tracer = None
+    if opts.trace:
+        if opts.scheduler == "dask":
+            raise UsageError("--trace records this process's threads; it does not work "
+                             "with --scheduler dask (use the Dask dashboard)")
+        from graphkit.trace import Tracer
+        tracer = Tracer()
+    if opts.scheduler == "dask":
+        from graphkit.schedulers.dask_scheduler import DaskScheduler
+        return DaskScheduler(opts.workers, opts.address, opts.on_error,
+                             not opts.no_timing), None
+    if opts.scheduler == "threaded":
+        from graphkit.schedulers.threaded import ThreadedScheduler
+        if opts.threads is not None and opts.threads < 1:
+            raise UsageError(f"--threads must be >= 1; got {opts.threads}")
+        if opts.queue_size < 1:
+            raise UsageError(f"--queue-size must be >= 1; got {opts.queue_size}")
+        policies = {}
+        for text in opts.queues:
+            target, eq, policy = text.partition("=")
+            if not eq or "." not in target:
+                raise UsageError(f"--queue '{text}' must look like cell.port=drop-oldest")
+            policies[target.strip()] = policy.strip()
+        try:
+            return ThreadedScheduler(opts.threads, opts.queue_size, policies,
+                                     opts.on_error, not opts.no_timing, tracer), tracer
+        except GraphkitError as err:
+            raise UsageError(str(err)) from err
+    return SequentialScheduler(timing=not opts.no_timing, on_error=opts.on_error,
+                               tracer=tracer), tracer
 
 
 def _print_cause(failure: CellFailure) -> None:

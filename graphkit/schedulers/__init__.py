@@ -2,8 +2,10 @@
 
 from graphkit.schedulers.plan import ABSENT, Plan, compile_plan
 from graphkit.schedulers.sequential import RunResult, SequentialScheduler
+from graphkit.schedulers.threaded import ThreadedScheduler
 
-SCHEDULERS = {"sequential": SequentialScheduler}
+SCHEDULERS = {"sequential": SequentialScheduler, "threaded": ThreadedScheduler}
 
 
-__all__ = ["ABSENT", "SCHEDULERS", "Plan", "RunResult", "SequentialScheduler", "compile_plan"]
+__all__ = ["ABSENT", "SCHEDULERS", "Plan", "RunResult", "SequentialScheduler",
+           "ThreadedScheduler", "compile_plan"]

@@ -58,15 +58,17 @@ class SequentialScheduler:
     timing : record per-cell durations (default on).
     on_error : ``"stop"`` ends the run at the first failing cell; ``"skip"`` drops that
         frame, records the failure and goes on.
+    tracer : a :class:`~graphkit.trace.Tracer` receiving one span per cell call.
     """
 
     name = "sequential"
 
-    def __init__(self, timing: bool = True, on_error: str = "stop"):
+    def __init__(self, timing: bool = True, on_error: str = "stop", tracer: Any = None):
         if on_error not in ("stop", "skip"):
             raise GraphkitError(f"on_error must be 'stop' or 'skip'; got {on_error!r}")
         self.timing = timing
         self.on_error = on_error
+        self.tracer = tracer
 
     def run(self, graph: Graph, *, frames: int | None = None,
             context: RunContext | None = None, collect: Iterable[str] = (),
@@ -89,12 +91,15 @@ class SequentialScheduler:
             err.result = result  # type: ignore[attr-defined]
             raise
         result.stats.cells = {s.node_id: s.timing for s in plan.steps}
+        if self.tracer is not None:
+            for step in plan.steps:
+                self.tracer.wrap(step)
         collect_slots = [(name, plan.slot_of[tuple(name.split(".", 1))]) for name in collect]
         for name, _ in collect_slots:
             result.collected[name] = []
         context = context or RunContext(".", graph.name)
         flag = StopFlag()
-        restore = _install_sigint(flag) if handle_sigint else None
+        restore = install_sigint(flag) if handle_sigint else None
         started: list[Step] = []
         try:
             for step in plan.steps:
@@ -231,7 +236,7 @@ def cell_failure(step: Step, frame: int, kwargs: dict[str, Any], err: Exception)
     return failure
 
 
-def _install_sigint(flag: StopFlag) -> Callable[[], None] | None:
+def install_sigint(flag: StopFlag) -> Callable[[], None] | None:
     """First Ctrl-C: stop after the current cell. Second: interrupt at once."""
     if threading.current_thread() is not threading.main_thread():
         return None
