@@ -225,3 +225,44 @@ def test_ctrl_c_stops_cleanly_and_still_writes_stats(tmp_path):
     data = json.loads(stats.read_text())
     assert data["stopped_by"] == "interrupt" and data["frames"] >= 1
     assert not [p for p in out.iterdir() if p.name.endswith(".tmp")]
+
+
+FAILING = ("cells:\n  c: {cell: Counter, params: {stop: 5}}\n"
+           "  x: {cell: 'tests.graphkit.failing_cells:ExplodeAt'}\n"
+           "  w: {cell: 'tests.graphkit.failing_cells:WriteLines'}\n"
+           "connections:\n  - c.count -> x.value\n  - x.value -> w.value\n")
+
+
+def test_threaded_failure_keeps_earlier_frames_like_sequential(tmp_path, capsys):
+    g = _write(tmp_path, FAILING)
+    out = tmp_path / "out"
+    code = main(["run", g, "--allow-import", "--scheduler", "threaded", "--out", str(out),
+                 "-q"])
+    assert code == 1
+    assert "cell 'x' (ExplodeAt) failed in frame 2" in capsys.readouterr().err
+    assert sorted(p.name for p in out.iterdir()) == ["out-0.txt", "out-1.txt"]
+
+
+def test_trace_has_a_span_per_cell_call(tmp_path, capsys):
+    trace = tmp_path / "t.json"
+    for scheduler in ("sequential", "threaded"):
+        assert main(["run", HELLO, "--arg", "limit=3", "-q", "--scheduler", scheduler,
+                     "--trace", str(trace)]) == 0
+        events = json.loads(trace.read_text())["traceEvents"]
+        spans = [e for e in events if e.get("cat") == "cell"]
+        shown = sorted(e["args"]["frame"] for e in spans if e["name"] == "show")
+        counted = sorted(e["args"]["frame"] for e in spans if e["name"] == "counter")
+        assert shown == [0, 1, 2]
+        assert counted == [0, 1, 2, 3]  # the fourth call ends the stream
+        assert {e["ph"] for e in spans} == {"X"} and all(e["dur"] >= 0 for e in spans)
+    capsys.readouterr()
+
+
+def test_threaded_only_options_need_the_threaded_scheduler(capsys):
+    assert main(["run", HELLO, "--queue", "show.value=drop-oldest"]) == 2
+    assert "--queue needs --scheduler threaded" in capsys.readouterr().err
+    assert main(["run", HELLO, "--scheduler", "threaded", "--queue",
+                 "show.value=newest"]) == 2
+    assert "must be one of block, drop-oldest" in capsys.readouterr().err
+    assert main(["run", HELLO, "--scheduler", "dask", "--trace", "t.json"]) == 2
+    assert "does not work with --scheduler dask" in capsys.readouterr().err
