@@ -146,6 +146,11 @@ class PointCloud:
         """The finite points only, unorganized."""
         return self.select(self.valid_mask())
 
+    def __graphkit_preview__(self) -> dict[str, Any]:
+        """3D scatter for the HTML report: coloured by labels, else by colour."""
+        from graphkit.preview import points_preview
+        return points_preview(self.points, self.colors, self.labels)
+
     def to_open3d(self) -> Any:
         """An ``open3d.geometry.PointCloud`` of the finite points (colors/normals kept)."""
         from cells.o3d import open3d as o3d
@@ -202,6 +207,14 @@ class RGBDFrame:
         if self.pose is not None:
             self.pose = _as(self.pose, np.float64, "pose")
             _check(self.pose.shape == (4, 4), f"pose must be 4x4; got {self.pose.shape}")
+
+    def __graphkit_preview__(self) -> dict[str, Any]:
+        """Depth and colour images for the HTML report."""
+        from graphkit.preview import image_preview
+        items = [{"title": "depth (m)", **image_preview(self.depth, "depth")}]
+        if self.color is not None:
+            items.append({"title": "color", **image_preview(self.color, "rgb")})
+        return {"kind": "group", "items": items}
 
     def to_cloud(self, labels: np.ndarray | None = None) -> PointCloud:
         """The organized cloud ``(H, W, 3)`` in the camera frame (NaN where depth is)."""
@@ -304,6 +317,14 @@ class GroundTruth:
         self.labels = _as(self.labels, np.uint32, "labels")
         _check(self.labels.ndim in (1, 2), f"labels must be (H, W) or (N,); got "
                                            f"{self.labels.shape}")
+
+    def __graphkit_preview__(self) -> dict[str, Any]:
+        """The true labels as an image and the objects as text, for the HTML report."""
+        from graphkit.preview import image_preview, text_preview
+        objects = [o.as_dict() for o in self.objects]
+        return {"kind": "group", "items": [
+            {"title": "true labels", **image_preview(self.labels, "labels")},
+            {"title": "objects", **text_preview(objects)}]}
 
     def object(self, label: int) -> ObjectTruth:
         for o in self.objects:

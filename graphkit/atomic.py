@@ -14,6 +14,15 @@ from pathlib import Path
 from typing import IO
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+_UMASK = _umask()
+
+
 @contextlib.contextmanager
 def atomic_open(path: str | Path, mode: str = "wb", durable: bool = False) -> Iterator[IO]:
     """Open a temporary file for writing that becomes ``path`` when the block succeeds.
@@ -24,6 +33,7 @@ def atomic_open(path: str | Path, mode: str = "wb", durable: bool = False) -> It
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.fchmod(fd, 0o666 & ~_UMASK)  # as open() would create it, not mkstemp's 0600
     try:
         with os.fdopen(fd, mode) as handle:
             yield handle

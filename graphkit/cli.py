@@ -107,9 +107,17 @@ def build_parser() -> argparse.ArgumentParser:
     inspect = sub.add_parser("inspect", help="describe a cell: ports, types, params")
     inspect.add_argument("name")
 
-    viz = sub.add_parser("viz", help="draw a graph as DOT or SVG")
+    viz = sub.add_parser("viz", help="draw a graph as DOT or SVG, or an HTML report")
     viz.add_argument("file")
-    viz.add_argument("-o", "--output", required=True, help="out.dot, out.svg, out.png")
+    viz.add_argument("-o", "--output", help="out.dot, out.svg, out.png")
+    viz.add_argument("--html", metavar="REPORT.html",
+                     help="one self-contained page: graph, params, timings, data previews")
+    viz.add_argument("--run", action="store_true",
+                     help="with --html: run the graph first, for timings and data previews")
+    viz.add_argument("--frames", type=int, default=5, metavar="N",
+                     help="with --run: frames to run and preview (default 5)")
+    viz.add_argument("--out", metavar="DIR", help="with --run: where sinks write "
+                     "(default a temporary folder)")
     _graph_options(viz)
 
     sub.add_parser("schema", help="print the JSON Schema of graph files")
@@ -429,10 +437,21 @@ def cmd_inspect(opts: argparse.Namespace) -> int:
 
 
 def cmd_viz(opts: argparse.Namespace) -> int:
-    from graphkit.viz import write_viz
+    if not opts.output and not opts.html:
+        raise UsageError("say what to write: -o graph.svg|.dot|.png and/or --html report.html")
+    if (opts.run or opts.out) and not opts.html:
+        raise UsageError("--run and --out go with --html")
+    if opts.frames < 1:
+        raise UsageError(f"--frames must be >= 1; got {opts.frames}")
     graph = _load(opts, opts.file)
-    out = write_viz(graph, opts.output)
-    print(f"wrote {out}")
+    if opts.output:
+        from graphkit.viz import write_viz
+        print(f"wrote {write_viz(graph, opts.output)}")
+    if opts.html:
+        from graphkit.report import write_report
+        out = write_report(graph, opts.html, run=opts.run, frames=opts.frames,
+                           source=opts.file, out_dir=Path(opts.out) if opts.out else None)
+        print(f"wrote {out}")
     return EXIT_OK
 
 
