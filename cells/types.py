@@ -10,7 +10,8 @@ from Open3D are cheap (Open3D imported only when they are called).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from pathlib import Path
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -146,6 +147,19 @@ class PointCloud:
         """The finite points only, unorganized."""
         return self.select(self.valid_mask())
 
+    tap_suffix: ClassVar[str] = ".pcd"
+
+    def save_tap(self, path: str | Path) -> None:
+        """Write as PCD (what ``--tap`` records; organization, colours, normals, labels
+        kept)."""
+        from cells.io.pcd import write_pcd
+        write_pcd(path, self)
+
+    @classmethod
+    def load_tap(cls, path: str | Path) -> PointCloud:
+        from cells.io.pcd import read_pcd
+        return read_pcd(path)
+
     def __graphkit_preview__(self) -> dict[str, Any]:
         """3D scatter for the HTML report: coloured by labels, else by colour."""
         from graphkit.preview import points_preview
@@ -208,6 +222,29 @@ class RGBDFrame:
             self.pose = _as(self.pose, np.float64, "pose")
             _check(self.pose.shape == (4, 4), f"pose must be 4x4; got {self.pose.shape}")
 
+    tap_suffix: ClassVar[str] = ".npz"
+
+    def save_tap(self, path: str | Path) -> None:
+        """Write as NPZ: depth, color, pose, intrinsics, timestamp and index."""
+        arrays = {"depth": self.depth, "intrinsics": np.array(
+            [self.intrinsics.width, self.intrinsics.height, self.intrinsics.fx,
+             self.intrinsics.fy, self.intrinsics.cx, self.intrinsics.cy], np.float64),
+                  "timestamp": np.float64(self.timestamp), "index": np.int64(self.index)}
+        if self.color is not None:
+            arrays["color"] = self.color
+        if self.pose is not None:
+            arrays["pose"] = self.pose
+        _save_npz(path, arrays)
+
+    @classmethod
+    def load_tap(cls, path: str | Path) -> RGBDFrame:
+        with np.load(path, allow_pickle=False) as z:
+            w, h, fx, fy, cx, cy = z["intrinsics"].tolist()
+            return cls(z["depth"], Intrinsics(int(w), int(h), fx, fy, cx, cy),
+                       z["color"] if "color" in z else None,
+                       z["pose"] if "pose" in z else None, float(z["timestamp"]),
+                       int(z["index"]))
+
     def __graphkit_preview__(self) -> dict[str, Any]:
         """Depth and colour images for the HTML report."""
         from graphkit.preview import image_preview
@@ -241,6 +278,19 @@ class Mesh:
             _check(int(self.triangles.min()) >= 0 and
                    int(self.triangles.max()) < len(self.vertices),
                    "triangles index vertices that do not exist")
+
+    tap_suffix: ClassVar[str] = ".ply"
+
+    def save_tap(self, path: str | Path) -> None:
+        """Write as PLY (through Open3D)."""
+        from cells.o3d import open3d as o3d
+        if not o3d.io.write_triangle_mesh(str(path), self.to_open3d(), write_ascii=False):
+            raise OSError(f"could not write {path}")
+
+    @classmethod
+    def load_tap(cls, path: str | Path) -> Mesh:
+        from cells.o3d import open3d as o3d
+        return cls.from_open3d(o3d.io.read_triangle_mesh(str(path)))
 
     def transformed(self, transform: np.ndarray) -> Mesh:
         """A copy with vertices mapped by the (4, 4) rigid transform."""
@@ -318,6 +368,32 @@ class GroundTruth:
         _check(self.labels.ndim in (1, 2), f"labels must be (H, W) or (N,); got "
                                            f"{self.labels.shape}")
 
+    tap_suffix: ClassVar[str] = ".npz"
+
+    def save_tap(self, path: str | Path) -> None:
+        """Write as NPZ: labels, ideal depth, and the objects (without their meshes) and
+        scene as JSON text."""
+        import json
+        arrays = {"labels": self.labels,
+                  "objects": np.array(json.dumps([o.as_dict() for o in self.objects])),
+                  "scene": np.array(json.dumps(self.scene))}
+        if self.ideal_depth is not None:
+            arrays["ideal_depth"] = self.ideal_depth
+        _save_npz(path, arrays)
+
+    @classmethod
+    def load_tap(cls, path: str | Path) -> GroundTruth:
+        import json
+        with np.load(path, allow_pickle=False) as z:
+            objects = [ObjectTruth(o["label"], o["model"], o["category"],
+                                   np.array(o["pose"]), None,
+                                   o["visible_fraction"] if o["visible_fraction"] is not None
+                                   else float("nan"), o["pixels"])
+                       for o in json.loads(str(z["objects"]))]
+            return cls(z["labels"], objects,
+                       z["ideal_depth"] if "ideal_depth" in z else None,
+                       json.loads(str(z["scene"])))
+
     def __graphkit_preview__(self) -> dict[str, Any]:
         """The true labels as an image and the objects as text, for the HTML report."""
         from graphkit.preview import image_preview, text_preview
@@ -331,3 +407,9 @@ class GroundTruth:
             if o.label == label:
                 return o
         raise KeyError(f"no object with label {label}")
+
+
+def _save_npz(path: str | Path, arrays: dict[str, np.ndarray]) -> None:
+    from graphkit.atomic import atomic_open
+    with atomic_open(path, "wb") as handle:
+        np.savez_compressed(handle, **arrays)

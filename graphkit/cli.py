@@ -68,6 +68,15 @@ def build_parser() -> argparse.ArgumentParser:
                           "(default) or drop-oldest; repeatable")
     run.add_argument("--trace", metavar="FILE.json",
                      help="write a Chrome trace (Perfetto) with a span per cell call")
+    run.add_argument("--tap", dest="taps", action="append", default=[], metavar="CELL.PORT",
+                     help="record the values of an output into <out>/taps/CELL.PORT/ "
+                          "(PCD, PLY, NPZ, NPY or JSON by type); repeatable")
+    run.add_argument("--tap-every", type=int, default=1, metavar="N",
+                     help="record every N-th frame (default 1)")
+    run.add_argument("--replay", dest="replays", action="append", default=[],
+                     metavar="CELL.PORT=DIR",
+                     help="feed CELL.PORT from a tap folder and run only what is "
+                          "downstream of it; repeatable")
     run.add_argument("--workers", type=int, metavar="N",
                      help="dask: processes of the local cluster (default 2)")
     run.add_argument("--address", metavar="tcp://HOST:PORT",
@@ -195,10 +204,24 @@ def cmd_run(opts: argparse.Namespace) -> int:
     if not opts.quiet:
         for w in graph.warnings:
             print(str(w), file=sys.stderr)
+    if opts.replays:
+        graph = _replayed(graph, opts.replays)
     out_dir = Path(opts.out) if opts.out else _default_out(graph.name)
     context = RunContext(out_dir, graph.name, allow_outside=opts.allow_absolute_paths)
     _check_cluster_options(opts)
-    scheduler, tracer = _scheduler(opts)
+    recorder = None
+    if opts.taps or opts.tap_every != 1:
+        if opts.scheduler == "dask":
+            raise UsageError("--tap records in this process; it does not work with "
+                             "--scheduler dask")
+        if not opts.taps:
+            raise UsageError("--tap-every goes with --tap cell.port")
+        from graphkit.taps import TapRecorder
+        try:
+            recorder = TapRecorder(graph, opts.taps, out_dir / "taps", opts.tap_every)
+        except GraphkitError as err:
+            raise UsageError(str(err)) from err
+    scheduler, tracer = _scheduler(opts, [recorder] if recorder else [])
     if hasattr(scheduler, "check"):
         try:
             scheduler.check(graph)
@@ -219,6 +242,11 @@ def cmd_run(opts: argparse.Namespace) -> int:
     finally:
         if progress:
             progress.close()
+    if recorder is not None:
+        recorder.write_manifests()
+        for name, entry in recorder.manifests.items():
+            print(f"tapped {name}: {len(entry['frames'])} value(s) in "
+                  f"{out_dir / 'taps' / name}", file=sys.stderr)
     if tracer is not None:
         tracer.write(opts.trace)
         print(f"wrote trace {opts.trace} ({len(tracer.events)} events)", file=sys.stderr)
@@ -247,7 +275,23 @@ def cmd_run(opts: argparse.Namespace) -> int:
     return EXIT_FAILED if result.failures else EXIT_OK
 
 
-def _scheduler(opts: argparse.Namespace) -> tuple[Any, Any]:
+def _replayed(graph: Any, replays: list[str]) -> Any:
+    from graphkit.taps import replay_graph
+    folders = {}
+    for text in replays:
+        name, eq, folder = text.partition("=")
+        if not eq or "." not in name or not folder:
+            raise UsageError(f"--replay '{text}' must look like cell.port=TAPDIR")
+        folders[name.strip()] = folder.strip()
+    try:
+        return replay_graph(graph, folders)
+    except GraphCheckError:
+        raise
+    except GraphkitError as err:
+        raise UsageError(str(err)) from err
+
+
+def _scheduler(opts: argparse.Namespace, observers: list[Any]) -> tuple[Any, Any]:
     """The scheduler the run options ask for, and its tracer (or None)."""
     from graphkit.schedulers import SequentialScheduler
     threaded_only = {"--threads": opts.threads is not None, "--queue": bool(opts.queues),
@@ -262,6 +306,7 @@ def _scheduler(opts: argparse.Namespace) -> tuple[Any, Any]:
                              "with --scheduler dask (use the Dask dashboard)")
         from graphkit.trace import Tracer
         tracer = Tracer()
+        observers = [tracer, *observers]
     if opts.scheduler == "dask":
         from graphkit.schedulers.dask_scheduler import DaskScheduler
         return DaskScheduler(opts.workers, opts.address, opts.on_error,
@@ -280,11 +325,11 @@ def _scheduler(opts: argparse.Namespace) -> tuple[Any, Any]:
             policies[target.strip()] = policy.strip()
         try:
             return ThreadedScheduler(opts.threads, opts.queue_size, policies,
-                                     opts.on_error, not opts.no_timing, tracer), tracer
+                                     opts.on_error, not opts.no_timing, observers), tracer
         except GraphkitError as err:
             raise UsageError(str(err)) from err
     return SequentialScheduler(timing=not opts.no_timing, on_error=opts.on_error,
-                               tracer=tracer), tracer
+                               observers=observers), tracer
 
 
 def _print_cause(failure: CellFailure) -> None:

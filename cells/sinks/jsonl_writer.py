@@ -7,7 +7,7 @@ from typing import Any, TextIO
 
 from pydantic import Field, field_validator
 
-from cells.io.jsonable import to_jsonable
+from graphkit.jsonable import to_jsonable
 from cells.sinks.paths import check_prefix
 from graphkit import Cell, Input, Params
 

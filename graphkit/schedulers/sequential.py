@@ -58,17 +58,19 @@ class SequentialScheduler:
     timing : record per-cell durations (default on).
     on_error : ``"stop"`` ends the run at the first failing cell; ``"skip"`` drops that
         frame, records the failure and goes on.
-    tracer : a :class:`~graphkit.trace.Tracer` receiving one span per cell call.
+    observers : objects with ``wrap(step)``, given each plan step to wrap its ``process``
+        (a :class:`~graphkit.trace.Tracer`, a :class:`~graphkit.taps.TapRecorder`).
     """
 
     name = "sequential"
 
-    def __init__(self, timing: bool = True, on_error: str = "stop", tracer: Any = None):
+    def __init__(self, timing: bool = True, on_error: str = "stop",
+                 observers: Iterable[Any] = ()):
         if on_error not in ("stop", "skip"):
             raise GraphkitError(f"on_error must be 'stop' or 'skip'; got {on_error!r}")
         self.timing = timing
         self.on_error = on_error
-        self.tracer = tracer
+        self.observers = tuple(observers)
 
     def run(self, graph: Graph, *, frames: int | None = None,
             context: RunContext | None = None, collect: Iterable[str] = (),
@@ -91,9 +93,9 @@ class SequentialScheduler:
             err.result = result  # type: ignore[attr-defined]
             raise
         result.stats.cells = {s.node_id: s.timing for s in plan.steps}
-        if self.tracer is not None:
+        for observer in self.observers:
             for step in plan.steps:
-                self.tracer.wrap(step)
+                observer.wrap(step)
         collect_slots = [(name, plan.slot_of[tuple(name.split(".", 1))]) for name in collect]
         for name, _ in collect_slots:
             result.collected[name] = []

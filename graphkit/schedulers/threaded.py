@@ -31,8 +31,15 @@ from graphkit.cell import Cell, RunContext
 from graphkit.errors import CellFailure, GraphkitError
 from graphkit.graph import Graph
 from graphkit.schedulers.plan import ABSENT, Step, compile_plan
-from graphkit.schedulers.sequential import (ENDED, INTERRUPTED, SKIPPED, RunResult, StopFlag,
-                                            install_sigint, run_iteration)
+from graphkit.schedulers.sequential import (
+    ENDED,
+    INTERRUPTED,
+    SKIPPED,
+    RunResult,
+    StopFlag,
+    install_sigint,
+    run_iteration,
+)
 
 POLICIES = ("block", "drop-oldest")
 
@@ -86,15 +93,16 @@ class ThreadedScheduler:
         (default) or ``"drop-oldest"``.
     on_error : ``"stop"`` ends the run at the first failing cell (frames already being
         worked on finish); ``"skip"`` drops that frame, records the failure, goes on.
-    tracer : a :class:`~graphkit.trace.Tracer` receiving one span per cell call and the
-        time each call waited in the ready queue.
+    observers : objects with ``wrap(step)`` (see the sequential scheduler); a
+        :class:`~graphkit.trace.Tracer` also receives the time each call waited in the
+        ready queue.
     """
 
     name = "threaded"
 
     def __init__(self, threads: int | None = None, queue_size: int = 4,
                  policies: Mapping[str, str] | None = None, on_error: str = "stop",
-                 timing: bool = True, tracer: Any = None):
+                 timing: bool = True, observers: Iterable[Any] = ()):
         if on_error not in ("stop", "skip"):
             raise GraphkitError(f"on_error must be 'stop' or 'skip'; got {on_error!r}")
         if queue_size < 1:
@@ -105,7 +113,9 @@ class ThreadedScheduler:
                                     f"{', '.join(POLICIES)}; got {policy!r}")
         self.threads = threads or os.cpu_count() or 1
         self.queue_size, self.policies = queue_size, dict(policies or {})
-        self.on_error, self.timing, self.tracer = on_error, timing, tracer
+        self.on_error, self.timing = on_error, timing
+        self.observers = tuple(observers)
+        self.tracer = next((o for o in self.observers if hasattr(o, "wait_span")), None)
 
     # -- set-up -----------------------------------------------------------------------------
     def check(self, graph: Graph) -> None:
@@ -155,9 +165,9 @@ class ThreadedScheduler:
         plan = compile_plan(graph, cells)
         result.stats.cells = {s.node_id: s.timing for s in plan.steps}
         context = context or RunContext(".", graph.name)
-        if self.tracer is not None:
+        for observer in self.observers:
             for step in plan.steps:
-                self.tracer.wrap(step)
+                observer.wrap(step)
         src, actors = self._actors(graph, plan)
         run = _Run(self, src, actors, self._by_cell, frames, collect, result, on_frame,
                    context)

@@ -13,7 +13,8 @@ def test_shipped_graph_checks_clean(path):
     graph = load_graph(path)
     assert graph.warnings == (), graph.warnings
     sources = [nid for nid, n in graph.nodes.items() if n.cls.name == "KinectSource"]
-    assert sources in ([], ["kinect"])
+    # 'kinect', or 'kinect' inside an included sub-graph ('tabletop/kinect')
+    assert [s.rsplit("/", 1)[-1] for s in sources] in ([], ["kinect"])
 
 
 @pytest.mark.parametrize("path", [p for p in GRAPHS if "KinectSource" in p.read_text()],

@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from cells.io.jsonable import to_jsonable
+from graphkit.jsonable import to_jsonable
 from cells.sinks.jsonl_writer import JsonLinesWriter
 from graphkit import GraphBuilder
 from graphkit.cell import RunContext
