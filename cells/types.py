@@ -165,6 +165,28 @@ class PointCloud:
         from graphkit.preview import points_preview
         return points_preview(self.points, self.colors, self.labels)
 
+    def _display_colors(self) -> np.ndarray | None:
+        from graphkit.preview import label_colors
+        if self.labels is not None:
+            return label_colors(self.labels)
+        return self.colors
+
+    def __graphkit_rerun__(self, rr: Any) -> list[tuple[str, Any]]:
+        """Finite points coloured by labels (else colours), with class ids from labels."""
+        flat = self.flat()
+        keep = flat.valid_mask()
+        colors = self._display_colors()
+        kwargs: dict[str, Any] = {}
+        if colors is not None:
+            kwargs["colors"] = colors.reshape(-1, 3)[keep]
+        if flat.labels is not None:
+            kwargs["class_ids"] = flat.labels[keep].astype(np.uint16)
+        return [("", rr.Points3D(flat.points[keep], **kwargs))]
+
+    def __graphkit_foxglove__(self, fm: Any) -> Any:
+        from graphkit.viewers import point_cloud_message
+        return point_cloud_message(fm, self.points, self._display_colors())
+
     def to_open3d(self) -> Any:
         """An ``open3d.geometry.PointCloud`` of the finite points (colors/normals kept)."""
         from cells.o3d import open3d as o3d
@@ -253,6 +275,20 @@ class RGBDFrame:
             items.append({"title": "color", **image_preview(self.color, "rgb")})
         return {"kind": "group", "items": items}
 
+    def __graphkit_rerun__(self, rr: Any) -> list[tuple[str, Any]]:
+        """Depth (metres) and colour images under one pinhole camera."""
+        k = self.intrinsics
+        out = [("", rr.Pinhole(focal_length=[k.fx, k.fy], principal_point=[k.cx, k.cy],
+                               width=k.width, height=k.height)),
+               ("depth", rr.DepthImage(self.depth, meter=1.0))]
+        if self.color is not None:
+            out.append(("color", rr.Image(self.color)))
+        return out
+
+    def __graphkit_foxglove__(self, fm: Any) -> Any:
+        from graphkit.viewers import raw_image
+        return raw_image(fm, self.depth, "32FC1")
+
     def to_cloud(self, labels: np.ndarray | None = None) -> PointCloud:
         """The organized cloud ``(H, W, 3)`` in the camera frame (NaN where depth is)."""
         points = self.intrinsics.pixel_rays() * self.depth[..., None]
@@ -291,6 +327,19 @@ class Mesh:
     def load_tap(cls, path: str | Path) -> Mesh:
         from cells.o3d import open3d as o3d
         return cls.from_open3d(o3d.io.read_triangle_mesh(str(path)))
+
+    def __graphkit_rerun__(self, rr: Any) -> list[tuple[str, Any]]:
+        kwargs = {}
+        if self.vertex_colors is not None:
+            kwargs["vertex_colors"] = self.vertex_colors
+        return [("", rr.Mesh3D(vertex_positions=self.vertices,
+                               triangle_indices=self.triangles, **kwargs))]
+
+    def __graphkit_foxglove__(self, fm: Any) -> Any:
+        points = [fm.Point3(x=float(x), y=float(y), z=float(z))
+                  for x, y, z in self.vertices[self.triangles.reshape(-1)]]
+        return fm.SceneUpdate(entities=[fm.SceneEntity(frame_id="camera", id="mesh",
+                              triangles=[fm.TriangleListPrimitive(points=points)])])
 
     def transformed(self, transform: np.ndarray) -> Mesh:
         """A copy with vertices mapped by the (4, 4) rigid transform."""

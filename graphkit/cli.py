@@ -73,6 +73,11 @@ def build_parser() -> argparse.ArgumentParser:
                           "(PCD, PLY, NPZ, NPY or JSON by type); repeatable")
     run.add_argument("--tap-every", type=int, default=1, metavar="N",
                      help="record every N-th frame (default 1)")
+    run.add_argument("--rerun", metavar="FILE.rrd",
+                     help="log the tapped edges per frame to a Rerun recording")
+    run.add_argument("--mcap", metavar="FILE.mcap",
+                     help="record the tapped edges as MCAP (Foxglove schemas) for "
+                          "Foxglove and ROS 2 tools")
     run.add_argument("--replay", dest="replays", action="append", default=[],
                      metavar="CELL.PORT=DIR",
                      help="feed CELL.PORT from a tap folder and run only what is "
@@ -210,18 +215,28 @@ def cmd_run(opts: argparse.Namespace) -> int:
     context = RunContext(out_dir, graph.name, allow_outside=opts.allow_absolute_paths)
     _check_cluster_options(opts)
     recorder = None
-    if opts.taps or opts.tap_every != 1:
+    viewers: list[Any] = []
+    if opts.taps or opts.tap_every != 1 or opts.rerun or opts.mcap:
         if opts.scheduler == "dask":
-            raise UsageError("--tap records in this process; it does not work with "
-                             "--scheduler dask")
+            raise UsageError("--tap, --rerun and --mcap record in this process; they do "
+                             "not work with --scheduler dask")
         if not opts.taps:
-            raise UsageError("--tap-every goes with --tap cell.port")
+            raise UsageError("--tap-every, --rerun and --mcap go with --tap cell.port "
+                             "(the edges to record)")
         from graphkit.taps import TapRecorder
+        from graphkit.viewers import McapRecorder, RerunLogger
+        from graphkit.viz import MissingToolError
         try:
             recorder = TapRecorder(graph, opts.taps, out_dir / "taps", opts.tap_every)
+            if opts.rerun:
+                viewers.append(RerunLogger(graph, opts.taps, opts.rerun))
+            if opts.mcap:
+                viewers.append(McapRecorder(graph, opts.taps, opts.mcap))
+        except MissingToolError:
+            raise
         except GraphkitError as err:
             raise UsageError(str(err)) from err
-    scheduler, tracer = _scheduler(opts, [recorder] if recorder else [])
+    scheduler, tracer = _scheduler(opts, [o for o in (recorder, *viewers) if o])
     if hasattr(scheduler, "check"):
         try:
             scheduler.check(graph)
@@ -242,6 +257,9 @@ def cmd_run(opts: argparse.Namespace) -> int:
     finally:
         if progress:
             progress.close()
+    for viewer in viewers:
+        viewer.close()
+        print(f"wrote {viewer.path} ({viewer.logged} value(s))", file=sys.stderr)
     if recorder is not None:
         recorder.write_manifests()
         for name, entry in recorder.manifests.items():

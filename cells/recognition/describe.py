@@ -31,6 +31,17 @@ class ObjectDescription:
     quality: float
     qualities: dict[str, float] = field(default_factory=dict)
 
+    def __graphkit_box__(self) -> dict[str, Any]:
+        """The upright box for viewers: centre, half sizes along its axes, rotation."""
+        from scipy.spatial.transform import Rotation
+        rot = self.box_axes.T.copy()  # columns: the box's axes in the camera frame
+        if np.linalg.det(rot) < 0:
+            rot[:, 2] *= -1
+        return {"center": self.box_center.tolist(),
+                "half_size": (self.box_extents / 2).tolist(),
+                "quaternion_xyzw": Rotation.from_matrix(rot).as_quat().tolist(),
+                "label": f"{self.label}: {self.primitive}"}
+
     def as_dict(self) -> dict[str, Any]:
         return {"label": self.label, "points": self.points,
                 "centroid": self.centroid.tolist(),

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from typing import Any
+
 import numpy as np
 
 
@@ -30,6 +32,20 @@ class Plane:
     @property
     def coefficients(self) -> np.ndarray:
         return np.append(self.normal, self.offset)
+
+    def __graphkit_rerun__(self, rr: Any) -> list[tuple[str, Any]]:
+        """The hull as a closed line strip (viewers)."""
+        loop = np.vstack([self.hull, self.hull[:1]]) if len(self.hull) else self.hull
+        return [("", rr.LineStrips3D([loop], colors=[[120, 120, 255]]))]
+
+    def __graphkit_foxglove__(self, fm: Any) -> Any:
+        loop = np.vstack([self.hull, self.hull[:1]]) if len(self.hull) else self.hull
+        line = fm.LinePrimitive(type=fm.LinePrimitiveLineType.LineStrip, thickness=0.01,
+                                points=[fm.Point3(x=float(x), y=float(y), z=float(z))
+                                        for x, y, z in loop],
+                                color=fm.Color(r=0.5, g=0.5, b=1.0, a=1.0))
+        return fm.SceneUpdate(entities=[fm.SceneEntity(frame_id="camera", id="plane",
+                                                       lines=[line])])
 
     def height(self, points: np.ndarray) -> np.ndarray:
         """Signed distance of points (..., 3) above the plane (towards the camera), m."""
