@@ -1,0 +1,197 @@
+"""Keypoint and descriptor cells for recognition, swappable within each kind (same ports).
+
+Keypoint cells pick keypoints on the scene and on every model; descriptor cells describe
+both. Model results are cached in the model set (and its database) under the recipe —
+the cells and params that made them — so they are computed once.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from pydantic import Field
+
+from cells.features import descriptors as desc
+from cells.features import keypoints as kp
+from cells.recognition.modelset import Features, ModelSet
+from cells.types import PointCloud
+from graphkit import Cell, Input, Output, Params
+
+FEATURES_DOC = "scene points, normals and keypoint indices (descriptors once described)"
+MODEL_FEATURES_DOC = "model name -> the same for each model"
+
+
+def _scene_arrays(cloud: PointCloud) -> tuple[np.ndarray, np.ndarray]:
+    if cloud.normals is None:
+        raise ValueError("the cloud has no normals: put a Normals cell before the keypoints")
+    pts = cloud.points.reshape(-1, 3)
+    nrm = cloud.normals.reshape(-1, 3)
+    ok = np.isfinite(pts).all(axis=1) & np.isfinite(nrm).all(axis=1)
+    return pts[ok].astype(np.float64), nrm[ok].astype(np.float64)
+
+
+class KeypointCell(Cell):
+    """Base of keypoint cells: ``detect(points, normals, on_model)`` gives indices."""
+
+    abstract = True
+    inputs = (Input("cloud", PointCloud, "scene with normals (unorganized or organized), m"),
+              Input("models", ModelSet, "the models to recognize"))
+    outputs = (Output("features", Features, FEATURES_DOC),
+               Output("model_features", dict, MODEL_FEATURES_DOC))
+
+    def detect(self, points: np.ndarray, normals: np.ndarray, on_model: bool) -> np.ndarray:
+        raise NotImplementedError
+
+    def process(self, cloud: PointCloud, models: ModelSet) -> dict[str, Any]:
+        recipe = {"keypoints": type(self).name, **self.params.model_dump()}
+        pts, nrm = _scene_arrays(cloud)
+        scene = Features(pts, nrm, self.detect(pts, nrm, False) if len(pts) else
+                         np.zeros(0, np.int64), recipe=recipe)
+        if len(scene.keypoints) == 0:
+            self.warn("no scene keypoints")
+        model_features = {}
+        for m in models:
+            got = models.cached(m.name, recipe, lambda m=m: {
+                "keypoints": self.detect(m.points, m.normals, True)})
+            model_features[m.name] = Features(m.points, m.normals, got["keypoints"],
+                                              recipe=recipe)
+        return {"features": scene, "model_features": model_features}
+
+
+class UniformKeypoints(KeypointCell):
+    """Uniform sampling: one keypoint per voxel, the point nearest its centroid."""
+
+    class Params(Params):
+        scene_radius: float = Field(0.01, gt=0, description="Voxel size on the scene, m.")
+        model_radius: float = Field(0.006, gt=0, description="Voxel size on models, m.")
+
+    def detect(self, points: np.ndarray, normals: np.ndarray, on_model: bool) -> np.ndarray:
+        r = self.params.model_radius if on_model else self.params.scene_radius
+        return kp.uniform_keypoints(points, r)
+
+
+class ISSKeypoints(KeypointCell):
+    """Intrinsic shape signature keypoints (Open3D)."""
+
+    class Params(Params):
+        salient_radius: float = Field(0.012, gt=0, description="Neighbourhood radius, m.")
+        non_max_radius: float = Field(0.006, gt=0, description="Non-maximum suppression "
+                                      "radius, m.")
+        gamma_21: float = Field(0.975, gt=0, le=1, description="Max λ2/λ1 ratio.")
+        gamma_32: float = Field(0.975, gt=0, le=1, description="Max λ3/λ2 ratio.")
+        min_neighbors: int = Field(5, ge=3, description="Minimum neighbours of a keypoint.")
+
+    def detect(self, points: np.ndarray, normals: np.ndarray, on_model: bool) -> np.ndarray:
+        p = self.params
+        return kp.iss_keypoints(points, p.salient_radius, p.non_max_radius, p.gamma_21,
+                                p.gamma_32, p.min_neighbors)
+
+
+class SIFTKeypoints(KeypointCell):
+    """3D SIFT: difference-of-Gaussians extrema of the curvature in a scale space."""
+
+    class Params(Params):
+        min_scale: float = Field(0.004, gt=0, description="Smallest scale (sigma), m.")
+        octaves: int = Field(3, ge=1, le=6, description="Octaves of the scale space.")
+        scales_per_octave: int = Field(2, ge=1, le=8, description="Scales per octave.")
+        min_contrast: float = Field(0.001, ge=0, description="Minimum |DoG| relative to "
+                                    "the largest curvature.")
+
+    def detect(self, points: np.ndarray, normals: np.ndarray, on_model: bool) -> np.ndarray:
+        p = self.params
+        return kp.sift_keypoints(points, p.min_scale, p.octaves, p.scales_per_octave,
+                                 p.min_contrast)
+
+
+class DescriptorCell(Cell):
+    """Base of descriptor cells: ``describe(points, normals, keypoints, frames)``."""
+
+    abstract = True
+    inputs = (Input("features", Features, FEATURES_DOC),
+              Input("model_features", dict, MODEL_FEATURES_DOC),
+              Input("models", ModelSet, "the models (their feature cache)"))
+    outputs = (Output("features", Features, "the scene features with descriptors (K, D) "
+                      "and local reference frames (K, 3, 3)"),
+               Output("model_features", dict, "model name -> the same for each model"))
+
+    class Params(Params):
+        radius: float = Field(0.02, gt=0, description="Support radius, m.")
+        lrf_radius: float = Field(0.015, gt=0, description="Radius of the local "
+                                  "reference frame (used by Hough grouping), m.")
+        min_cos: float = Field(0.3, ge=-1, le=1, description="Support: neighbours whose "
+                               "normal is within acos(min_cos) of the keypoint's (a full "
+                               "model's far side is never seen with it); -1: all.")
+
+    def describe(self, f: Features, frames: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def _run(self, f: Features) -> Features:
+        frames = (desc.local_frames(f.points, f.keypoints, self.params.lrf_radius, None,
+                                    f.normals, self.params.min_cos)
+                  if len(f.keypoints) else np.zeros((0, 3, 3)))
+        d = self.describe(f, frames) if len(f.keypoints) else np.zeros((0, self.dim),
+                                                                      np.float32)
+        return Features(f.points, f.normals, f.keypoints, d, frames,
+                        {**f.recipe, "descriptor": type(self).name,
+                         **{f"d_{k}": v for k, v in self.params.model_dump().items()}})
+
+    def process(self, features: Features, model_features: dict,
+                models: ModelSet) -> dict[str, Any]:
+        out_models = {}
+        for name, f in model_features.items():
+            recipe = {**f.recipe, "descriptor": type(self).name,
+                      **{f"d_{k}": v for k, v in self.params.model_dump().items()}}
+
+            def compute(f: Features = f) -> dict[str, np.ndarray]:
+                done = self._run(f)
+                return {"descriptors": done.descriptors, "frames": done.frames}
+
+            got = models.cached(name, recipe, compute)
+            out_models[name] = Features(f.points, f.normals, f.keypoints,
+                                        got["descriptors"], got["frames"], recipe)
+        return {"features": self._run(features), "model_features": out_models}
+
+
+class SHOTDescriptors(DescriptorCell):
+    """SHOT (352-D): normal-cosine histograms in 32 volumes of a local reference frame."""
+
+    dim = desc.SHOT_DIM
+
+    def describe(self, f: Features, frames: np.ndarray) -> np.ndarray:
+        lrf = frames if self.params.lrf_radius == self.params.radius else None
+        return desc.shot(f.points, f.normals, f.keypoints, self.params.radius, lrf,
+                         self.params.min_cos)[0]
+
+
+class SpinImageDescriptors(DescriptorCell):
+    """Spin images (153-D, image width 8) of neighbours within the support angle."""
+
+    dim = desc.SPIN_DIM
+
+    def describe(self, f: Features, frames: np.ndarray) -> np.ndarray:
+        return desc.spin_images(f.points, f.normals, f.keypoints, self.params.radius, 8,
+                                self.params.min_cos)
+
+
+class FPFHDescriptors(DescriptorCell):
+    """FPFH (33-D, Open3D)."""
+
+    dim = desc.FPFH_DIM
+
+    def describe(self, f: Features, frames: np.ndarray) -> np.ndarray:
+        return desc.fpfh(f.points, f.normals, f.keypoints, self.params.radius)
+
+
+class PFHDescriptors(DescriptorCell):
+    """PFH (125-D): Darboux angles of all neighbour pairs."""
+
+    dim = desc.PFH_DIM
+
+    class Params(DescriptorCell.Params):
+        max_neighbors: int = Field(40, ge=5, description="Neighbours per keypoint (pairs "
+                                   "grow with its square).")
+
+    def describe(self, f: Features, frames: np.ndarray) -> np.ndarray:
+        return desc.pfh(f.points, f.normals, f.keypoints, self.params.radius,
+                        self.params.max_neighbors)

@@ -1,0 +1,1 @@
+"""Object models for recognition: sampled surfaces, a SQLite model database, the CLI."""

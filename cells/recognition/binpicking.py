@@ -1,0 +1,250 @@
+"""Bin-picking cells: the model library, matching, grouping (swappable), poses.
+
+ModelLibrary → keypoints → descriptors → MatchDescriptors → GeometricConsistencyGrouping
+or Hough3DGrouping → EstimatePoses (RANSAC + ICP + verification) → detections.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+from pydantic import Field
+from scipy.spatial import cKDTree
+
+from cells.recognition import correspondence as cg
+from cells.recognition.modelset import Features, ModelSet
+from cells.recognition.verify import Hypothesis, score_hypothesis, select
+from cells.types import Detection, PointCloud, RGBDFrame
+from graphkit import Cell, Input, Output, Params
+
+CORR_DOC = "model name -> Correspondences (model keypoint row, scene keypoint row)"
+
+
+class ModelLibrary(Cell):
+    """The models to recognize, from a model database file or the simulator's parts;
+    the same model set every frame (its feature cache lives for the run)."""
+
+    outputs = (Output("models", ModelSet, "the models and their feature cache"),)
+    constant: ClassVar[bool] = True  # any frame gives the same value (dask may split)
+
+    class Params(Params):
+        db: str = Field("sim:bin_parts", description="Path of a model database "
+                        "(graphkit models add …), or 'sim:bin_parts' for the simulator's "
+                        "parts sampled at 'resolution'.")
+        names: list[str] | None = Field(None, description="Only these models (default "
+                                        "all in the database).")
+        resolution: float = Field(0.003, gt=0, description="Sampling of the simulator's "
+                                  "parts, m.")
+
+    def start(self) -> None:
+        from cells.models.model import bin_part_models
+        if self.params.db == "sim:bin_parts":
+            models, db = bin_part_models(self.params.resolution), None
+        else:
+            from cells.models.db import ModelDB
+            db = ModelDB(self.params.db, create=False)
+            models = [db.get(n) for n in (self.params.names or db.names())]
+            if not models:
+                raise ValueError(f"{self.params.db}: the database holds no models")
+        if self.params.names and db is None:
+            known = {m.name for m in models}
+            missing = set(self.params.names) - known
+            if missing:
+                raise ValueError(f"no simulated part {sorted(missing)}; parts: "
+                                 f"{sorted(known)}")
+            models = [m for m in models if m.name in self.params.names]
+        self._set = ModelSet(models, db)
+
+    def process(self) -> dict[str, Any]:
+        return {"models": self._set}
+
+    def frame_count(self) -> None:
+        return None
+
+    def seek(self, index: int) -> None:
+        pass
+
+    def stop(self) -> None:
+        if getattr(self, "_set", None) is not None and self._set.db is not None:
+            self._set.db.close()
+
+
+class MatchDescriptors(Cell):
+    """Nearest model descriptor of each scene descriptor, per model (KD-tree), kept below
+    a squared distance and passing the ratio test."""
+
+    inputs = (Input("features", Features, "scene features with descriptors"),
+              Input("model_features", dict, "model name -> features with descriptors"))
+    outputs = (Output("correspondences", dict, CORR_DOC),)
+
+    class Params(Params):
+        max_dist2: float = Field(0.25, gt=0, description="Largest squared descriptor "
+                                 "distance (PCL's tutorial uses 0.25 for SHOT).")
+        ratio: float = Field(1.0, gt=0, le=1, description="Nearest / second nearest must "
+                             "be below this (1: no ratio test).")
+        max_per_model: int = Field(1500, ge=10, description="Keep the closest this many "
+                                   "correspondences per model (grouping is quadratic).")
+
+    def process(self, features: Features, model_features: dict) -> dict[str, Any]:
+        out = {}
+        for name, mf in model_features.items():
+            c = cg.match(mf.descriptors, features.descriptors, self.params.max_dist2,
+                         self.params.ratio)
+            if len(c) > self.params.max_per_model:
+                c = c.take(np.sort(np.argsort(c.dist2, kind="stable")
+                                   [:self.params.max_per_model]))
+            out[name] = c
+        return {"correspondences": out}
+
+
+class GroupingCell(Cell):
+    """Base of grouping cells (same ports)."""
+
+    abstract = True
+    inputs = (Input("features", Features, "scene features"),
+              Input("model_features", dict, "model features"),
+              Input("correspondences", dict, CORR_DOC))
+    outputs = (Output("groups", dict, "model name -> list of correspondence-row arrays, "
+                      "one per object hypothesis"),)
+
+
+class GeometricConsistencyGrouping(GroupingCell):
+    """Geometric consistency (Chen & Bhanu 2007): pairwise distances agree."""
+
+    class Params(Params):
+        size: float = Field(0.008, gt=0, description="Allowed difference of pairwise "
+                            "distances, m.")
+        threshold: int = Field(5, ge=3, description="Minimum correspondences per group.")
+
+    def process(self, features: Features, model_features: dict,
+                correspondences: dict) -> dict[str, Any]:
+        return {"groups": {name: cg.group_geometric_consistency(
+            c, model_features[name].keypoint_xyz, features.keypoint_xyz,
+            self.params.size, self.params.threshold) for name, c in correspondences.items()}}
+
+
+class Hough3DGrouping(GroupingCell):
+    """Hough voting for the model's centroid through local reference frames (Tombari &
+    Di Stefano 2010)."""
+
+    class Params(Params):
+        bin_size: float = Field(0.01, gt=0, description="Hough bin size, m.")
+        threshold: float = Field(5.0, gt=0, description="Minimum votes of a bin.")
+
+    def process(self, features: Features, model_features: dict,
+                correspondences: dict) -> dict[str, Any]:
+        groups = {}
+        for name, c in correspondences.items():
+            mf = model_features[name]
+            groups[name] = cg.group_hough(c, mf.keypoint_xyz, mf.frames,
+                                          mf.points.mean(axis=0), features.keypoint_xyz,
+                                          features.frames, self.params.bin_size,
+                                          self.params.threshold)
+        return {"groups": groups}
+
+
+class EstimatePoses(Cell):
+    """A pose per group (RANSAC on the correspondences, then ICP on the scene), verified
+    against the depth image; the consistent set of accepted hypotheses as detections."""
+
+    inputs = (Input("features", Features, "scene features"),
+              Input("model_features", dict, "model features"),
+              Input("correspondences", dict, CORR_DOC),
+              Input("groups", dict, "model name -> groups of correspondence rows"),
+              Input("models", ModelSet, "the models"),
+              Input("frame", RGBDFrame | None, "depth and intrinsics for verification; "
+                    "without it only the scene points are used", default=None))
+    outputs = (Output("detections", list, "Detection per accepted object: model, pose "
+                      "(4, 4) model -> camera in metres, score in [0, 1]"),)
+
+    class Params(Params):
+        ransac_inlier: float = Field(0.008, gt=0, description="RANSAC inlier distance, m.")
+        ransac_iterations: int = Field(100, ge=1, description="RANSAC hypotheses per group.")
+        icp_distance: float = Field(0.01, gt=0, description="ICP correspondence distance, m.")
+        icp_iterations: int = Field(30, ge=0, description="ICP iterations (0: no ICP).")
+        inlier: float = Field(0.005, gt=0, description="Verification distance, m.")
+        conflict_weight: float = Field(1.0, ge=0, description="Penalty per model point "
+                                       "the sensor saw through.")
+        min_score: float = Field(0.4, description="Smallest accepted score.")
+        min_explained: int = Field(30, ge=1, description="Fewest scene points an accepted "
+                                   "hypothesis explains.")
+        max_overlap: float = Field(0.3, ge=0, le=1, description="Largest share of its "
+                                   "explained points another accepted object may hold.")
+        max_groups: int = Field(30, ge=1, description="Groups kept per model, largest "
+                                "first.")
+
+    def process(self, features: Features, model_features: dict, correspondences: dict,
+                groups: dict, models: ModelSet, frame: RGBDFrame | None) -> dict[str, Any]:
+        p = self.params
+        scene = features.points
+        if len(scene) == 0:
+            return {"detections": []}
+        tree = cKDTree(scene)
+        depth = frame.depth if frame is not None else None
+        intr = frame.intrinsics if frame is not None else None
+        hyps: list[Hypothesis] = []
+        for name, gs in groups.items():
+            model = models.by_name(name)
+            mf, c = model_features[name], correspondences[name]
+            for rows in sorted(gs, key=len, reverse=True)[:p.max_groups]:
+                src = mf.keypoint_xyz[c.model_idx[rows]]
+                dst = features.keypoint_xyz[c.scene_idx[rows]]
+                pose, inl = cg.ransac_pose(src, dst, p.ransac_inlier, p.ransac_iterations)
+                if inl.sum() < 3:
+                    continue
+                if p.icp_iterations:
+                    centre = pose[:3, :3] @ model.points.mean(axis=0) + pose[:3, 3]
+                    near = tree.query_ball_point(centre, model.diameter * 0.75)
+                    if len(near) >= 10:
+                        pose, _ = cg.icp(model.points, scene[near], features.normals[near],
+                                         pose, p.icp_distance, p.icp_iterations)
+                hyps.append(score_hypothesis(Hypothesis(name, pose), model.points,
+                                             model.normals, scene, tree, depth, intr,
+                                             p.inlier, p.conflict_weight))
+        chosen = select(hyps, p.min_score, p.min_explained, p.max_overlap)
+        return {"detections": [Detection(h.model, h.pose, float(np.clip(h.score, 0, 1)))
+                               for h in chosen]}
+
+
+class RemovePlane(Cell):
+    """Remove the dominant plane (RANSAC) and everything behind it: the bin floor, a
+    table or the ground under the parts. With the camera pose known, the plane must be
+    horizontal within ``max_angle``."""
+
+    inputs = (Input("cloud", PointCloud, "organized or unorganized, m"),
+              Input("frame", RGBDFrame | None, "for the camera pose (gravity)", default=None))
+    outputs = (Output("cloud", PointCloud, "the points more than 'threshold' in front of "
+                      "the plane (organized clouds keep their shape, removed points NaN)"),)
+
+    class Params(Params):
+        threshold: float = Field(0.012, gt=0, description="Plane inlier distance, m.")
+        max_angle: float = Field(10.0, gt=0, le=90, description="Largest tilt from "
+                                 "horizontal when the pose is known, degrees.")
+        iterations: int = Field(300, ge=10, description="RANSAC hypotheses.")
+        seed: int = Field(0, description="RANSAC seed (runs are repeatable).")
+
+    def process(self, cloud: PointCloud, frame: RGBDFrame | None) -> dict[str, Any]:
+        from cells.segmentation.plane import ransac_plane
+        pts = cloud.points.reshape(-1, 3)
+        valid = np.isfinite(pts).all(axis=1)
+        up = None
+        if frame is not None and frame.pose is not None:
+            up = frame.pose[:3, :3].T @ np.array([0.0, 0.0, 1.0])  # world up, camera frame
+        found = ransac_plane(pts[valid], up, self.params.max_angle if up is not None
+                             else 90.0, self.params.threshold, self.params.iterations,
+                             np.random.default_rng(self.params.seed))
+        if found is None:
+            self.warn("no plane found: nothing removed")
+            return {"cloud": cloud}
+        normal, offset = found
+        height = pts @ normal + offset
+        keep = valid & (height > self.params.threshold)
+        return {"cloud": cloud.select(keep.reshape(cloud.shape)) if not cloud.organized
+                else _mask_organized(cloud, keep.reshape(cloud.shape))}
+
+
+def _mask_organized(cloud: PointCloud, keep: np.ndarray) -> PointCloud:
+    points = cloud.points.copy()
+    points[~keep] = np.nan
+    return PointCloud(points, cloud.colors, cloud.normals, cloud.labels)

@@ -1,0 +1,189 @@
+"""Model-to-scene correspondences, their grouping into object hypotheses, and poses.
+
+- matching: nearest model descriptor of each scene descriptor (KD-tree) below a squared
+  distance, optionally with Lowe's ratio test against the second nearest;
+- geometric consistency grouping: Chen & Bhanu, "3D free-form object recognition in range
+  images using local surface patches", PRL 2007 — correspondences whose pairwise distances
+  agree in model and scene within ``size`` are grown greedily from the best ones;
+- Hough 3D voting: Tombari & Di Stefano, "Object Recognition in 3D Scenes with Occlusions
+  and Clutter by Hough Voting", PSIVT 2010 — each correspondence votes, through the two
+  local reference frames, for where the model's reference point lies in the scene;
+- pose: Kabsch/Umeyama SVD inside RANSAC on each group, then ICP (Open3D) and hypothesis
+  verification against the organized depth image.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+
+@dataclass
+class Correspondences:
+    """``model_idx[i]`` (a model keypoint row) matches ``scene_idx[i]`` (a scene keypoint
+    row) at squared descriptor distance ``dist2[i]``."""
+
+    model_idx: np.ndarray
+    scene_idx: np.ndarray
+    dist2: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.model_idx)
+
+    def take(self, rows: np.ndarray) -> Correspondences:
+        return Correspondences(self.model_idx[rows], self.scene_idx[rows], self.dist2[rows])
+
+
+def match(model_desc: np.ndarray, scene_desc: np.ndarray, max_dist2: float,
+          ratio: float = 1.0, tree: cKDTree | None = None) -> Correspondences:
+    """Each scene descriptor's nearest model descriptor, kept when its squared distance
+    is below ``max_dist2`` and (ratio < 1) nearest / second nearest < ``ratio``."""
+    empty = Correspondences(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
+    if len(model_desc) == 0 or len(scene_desc) == 0:
+        return empty
+    tree = tree or cKDTree(model_desc)
+    kk = 2 if ratio < 1 and len(model_desc) > 1 else 1
+    dist, idx = tree.query(scene_desc, k=kk)
+    if kk == 1:
+        dist, idx = dist[:, None], idx[:, None]
+    finite = np.isfinite(dist[:, 0]) & (np.linalg.norm(scene_desc, axis=1) > 0)
+    keep = finite & (dist[:, 0] ** 2 < max_dist2)
+    if kk == 2:
+        keep &= dist[:, 0] < ratio * np.maximum(dist[:, 1], 1e-12)
+    rows = np.flatnonzero(keep)
+    return Correspondences(idx[rows, 0].astype(np.int64), rows.astype(np.int64),
+                           dist[rows, 0] ** 2)
+
+
+def group_geometric_consistency(corr: Correspondences, model_kp: np.ndarray,
+                                scene_kp: np.ndarray, size: float, threshold: int
+                                ) -> list[np.ndarray]:
+    """Groups (rows of ``corr``) of mutually consistent correspondences, best first."""
+    if len(corr) < threshold:
+        return []
+    m, s = model_kp[corr.model_idx], scene_kp[corr.scene_idx]
+    dm = np.linalg.norm(m[:, None] - m[None], axis=2)
+    ds = np.linalg.norm(s[:, None] - s[None], axis=2)
+    consistent = np.abs(dm - ds) < size
+    order = np.argsort(corr.dist2, kind="stable")
+    rank = np.empty(len(order), np.int64)
+    rank[order] = np.arange(len(order))
+    used = np.zeros(len(corr), bool)
+    groups = []
+    for seed in order:
+        if used[seed] or consistent[seed].sum() < threshold:
+            continue
+        ok = consistent[seed] & ~used
+        ok[seed] = False
+        members = [seed]
+        while True:  # the best-ranked correspondence still consistent with all members
+            candidates = np.flatnonzero(ok)
+            if not len(candidates):
+                break
+            c = candidates[np.argmin(rank[candidates])]
+            members.append(c)
+            ok &= consistent[c]
+            ok[c] = False
+        if len(members) >= threshold:
+            members = np.array(members)
+            used[members] = True
+            groups.append(members)
+    return groups
+
+
+def group_hough(corr: Correspondences, model_kp: np.ndarray, model_frames: np.ndarray,
+                model_ref: np.ndarray, scene_kp: np.ndarray, scene_frames: np.ndarray,
+                bin_size: float, threshold: float) -> list[np.ndarray]:
+    """Groups of correspondences voting for the same model reference point in the scene
+    (votes spread over the 8 neighbouring bins by trilinear interpolation)."""
+    if len(corr) == 0:
+        return []
+    mi, si = corr.model_idx, corr.scene_idx
+    local = np.einsum("nij,nj->ni", model_frames[mi], model_ref - model_kp[mi])
+    votes = scene_kp[si] + np.einsum("nji,nj->ni", scene_frames[si], local)
+    grid = votes / bin_size - 0.5
+    base = np.floor(grid).astype(np.int64)
+    frac = grid - base
+    weights: dict[tuple[int, int, int], float] = {}
+    members: dict[tuple[int, int, int], list[int]] = {}
+    for dx in (0, 1):
+        for dy in (0, 1):
+            for dz in (0, 1):
+                w = (np.where(dx, frac[:, 0], 1 - frac[:, 0]) *
+                     np.where(dy, frac[:, 1], 1 - frac[:, 1]) *
+                     np.where(dz, frac[:, 2], 1 - frac[:, 2]))
+                cells = base + np.array([dx, dy, dz])
+                for r, (cell, wr) in enumerate(zip(map(tuple, cells), w)):
+                    weights[cell] = weights.get(cell, 0.0) + float(wr)
+                    if wr > 0.1:
+                        members.setdefault(cell, []).append(r)
+    ranked = sorted((c for c, w in weights.items() if w >= threshold),
+                    key=lambda c: -weights[c])
+    used = np.zeros(len(corr), bool)
+    groups = []
+    for cell in ranked:
+        rows = np.array([r for r in members.get(cell, []) if not used[r]], np.int64)
+        if len(rows) >= max(3, int(threshold)):
+            used[rows] = True
+            groups.append(rows)
+    return groups
+
+
+def kabsch(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """The (4, 4) rigid transform minimizing Σ |T src − dst|² (Umeyama without scale)."""
+    cs, cd = src.mean(axis=0), dst.mean(axis=0)
+    h = (src - cs).T @ (dst - cd)
+    u, _, vt = np.linalg.svd(h)
+    d = np.sign(np.linalg.det(vt.T @ u.T)) or 1.0
+    r = vt.T @ np.diag([1, 1, d]) @ u.T
+    t = np.eye(4)
+    t[:3, :3], t[:3, 3] = r, cd - r @ cs
+    return t
+
+
+def ransac_pose(src: np.ndarray, dst: np.ndarray, inlier: float, iterations: int = 200,
+                seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """(pose, inlier mask) of correspondences src[i] ↔ dst[i] by 3-point RANSAC, refit on
+    the inliers."""
+    n = len(src)
+    if n < 3:
+        return np.eye(4), np.zeros(n, bool)
+    rng = np.random.default_rng(seed)
+    samples = np.argsort(rng.random((iterations, n)), axis=1)[:, :3]  # 3 distinct each
+    a, b = src[samples], dst[samples]  # (I, 3, 3)
+    ca, cb = a.mean(axis=1, keepdims=True), b.mean(axis=1, keepdims=True)
+    h = np.einsum("ikj,ikl->ijl", a - ca, b - cb)
+    u, sv, vt = np.linalg.svd(h)
+    d = np.sign(np.linalg.det(np.einsum("ijk,ilj->ikl", vt, u)))
+    d[d == 0] = 1
+    fix = np.ones((iterations, 3))
+    fix[:, 2] = d
+    r = np.einsum("ikj,ik,ilk->ijl", vt, fix, u)  # V diag(1, 1, d) U^T
+    t = cb[:, 0] - np.einsum("ijk,ik->ij", r, ca[:, 0])
+    moved = np.einsum("ijk,nk->inj", r, src) + t[:, None]
+    inl = np.linalg.norm(moved - dst[None], axis=2) < inlier  # (I, N)
+    inl[sv[:, 1] < 1e-6] = False  # degenerate (collinear) samples
+    counts = inl.sum(axis=1)
+    best = inl[int(np.argmax(counts))]
+    if best.sum() < 3:
+        return np.eye(4), best
+    return kabsch(src[best], dst[best]), best
+
+
+def icp(model_pts: np.ndarray, scene_pts: np.ndarray, scene_normals: np.ndarray | None,
+        init: np.ndarray, max_dist: float, iterations: int = 30) -> tuple[np.ndarray, float]:
+    """Refine ``init`` (model → scene) with Open3D ICP (point-to-plane when normals are
+    given); returns (pose, fitness)."""
+    from cells.o3d import open3d as o3d
+    reg = o3d.pipelines.registration
+    src = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(model_pts.astype(np.float64)))
+    dst = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(scene_pts.astype(np.float64)))
+    method = reg.TransformationEstimationPointToPoint()
+    if scene_normals is not None:
+        dst.normals = o3d.utility.Vector3dVector(scene_normals.astype(np.float64))
+        method = reg.TransformationEstimationPointToPlane()
+    result = reg.registration_icp(src, dst, max_dist, init, method,
+                                  reg.ICPConvergenceCriteria(max_iteration=iterations))
+    return np.asarray(result.transformation), float(result.fitness)

@@ -1,0 +1,80 @@
+"""Hypothesis verification: does a posed model agree with what the sensor saw?
+
+For each hypothesis the model's points are moved into the camera frame; the ones facing
+the camera are projected into the depth image. A projected point is *explained* when a
+scene point lies within ``inlier`` of it, *occluded* when the sensor saw something nearer
+(allowed), and *in conflict* when the sensor saw through it — depth valid and farther than
+the model surface by more than ``inlier`` (Aldoma et al., "A Global Hypotheses
+Verification Method for 3D Object Recognition", ECCV 2012, uses the same cues). The score
+is explained / visible − ``conflict_weight`` × conflicts / visible; accepted hypotheses
+are chosen greedily by score, refusing ones whose explained scene points mostly belong
+to an accepted one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from cells.types import Intrinsics
+
+
+@dataclass
+class Hypothesis:
+    model: str
+    pose: np.ndarray  # (4, 4) model -> camera
+    score: float = 0.0
+    explained: np.ndarray | None = None  # indices of scene points it explains
+    visible: int = 0
+    conflicts: int = 0
+
+
+def score_hypothesis(h: Hypothesis, model_pts: np.ndarray, model_normals: np.ndarray,
+                     scene_pts: np.ndarray, scene_tree: cKDTree, depth: np.ndarray | None,
+                     intrinsics: Intrinsics | None, inlier: float,
+                     conflict_weight: float) -> Hypothesis:
+    r, t = h.pose[:3, :3], h.pose[:3, 3]
+    p = model_pts @ r.T + t
+    n = model_normals @ r.T
+    facing = np.einsum("ij,ij->i", n, -p) > 0
+    p = p[facing]
+    occluded = np.zeros(len(p), bool)
+    conflict = np.zeros(len(p), bool)
+    if depth is not None and intrinsics is not None and len(p):
+        z = p[:, 2]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            u = np.round(intrinsics.fx * p[:, 0] / z + intrinsics.cx).astype(np.int64)
+            v = np.round(intrinsics.fy * p[:, 1] / z + intrinsics.cy).astype(np.int64)
+        inside = (z > 0) & (u >= 0) & (u < depth.shape[1]) & (v >= 0) & (v < depth.shape[0])
+        seen = np.full(len(p), np.nan)
+        seen[inside] = depth[v[inside], u[inside]]
+        ok = np.isfinite(seen)
+        occluded = ok & (seen < z - inlier)
+        conflict = ok & (seen > z + inlier)
+    dist, idx = scene_tree.query(p, distance_upper_bound=inlier) if len(p) else (
+        np.zeros(0), np.zeros(0, np.int64))
+    explained = np.isfinite(dist) & ~occluded
+    considered = ~occluded
+    visible = int(considered.sum())
+    h.visible, h.conflicts = visible, int((conflict & ~explained).sum())
+    h.explained = np.unique(idx[explained])
+    h.score = (explained.sum() - conflict_weight * h.conflicts) / max(visible, 1)
+    return h
+
+
+def select(hyps: list[Hypothesis], min_score: float, min_explained: int,
+           max_overlap: float) -> list[Hypothesis]:
+    """Greedy choice of consistent hypotheses, best score first."""
+    chosen: list[Hypothesis] = []
+    taken: set[int] = set()
+    for h in sorted(hyps, key=lambda h: -h.score):
+        if h.score < min_score or h.explained is None or len(h.explained) < min_explained:
+            continue
+        shared = sum(1 for i in h.explained.tolist() if i in taken)
+        if shared > max_overlap * len(h.explained):
+            continue
+        chosen.append(h)
+        taken.update(h.explained.tolist())
+    return chosen

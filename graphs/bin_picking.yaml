@@ -1,0 +1,65 @@
+graph: bin_picking
+doc: >
+  Bin picking: recognize known parts in a cluttered bin seen by a Kinect facing down and
+  report each part's 6D pose. Removes the bin floor (RANSAC), thins the scene to a voxel
+  grid, estimates normals, picks keypoints and describes them on scene and models,
+  matches descriptors, groups the correspondences into object hypotheses, estimates and
+  verifies a pose per hypothesis. Writes per frame a JSON list of detections {model, pose
+  (4x4, camera frame, metres), score}, and per-frame pose recall/precision against the
+  simulator's truth in scores.jsonl. Swap stages with --set keypoints.cell=ISSKeypoints |
+  SIFTKeypoints, describe.cell=SpinImageDescriptors | FPFHDescriptors | PFHDescriptors,
+  group.cell=Hough3DGrouping.
+args:
+  models: {default: "sim:bin_parts", doc: "model database (graphkit models add …) or sim:bin_parts"}
+cells:
+  kinect:
+    cell: KinectSource
+    params: {family: bin}
+  library:
+    cell: ModelLibrary
+    params: {db: "${models}"}
+  floor:
+    cell: RemovePlane
+  clean:
+    cell: StatisticalOutlierRemoval
+  voxel:
+    cell: VoxelGrid
+    params: {leaf: 0.003}
+  normals:
+    cell: Normals
+    params: {k: 15, radius: 0.01}
+  keypoints:
+    cell: UniformKeypoints
+  describe:
+    cell: SHOTDescriptors
+  match:
+    cell: MatchDescriptors
+  group:
+    cell: GeometricConsistencyGrouping
+  poses:
+    cell: EstimatePoses
+  score:
+    cell: PoseScore
+  write:
+    cell: DetectionsJsonWriter
+    params: {prefix: "detections/frame_"}
+  log:
+    cell: JsonLinesWriter
+    params: {file: scores.jsonl}
+connections:
+  - kinect.cloud -> floor.cloud
+  - kinect.frame -> [floor.frame, poses.frame]
+  - floor.cloud -> clean.cloud
+  - clean.cloud -> voxel.cloud
+  - voxel.cloud -> normals.cloud
+  - normals.cloud -> keypoints.cloud
+  - library.models -> [keypoints.models, describe.models, poses.models, score.models]
+  - keypoints.features -> describe.features
+  - keypoints.model_features -> describe.model_features
+  - describe.features -> [match.features, group.features, poses.features]
+  - describe.model_features -> [match.model_features, group.model_features, poses.model_features]
+  - match.correspondences -> [group.correspondences, poses.correspondences]
+  - group.groups -> poses.groups
+  - poses.detections -> [write.detections, score.detections]
+  - kinect.truth -> score.truth
+  - score.metrics -> log.value
