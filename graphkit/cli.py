@@ -135,7 +135,20 @@ def build_parser() -> argparse.ArgumentParser:
     _graph_options(viz)
 
     sub.add_parser("schema", help="print the JSON Schema of graph files")
+    _plugin_commands(sub)
     return parser
+
+
+def _plugin_commands(sub: Any) -> None:
+    """Commands other packages add through the ``graphkit.commands`` entry points: each
+    is ``register(subparsers)``, adding a parser whose defaults carry ``handler``."""
+    from importlib.metadata import entry_points
+    for ep in entry_points(group="graphkit.commands"):
+        try:
+            ep.load()(sub)
+        except Exception as err:  # a broken plugin must not break graphkit itself
+            print(f"graphkit: warning: command plugin '{ep.name}' failed to load: {err}",
+                  file=sys.stderr)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -150,7 +163,8 @@ def main(argv: list[str] | None = None) -> int:
         if not opts.command:
             parser.print_help()
             return EXIT_BAD_INPUT
-        return COMMANDS[opts.command](opts)
+        handler = COMMANDS.get(opts.command) or opts.handler
+        return handler(opts)
     except GraphCheckError as err:
         _print_problems(err.problems, getattr(opts, "file", None))
         return EXIT_BAD_INPUT

@@ -2,7 +2,7 @@ graph: bin_picking
 doc: >
   Bin picking: recognize known parts in a cluttered bin seen by a Kinect facing down and
   report each part's 6D pose. Removes the bin floor (RANSAC), thins the scene to a voxel
-  grid, estimates normals, picks keypoints and describes them on scene and models,
+  grid and removes outliers, estimates normals, picks keypoints and describes them on scene and models,
   matches descriptors, groups the correspondences into object hypotheses, estimates and
   verifies a pose per hypothesis. Writes per frame a JSON list of detections {model, pose
   (4x4, camera frame, metres), score}, and per-frame pose recall/precision against the
@@ -49,9 +49,9 @@ cells:
 connections:
   - kinect.cloud -> floor.cloud
   - kinect.frame -> [floor.frame, poses.frame]
-  - floor.cloud -> clean.cloud
-  - clean.cloud -> voxel.cloud
-  - voxel.cloud -> normals.cloud
+  - floor.cloud -> voxel.cloud
+  - voxel.cloud -> clean.cloud
+  - clean.cloud -> normals.cloud
   - normals.cloud -> keypoints.cloud
   - library.models -> [keypoints.models, describe.models, poses.models, score.models]
   - keypoints.features -> describe.features

@@ -83,14 +83,16 @@ class MatchDescriptors(Cell):
                                  "distance (PCL's tutorial uses 0.25 for SHOT).")
         ratio: float = Field(1.0, gt=0, le=1, description="Nearest / second nearest must "
                              "be below this (1: no ratio test).")
+        k: int = Field(1, ge=1, le=20, description="Model descriptors matched per scene "
+                       "descriptor (nearest first).")
         max_per_model: int = Field(1500, ge=10, description="Keep the closest this many "
-                                   "correspondences per model (grouping is quadratic).")
+                                   "correspondences per model.")
 
     def process(self, features: Features, model_features: dict) -> dict[str, Any]:
         out = {}
         for name, mf in model_features.items():
             c = cg.match(mf.descriptors, features.descriptors, self.params.max_dist2,
-                         self.params.ratio)
+                         self.params.ratio, self.params.k)
             if len(c) > self.params.max_per_model:
                 c = c.take(np.sort(np.argsort(c.dist2, kind="stable")
                                    [:self.params.max_per_model]))
@@ -119,9 +121,14 @@ class GeometricConsistencyGrouping(GroupingCell):
 
     def process(self, features: Features, model_features: dict,
                 correspondences: dict) -> dict[str, Any]:
-        return {"groups": {name: cg.group_geometric_consistency(
-            c, model_features[name].keypoint_xyz, features.keypoint_xyz,
-            self.params.size, self.params.threshold) for name, c in correspondences.items()}}
+        groups = {}
+        for name, c in correspondences.items():
+            mf = model_features[name]
+            reach = float(np.linalg.norm(np.ptp(mf.points, axis=0))) if len(mf.points) else 0
+            groups[name] = cg.group_geometric_consistency(
+                c, mf.keypoint_xyz, features.keypoint_xyz, self.params.size,
+                self.params.threshold, reach)
+        return {"groups": groups}
 
 
 class Hough3DGrouping(GroupingCell):
@@ -173,6 +180,8 @@ class EstimatePoses(Cell):
                                    "explained points another accepted object may hold.")
         max_groups: int = Field(30, ge=1, description="Groups kept per model, largest "
                                 "first.")
+        refine_top: int = Field(40, ge=1, description="Hypotheses (best coarse score "
+                                "first) refined by ICP and scored again.")
 
     def process(self, features: Features, model_features: dict, correspondences: dict,
                 groups: dict, models: ModelSet, frame: RGBDFrame | None) -> dict[str, Any]:
@@ -183,7 +192,7 @@ class EstimatePoses(Cell):
         tree = cKDTree(scene)
         depth = frame.depth if frame is not None else None
         intr = frame.intrinsics if frame is not None else None
-        hyps: list[Hypothesis] = []
+        coarse: list[Hypothesis] = []
         for name, gs in groups.items():
             model = models.by_name(name)
             mf, c = model_features[name], correspondences[name]
@@ -193,15 +202,22 @@ class EstimatePoses(Cell):
                 pose, inl = cg.ransac_pose(src, dst, p.ransac_inlier, p.ransac_iterations)
                 if inl.sum() < 3:
                     continue
-                if p.icp_iterations:
-                    centre = pose[:3, :3] @ model.points.mean(axis=0) + pose[:3, 3]
-                    near = tree.query_ball_point(centre, model.diameter * 0.75)
-                    if len(near) >= 10:
-                        pose, _ = cg.icp(model.points, scene[near], features.normals[near],
-                                         pose, p.icp_distance, p.icp_iterations)
-                hyps.append(score_hypothesis(Hypothesis(name, pose), model.points,
-                                             model.normals, scene, tree, depth, intr,
-                                             p.inlier, p.conflict_weight))
+                coarse.append(score_hypothesis(Hypothesis(name, pose), model.points,
+                                               model.normals, scene, tree, depth, intr,
+                                               2 * p.inlier, p.conflict_weight))
+        hyps: list[Hypothesis] = []
+        for h in sorted(coarse, key=lambda h: -h.score)[:p.refine_top]:
+            model = models.by_name(h.model)
+            pose = h.pose
+            if p.icp_iterations:
+                centre = pose[:3, :3] @ model.points.mean(axis=0) + pose[:3, 3]
+                near = tree.query_ball_point(centre, model.diameter * 0.75)
+                if len(near) >= 10:
+                    pose, _ = cg.icp(model.points, scene[near], features.normals[near],
+                                     pose, p.icp_distance, p.icp_iterations)
+            hyps.append(score_hypothesis(Hypothesis(h.model, pose), model.points,
+                                         model.normals, scene, tree, depth, intr, p.inlier,
+                                         p.conflict_weight))
         chosen = select(hyps, p.min_score, p.min_explained, p.max_overlap)
         return {"detections": [Detection(h.model, h.pose, float(np.clip(h.score, 0, 1)))
                                for h in chosen]}

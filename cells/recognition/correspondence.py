@@ -37,55 +37,58 @@ class Correspondences:
 
 
 def match(model_desc: np.ndarray, scene_desc: np.ndarray, max_dist2: float,
-          ratio: float = 1.0, tree: cKDTree | None = None) -> Correspondences:
-    """Each scene descriptor's nearest model descriptor, kept when its squared distance
-    is below ``max_dist2`` and (ratio < 1) nearest / second nearest < ``ratio``."""
+          ratio: float = 1.0, k: int = 1, tree: cKDTree | None = None) -> Correspondences:
+    """The ``k`` nearest model descriptors of each scene descriptor, kept when the
+    squared distance is below ``max_dist2`` and (ratio < 1) the nearest / second nearest
+    distance is below ``ratio``."""
     empty = Correspondences(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
     if len(model_desc) == 0 or len(scene_desc) == 0:
         return empty
     tree = tree or cKDTree(model_desc)
-    kk = 2 if ratio < 1 and len(model_desc) > 1 else 1
+    kk = min(max(k, 2 if ratio < 1 else 1), len(model_desc))
     dist, idx = tree.query(scene_desc, k=kk)
     if kk == 1:
         dist, idx = dist[:, None], idx[:, None]
-    finite = np.isfinite(dist[:, 0]) & (np.linalg.norm(scene_desc, axis=1) > 0)
-    keep = finite & (dist[:, 0] ** 2 < max_dist2)
-    if kk == 2:
-        keep &= dist[:, 0] < ratio * np.maximum(dist[:, 1], 1e-12)
-    rows = np.flatnonzero(keep)
-    return Correspondences(idx[rows, 0].astype(np.int64), rows.astype(np.int64),
-                           dist[rows, 0] ** 2)
+    finite = np.isfinite(dist) & (np.linalg.norm(scene_desc, axis=1) > 0)[:, None]
+    keep = finite & (dist ** 2 < max_dist2)
+    keep[:, min(k, kk):] = False
+    if ratio < 1 and kk >= 2:
+        keep[:, 0] &= dist[:, 0] < ratio * np.maximum(dist[:, 1], 1e-12)
+    rows, cols = np.nonzero(keep)
+    return Correspondences(idx[rows, cols].astype(np.int64), rows.astype(np.int64),
+                           dist[rows, cols] ** 2)
 
 
 def group_geometric_consistency(corr: Correspondences, model_kp: np.ndarray,
-                                scene_kp: np.ndarray, size: float, threshold: int
-                                ) -> list[np.ndarray]:
-    """Groups (rows of ``corr``) of mutually consistent correspondences, best first."""
+                                scene_kp: np.ndarray, size: float, threshold: int,
+                                reach: float | None = None) -> list[np.ndarray]:
+    """Groups (rows of ``corr``) of mutually consistent correspondences, best first.
+
+    A group grows from a seed (best descriptor distance first) by adding, in order of
+    descriptor distance, each correspondence consistent with every member: pairwise
+    distances agree within ``size`` in model and scene, and (with ``reach``, the model's
+    size) its scene keypoint lies within ``reach`` of the others'.
+    """
     if len(corr) < threshold:
         return []
     m, s = model_kp[corr.model_idx], scene_kp[corr.scene_idx]
     dm = np.linalg.norm(m[:, None] - m[None], axis=2)
     ds = np.linalg.norm(s[:, None] - s[None], axis=2)
-    consistent = np.abs(dm - ds) < size
+    consistent = (np.abs(dm - ds) < size) & (dm > 0.5 * size)  # and distinct model points
+    if reach is not None:
+        consistent &= ds < reach
     order = np.argsort(corr.dist2, kind="stable")
-    rank = np.empty(len(order), np.int64)
-    rank[order] = np.arange(len(order))
     used = np.zeros(len(corr), bool)
     groups = []
     for seed in order:
-        if used[seed] or consistent[seed].sum() < threshold:
+        if used[seed] or consistent[seed].sum() < threshold - 1:
             continue
         ok = consistent[seed] & ~used
-        ok[seed] = False
         members = [seed]
-        while True:  # the best-ranked correspondence still consistent with all members
-            candidates = np.flatnonzero(ok)
-            if not len(candidates):
-                break
-            c = candidates[np.argmin(rank[candidates])]
-            members.append(c)
-            ok &= consistent[c]
-            ok[c] = False
+        for c in order[ok[order]]:  # candidates, best first
+            if ok[c]:
+                members.append(c)
+                ok &= consistent[c]
         if len(members) >= threshold:
             members = np.array(members)
             used[members] = True

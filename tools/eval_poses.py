@@ -1,0 +1,131 @@
+"""Pose recall and precision of graphs/bin_picking.yaml on simulated bins, and the study's
+table of every keypoint × descriptor × grouping combination.
+
+Recall: objects at least half visible found with ADD-S < 0.1 × model diameter; precision:
+share of reported detections that are such a find (see cells/evaluation/pose_score.py).
+Per combination the table gives seconds per scene, correspondences per scene and the
+share of them that are correct (the model keypoint, moved by the true pose of an object
+of that model, lies within 1 cm of the scene keypoint). ``--json`` prints one JSON object
+last with ``recall``, ``precision`` and ``seconds_per_scene`` of the chosen variant
+(``--set`` overrides), ``stages_ms`` and, with ``--table``, ``table``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from graphkit import RunContext, load_graph
+from graphkit.schedulers import ABSENT, SequentialScheduler
+
+ROOT = Path(__file__).resolve().parents[1]
+KEYPOINTS = ["UniformKeypoints", "ISSKeypoints", "SIFTKeypoints"]
+DESCRIPTORS = ["SHOTDescriptors", "SpinImageDescriptors", "FPFHDescriptors",
+               "PFHDescriptors"]
+GROUPINGS = ["GeometricConsistencyGrouping", "Hough3DGrouping"]
+STAGES = ["floor", "clean", "voxel", "normals", "keypoints", "describe", "match", "group",
+          "poses"]
+COLLECT = ["score.metrics", "describe.features", "describe.model_features",
+           "match.correspondences", "kinect.truth"]
+
+
+def correct_share(features: Any, model_features: dict, corr: dict, truth: Any
+                  ) -> tuple[int, int]:
+    """(correspondences, correct ones) of one frame."""
+    total = good = 0
+    for name, c in corr.items():
+        if not len(c):
+            continue
+        mk = model_features[name].keypoint_xyz[c.model_idx]
+        sk = features.keypoint_xyz[c.scene_idx]
+        ok = np.zeros(len(c), bool)
+        for o in truth.objects:
+            if o.model == name:
+                moved = mk @ o.pose[:3, :3].T + o.pose[:3, 3]
+                ok |= np.linalg.norm(moved - sk, axis=1) < 0.01
+        total += len(c)
+        good += int(ok.sum())
+    return total, good
+
+
+def evaluate(sets: list[str], scenes: int, seed: int) -> dict[str, Any]:
+    graph = load_graph(ROOT / "graphs" / "bin_picking.yaml",
+                       overrides=[f"kinect.scenes={scenes}", f"kinect.seed={seed}",
+                                  "kinect.family=bin", *sets])
+    with tempfile.TemporaryDirectory() as out:
+        t0 = time.perf_counter()
+        result = SequentialScheduler(on_error="skip").run(
+            graph, context=RunContext(out, graph.name), collect=COLLECT)
+        wall = time.perf_counter() - t0
+    metrics = [m for m in result.collected["score.metrics"] if m is not ABSENT]
+    found = sum(m["found"] for m in metrics)
+    objects = sum(m["objects"] for m in metrics)
+    correct = sum(m["correct"] for m in metrics)
+    detections = sum(m["detections"] for m in metrics)
+    n_corr = n_good = 0
+    for f, mf, c, t in zip(*(result.collected[k] for k in COLLECT[1:])):
+        if f is ABSENT:
+            continue
+        a, b = correct_share(f, mf, c, t)
+        n_corr, n_good = n_corr + a, n_good + b
+    cells = result.stats.cells
+    source_ms = cells["kinect"].total_ns * 1e-6
+    stages = {s: cells[s].total_ns * 1e-6 / max(len(metrics), 1) for s in STAGES}
+    return {"sets": sets, "scenes": len(metrics), "recall": found / objects if objects else 0.0,
+            "precision": correct / detections if detections else 0.0,
+            "objects": objects, "detections": detections,
+            "seconds_per_scene": (wall * 1e3 - source_ms) / 1e3 / max(len(metrics), 1),
+            "stages_ms": stages, "correspondences_per_scene": n_corr / max(len(metrics), 1),
+            "correct_share": n_good / n_corr if n_corr else 0.0,
+            "failures": [str(f) for f in result.failures]}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenes", type=int, default=30)
+    parser.add_argument("--seed", type=int, default=5000)
+    parser.add_argument("--set", dest="sets", action="append", default=[],
+                        help="override of the evaluated variant (as graphkit run --set)")
+    parser.add_argument("--table", action="store_true",
+                        help="also every keypoint × descriptor × grouping combination")
+    parser.add_argument("--table-scenes", type=int, default=3)
+    parser.add_argument("--json", action="store_true")
+    opts = parser.parse_args(argv)
+    best = evaluate(opts.sets, opts.scenes, opts.seed)
+    print(f"{best['scenes']} simulated bins ({' '.join(opts.sets) or 'defaults'}): recall "
+          f"{best['recall']:.3f}, precision {best['precision']:.3f} "
+          f"({best['detections']} detections, {best['objects']} objects), "
+          f"{best['seconds_per_scene']:.2f} s per scene (source excluded)")
+    print("  ms per scene by stage: " + ", ".join(f"{k} {v:.0f}"
+                                                  for k, v in best["stages_ms"].items()))
+    out = dict(best)
+    if opts.table:
+        rows = []
+        print(f"\n| keypoints | descriptor | grouping | s/scene | corr/scene | correct | "
+              f"recall | precision |\n|---|---|---|---|---|---|---|---|")
+        for kp, de, gr in itertools.product(KEYPOINTS, DESCRIPTORS, GROUPINGS):
+            r = evaluate([f"keypoints.cell={kp}", f"describe.cell={de}",
+                          f"group.cell={gr}"], opts.table_scenes, opts.seed + 1000)
+            rows.append({"keypoints": kp, "descriptor": de, "grouping": gr,
+                         **{k: r[k] for k in ("seconds_per_scene",
+                                              "correspondences_per_scene", "correct_share",
+                                              "recall", "precision", "failures")}})
+            print(f"| {kp} | {de} | {gr} | {r['seconds_per_scene']:.2f} | "
+                  f"{r['correspondences_per_scene']:.0f} | {r['correct_share']:.3f} | "
+                  f"{r['recall']:.3f} | {r['precision']:.3f} |", flush=True)
+        out["table"] = rows
+    if opts.json:
+        print(json.dumps(out))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
