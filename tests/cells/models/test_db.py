@@ -1,0 +1,91 @@
+"""The model database: models round-trip, features are cached, bad files are refused."""
+
+import sqlite3
+
+import numpy as np
+import pytest
+
+from cells.models.db import ModelDB, ModelDBError
+from cells.models.model import Model, load_model_file
+from cells.recognition.modelset import ModelSet
+from graphkit.cli import main
+
+
+def _model(name="cube"):
+    rng = np.random.default_rng(0)
+    pts = rng.random((50, 3))
+    return Model(name, pts, pts / np.linalg.norm(pts, axis=1, keepdims=True))
+
+
+def test_models_round_trip_and_features_are_computed_once(tmp_path):
+    db = ModelDB(tmp_path / "m.sqlite")
+    db.add(_model())
+    back = db.get("cube")
+    assert np.array_equal(back.points, _model().points) and back.diameter > 0
+    calls = []
+
+    def compute():
+        calls.append(1)
+        return {"keypoints": np.arange(5)}
+
+    recipe = {"keypoints": "UniformKeypoints", "scene_radius": 0.01}
+    ModelSet([back], db).cached("cube", recipe, compute)
+    db.close()
+    again = ModelDB(tmp_path / "m.sqlite", create=False)  # a later run
+    got = ModelSet([again.get("cube")], again).cached("cube", recipe, compute)
+    assert calls == [1] and got["keypoints"].tolist() == [0, 1, 2, 3, 4]
+    assert again.info("cube")["features"][0]["kind"] == "recipe"
+    again.remove("cube")
+    assert again.names() == [] and again.features("cube", "recipe", recipe) is None
+
+
+def test_bad_databases_are_refused(tmp_path):
+    with pytest.raises(ModelDBError, match="no model database"):
+        ModelDB(tmp_path / "missing.sqlite", create=False)
+    (tmp_path / "text.sqlite").write_text("not sqlite at all" * 100)
+    with pytest.raises(ModelDBError, match="not a model database"):
+        ModelDB(tmp_path / "text.sqlite")
+    other = tmp_path / "other.sqlite"
+    sqlite3.connect(other).execute("CREATE TABLE t (x)").connection.commit()
+    with pytest.raises(ModelDBError, match="not a model database"):
+        ModelDB(other)
+    newer = tmp_path / "newer.sqlite"
+    ModelDB(newer).close()
+    con = sqlite3.connect(newer)
+    con.execute("PRAGMA user_version = 99")
+    con.commit()
+    con.close()
+    with pytest.raises(ModelDBError, match="schema version 99 is newer"):
+        ModelDB(newer)
+    db = ModelDB(tmp_path / "ok.sqlite")
+    db.add(_model())
+    with pytest.raises(ModelDBError, match="exists"):
+        db.add(_model())
+    with pytest.raises(ModelDBError, match="no model 'cub'; did you mean 'cube'"):
+        db.get("cub")
+
+
+def test_cad_mesh_in_millimetres_is_scaled_and_sampled(tmp_path):
+    from cells.o3d import open3d as o3d
+    box = o3d.geometry.TriangleMesh.create_box(40, 20, 10)  # millimetres
+    o3d.io.write_triangle_mesh(str(tmp_path / "box.stl"), box.compute_triangle_normals())
+    model = load_model_file("box", tmp_path / "box.stl", units="mm", resolution=0.002)
+    assert np.allclose(np.ptp(model.points, axis=0), [0.04, 0.02, 0.01], atol=0.002)
+    assert model.diameter == pytest.approx(np.sqrt(0.04**2 + 0.02**2 + 0.01**2), abs=0.002)
+    assert (np.abs(model.normals).max(axis=1) > 0.99).all()  # flat faces, exact normals
+
+
+def test_models_cli(tmp_path, data_dir, capsys):
+    db = str(tmp_path / "m.sqlite")
+    milk = str(data_dir / "pcl" / "milk.pcd")
+    assert main(["models", "add", "milk", milk, "--db", db]) == 0
+    assert main(["models", "list", "--db", db]) == 0
+    assert "milk" in capsys.readouterr().out
+    assert main(["models", "add", "milk", milk, "--db", db]) == 2
+    assert "exists" in capsys.readouterr().err
+    assert main(["models", "show", "milk", "--db", db]) == 0
+    assert '"points"' in capsys.readouterr().out
+    assert main(["models", "add", "x", str(tmp_path / "nope.stl"), "--db", db]) == 2
+    assert "no such file" in capsys.readouterr().err
+    assert main(["models", "remove", "milk", "--db", db]) == 0
+    assert main(["models", "list", "--db", str(tmp_path / "none.sqlite")]) == 2

@@ -1,0 +1,110 @@
+"""Correspondence grouping, poses and verification; the bin-picking graph on PCL's real
+milk-carton scene and on a simulated bin."""
+
+import json
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
+
+from cells.recognition import correspondence as cg
+from cells.recognition.verify import Hypothesis, score_hypothesis
+from graphkit.cli import main
+from tests.conftest import REPO
+
+
+def _pose(seed):
+    rng = np.random.default_rng(seed)
+    t = np.eye(4)
+    t[:3, :3] = Rotation.random(random_state=seed).as_matrix()
+    t[:3, 3] = rng.uniform(-0.2, 0.2, 3) + [0, 0, 1]
+    return t
+
+
+def _synthetic(seed=0, n=40, outliers=60):
+    """Model keypoints, scene keypoints and correspondences: n true ones, plus outliers."""
+    rng = np.random.default_rng(seed)
+    model = rng.uniform(-0.05, 0.05, (n + outliers, 3))
+    truth = _pose(seed)
+    scene = model @ truth[:3, :3].T + truth[:3, 3] + rng.normal(0, 0.001, model.shape)
+    scene[n:] = rng.uniform(-0.3, 0.3, (outliers, 3)) + [0, 0, 1]  # wrong matches
+    corr = cg.Correspondences(np.arange(n + outliers), np.arange(n + outliers),
+                              rng.random(n + outliers))
+    return model, scene, corr, truth
+
+
+def test_ransac_recovers_the_pose_despite_outliers():
+    model, scene, corr, truth = _synthetic()
+    pose, inliers = cg.ransac_pose(model, scene, 0.005, 300)
+    assert inliers[:40].mean() > 0.9 and inliers[40:].mean() < 0.1
+    assert np.abs(pose - truth).max() < 0.01
+
+
+def test_geometric_consistency_groups_the_true_correspondences():
+    model, scene, corr, _ = _synthetic()
+    groups = cg.group_geometric_consistency(corr, model, scene, 0.005, 5)
+    best = max(groups, key=len)
+    assert len(best) >= 35 and (best < 40).mean() > 0.95
+
+
+def test_hough_groups_the_true_correspondences():
+    model, scene, corr, truth = _synthetic(outliers=30)
+    model_frames = Rotation.random(len(model), random_state=2).as_matrix()
+    scene_frames = model_frames @ truth[:3, :3].T  # frames turn with the object
+    scene_frames[40:] = Rotation.random(30, random_state=3).as_matrix()
+    groups = cg.group_hough(corr, model, model_frames, model.mean(axis=0), scene,
+                            scene_frames, 0.01, 5)
+    best = max(groups, key=len)
+    assert len(best) >= 30 and (best < 40).mean() > 0.95
+
+
+def test_verification_prefers_the_true_pose():
+    from cells.models.model import bin_part_models
+    model = bin_part_models()[0]
+    truth = _pose(4)
+    moved = model.points @ truth[:3, :3].T + truth[:3, 3]
+    facing = np.einsum("ij,ij->i", model.normals @ truth[:3, :3].T, -moved) > 0
+    scene = moved[facing]
+    tree = cKDTree(scene)
+    wrong = truth.copy()
+    wrong[:3, 3] += [0.02, 0, 0]
+    good = score_hypothesis(Hypothesis("m", truth), model.points, model.normals, scene,
+                            tree, None, None, 0.003, 1.0)
+    bad = score_hypothesis(Hypothesis("m", wrong), model.points, model.normals, scene,
+                           tree, None, None, 0.003, 1.0)
+    assert good.score > 0.95 and bad.score < good.score - 0.3
+
+
+def test_milk_carton_is_found_in_the_real_scene(tmp_path, data_dir, capsys):
+    db = str(tmp_path / "M.sqlite")
+    scene = str(data_dir / "pcl" / "milk_cartoon_all_small_clorox.pcd")
+    assert main(["models", "add", "milk", str(data_dir / "pcl" / "milk.pcd"), "--db",
+                 db]) == 0
+    out = tmp_path / "run"
+    assert main(["run", str(REPO / "graphs" / "bin_picking.yaml"), "-q", "--set",
+                 "kinect.backend=pcd", "--set", f"kinect.path={scene}", "--arg",
+                 f"models={db}", "--out", str(out)]) == 0
+    detections = json.loads((out / "detections" / "frame_000000.json").read_text())
+    assert [d["model"] for d in detections] == ["milk"]  # exactly one carton
+    from cells.io.pcd import read_pcd
+    from cells.models.db import ModelDB
+    model = ModelDB(db).get("milk")
+    pose = np.array(detections[0]["pose"])
+    pts = read_pcd(scene).finite().points.reshape(-1, 3)
+    d, _ = cKDTree(pts).query(model.points @ pose[:3, :3].T + pose[:3, 3])
+    assert np.mean(d < 0.005) >= 0.8
+
+
+def test_simulated_bin_runs_and_scores(tmp_path, capsys):
+    out = tmp_path / "bin"
+    assert main(["run", str(REPO / "graphs" / "bin_picking.yaml"), "-q", "--set",
+                 "kinect.scenes=1", "--out", str(out)]) == 0
+    line = json.loads((out / "scores.jsonl").read_text().splitlines()[0])
+    assert line["frame"] == 0 and line["value"]["objects"] > 0
+    assert 0 <= line["value"]["recall"] <= 1
+    detections = json.loads((out / "detections" / "frame_000000.json").read_text())
+    for d in detections:
+        pose = np.array(d["pose"])
+        assert pose.shape == (4, 4) and np.allclose(pose[:3, :3] @ pose[:3, :3].T, np.eye(3),
+                                                    atol=1e-6)
