@@ -100,6 +100,24 @@ class MatchDescriptors(Cell):
         return {"correspondences": out}
 
 
+def refine(model: Any, pose: np.ndarray, scene: np.ndarray, scene_normals: np.ndarray,
+           tree: cKDTree, distance: float, iterations: int, rounds: int = 2) -> np.ndarray:
+    """ICP of the model's camera-facing points to the scene near the hypothesis: the far
+    side of a thin part, never seen, would otherwise be pulled onto the near side. The
+    facing set is chosen again after each round."""
+    for _ in range(rounds):
+        r, t = pose[:3, :3], pose[:3, 3]
+        moved = model.points @ r.T + t
+        facing = np.einsum("ij,ij->i", model.normals @ r.T, -moved) > 0
+        near = tree.query_ball_point(r @ model.points.mean(axis=0) + t,
+                                     model.diameter * 0.75)
+        if facing.sum() < 10 or len(near) < 10:
+            break
+        pose, _ = cg.icp(model.points[facing], scene[near], scene_normals[near], pose,
+                         distance, iterations)
+    return pose
+
+
 class GroupingCell(Cell):
     """Base of grouping cells (same ports)."""
 
@@ -210,11 +228,8 @@ class EstimatePoses(Cell):
             model = models.by_name(h.model)
             pose = h.pose
             if p.icp_iterations:
-                centre = pose[:3, :3] @ model.points.mean(axis=0) + pose[:3, 3]
-                near = tree.query_ball_point(centre, model.diameter * 0.75)
-                if len(near) >= 10:
-                    pose, _ = cg.icp(model.points, scene[near], features.normals[near],
-                                     pose, p.icp_distance, p.icp_iterations)
+                pose = refine(model, pose, scene, features.normals, tree, p.icp_distance,
+                              p.icp_iterations)
             hyps.append(score_hypothesis(Hypothesis(h.model, pose), model.points,
                                          model.normals, scene, tree, depth, intr, p.inlier,
                                          p.conflict_weight))
@@ -264,3 +279,95 @@ def _mask_organized(cloud: PointCloud, keep: np.ndarray) -> PointCloud:
     points = cloud.points.copy()
     points[~keep] = np.nan
     return PointCloud(points, cloud.colors, cloud.normals, cloud.labels)
+
+
+class PPFPoses(Cell):
+    """Poses by point-pair-feature voting (Drost et al. 2010), refined by ICP and verified
+    like EstimatePoses: the keypoint-free alternative for parts with flat faces, where
+    local descriptors are ambiguous."""
+
+    inputs = (Input("cloud", PointCloud, "scene with normals, m"),
+              Input("models", ModelSet, "the models"),
+              Input("frame", RGBDFrame | None, "depth and intrinsics for verification",
+                    default=None))
+    outputs = (Output("detections", list, "Detection per accepted object: model, pose "
+                      "(4, 4) model -> camera in metres, score in [0, 1]"),)
+
+    class Params(Params):
+        sampling: float = Field(0.05, gt=0, le=0.5, description="Point spacing for the "
+                                "pairs, as a share of each model's diameter.")
+        angle_step: float = Field(12.0, gt=0, le=90, description="Angle quantization, "
+                                  "degrees.")
+        ref_stride: int = Field(8, ge=1, description="Every n-th scene point is a "
+                                "reference point.")
+        hypotheses: int = Field(12, ge=1, description="Pose clusters refined per model.")
+        icp_distance: float = Field(0.008, gt=0, description="ICP correspondence distance, m.")
+        icp_iterations: int = Field(20, ge=0, description="ICP iterations (0: none).")
+        inlier: float = Field(0.005, gt=0, description="Verification distance, m.")
+        conflict_weight: float = Field(1.0, ge=0, description="Penalty per model point "
+                                       "the sensor saw through.")
+        min_score: float = Field(0.5, description="Smallest accepted score.")
+        min_explained: int = Field(30, ge=1, description="Fewest scene points an accepted "
+                                   "hypothesis explains.")
+        max_overlap: float = Field(0.3, ge=0, le=1, description="Largest share of its "
+                                   "explained points another accepted object may hold.")
+
+    def process(self, cloud: PointCloud, models: ModelSet,
+                frame: RGBDFrame | None) -> dict[str, Any]:
+        from cells.recognition import ppf
+        p = self.params
+        pts = cloud.points.reshape(-1, 3)
+        nrm = cloud.normals.reshape(-1, 3) if cloud.normals is not None else None
+        if nrm is None:
+            raise ValueError("the cloud has no normals: put a Normals cell before PPFPoses")
+        ok = np.isfinite(pts).all(axis=1) & np.isfinite(nrm).all(axis=1)
+        scene, scene_n = pts[ok].astype(np.float64), nrm[ok].astype(np.float64)
+        if len(scene) < 10:
+            return {"detections": []}
+        tree = cKDTree(scene)
+        depth = frame.depth if frame is not None else None
+        intr = frame.intrinsics if frame is not None else None
+        hyps: list[Hypothesis] = []
+        angle = np.radians(p.angle_step)
+        for model in models:
+            step = p.sampling * model.diameter
+            recipe = {"ppf": "PPFPoses", "sampling": p.sampling, "angle_step": p.angle_step}
+
+            def build(model: Any = model, step: float = step) -> dict[str, np.ndarray]:
+                from cells.features.keypoints import uniform_keypoints
+                keep = uniform_keypoints(model.points, step)
+                return {"index": keep}
+
+            sub = models.cached(model.name, recipe, build)["index"]
+            table = self._table(model.name, models, recipe, model.points[sub],
+                                model.normals[sub], step, angle)
+            s_idx = _thin(scene, step)
+            refs = np.arange(0, len(s_idx), p.ref_stride)
+            poses, votes = ppf.vote(table, scene[s_idx], scene_n[s_idx], refs,
+                                    model.diameter)
+            for pose in ppf.cluster_poses(poses, votes, 0.1 * model.diameter,
+                                          np.radians(15), p.hypotheses):
+                if p.icp_iterations:
+                    pose = refine(model, pose, scene, scene_n, tree, p.icp_distance,
+                                  p.icp_iterations)
+                hyps.append(score_hypothesis(Hypothesis(model.name, pose), model.points,
+                                             model.normals, scene, tree, depth, intr,
+                                             p.inlier, p.conflict_weight))
+        chosen = select(hyps, p.min_score, p.min_explained, p.max_overlap)
+        return {"detections": [Detection(h.model, h.pose, float(np.clip(h.score, 0, 1)))
+                               for h in chosen]}
+
+    def _table(self, name: str, models: ModelSet, recipe: dict[str, Any], pts: np.ndarray,
+               nrm: np.ndarray, step: float, angle: float) -> Any:
+        from cells.recognition import ppf
+        key = (name, "ppf-table", step, angle)
+        table = models.memory.get(key)  # type: ignore[call-overload]
+        if table is None:
+            table = ppf.build_model(pts, nrm, step, angle)
+            models.memory[key] = table  # type: ignore[index]
+        return table
+
+
+def _thin(points: np.ndarray, step: float) -> np.ndarray:
+    from cells.features.keypoints import uniform_keypoints
+    return uniform_keypoints(points, step)

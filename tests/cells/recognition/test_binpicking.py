@@ -108,3 +108,21 @@ def test_simulated_bin_runs_and_scores(tmp_path, capsys):
         pose = np.array(d["pose"])
         assert pose.shape == (4, 4) and np.allclose(pose[:3, :3] @ pose[:3, :3].T, np.eye(3),
                                                     atol=1e-6)
+
+
+def test_point_pair_voting_recovers_a_pose():
+    from cells.evaluation.pose_score import add_s
+    from cells.features.keypoints import uniform_keypoints
+    from cells.models.model import bin_part_models
+    from cells.recognition import ppf
+    model = bin_part_models()[0]
+    step = 0.05 * model.diameter
+    sub = uniform_keypoints(model.points, step)
+    table = ppf.build_model(model.points[sub], model.normals[sub], step, np.radians(12))
+    truth = _pose(7)
+    scene = model.points[sub] @ truth[:3, :3].T + truth[:3, 3]
+    normals = model.normals[sub] @ truth[:3, :3].T
+    poses, votes = ppf.vote(table, scene, normals, np.arange(0, len(scene), 5),
+                            model.diameter)
+    best = ppf.cluster_poses(poses, votes, 0.01, np.radians(15), 1)[0]
+    assert add_s(model.points, best, truth) < 0.05 * model.diameter
