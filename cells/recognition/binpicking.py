@@ -269,8 +269,9 @@ class RemovePlane(Cell):
             self.warn("no plane found: nothing removed")
             return {"cloud": cloud}
         normal, offset = found
-        height = pts @ normal + offset
-        keep = valid & (height > self.params.threshold)
+        height = np.full(len(pts), -np.inf)
+        height[valid] = pts[valid] @ normal + offset
+        keep = height > self.params.threshold
         return {"cloud": cloud.select(keep.reshape(cloud.shape)) if not cloud.organized
                 else _mask_organized(cloud, keep.reshape(cloud.shape))}
 
