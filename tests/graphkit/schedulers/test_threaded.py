@@ -47,7 +47,8 @@ def test_random_dags_give_the_sequential_outputs(nodes):
 
 
 class Sleep(Cell):
-    """Pass x on after sleeping ``ms`` milliseconds (sleep releases the GIL)."""
+    """Pass x on after sleeping ``ms`` milliseconds (sleep releases the GIL); records when
+    each frame was worked on."""
 
     inputs = (Input("x", int),)
     outputs = (Output("y", int),)
@@ -55,20 +56,27 @@ class Sleep(Cell):
     class Params(Params):
         ms: float = 20.0
 
+    def start(self):
+        self.spans = {}
+
     def process(self, x):
+        t0 = time.perf_counter()
         time.sleep(self.params.ms / 1000)
+        self.spans[x] = (t0, time.perf_counter())
         return {"y": x}
 
 
 def test_frames_are_pipelined_through_a_chain():
     b = (GraphBuilder().add("src", Source, count=10).add("a", Sleep).add("b", Sleep)
          .connect("src.value", "a.x").connect("a.y", "b.x"))
-    t0 = time.perf_counter()
-    result = ThreadedScheduler(threads=3).run(b.build(), collect=["b.y"])
-    elapsed = time.perf_counter() - t0
+    a, bb = Sleep(), Sleep()
+    result = ThreadedScheduler(threads=3).run(b.build(), collect=["b.y"],
+                                              cells={"a": a, "b": bb})
     assert result.collected["b.y"] == list(range(10))
-    # sequential: 10 x 2 x 20 ms = 400 ms; pipelined about 11 x 20 ms
-    assert elapsed < 0.36
+    # 'a' works on frame f + 1 while 'b' works on frame f: their spans overlap
+    overlapping = sum(1 for f in range(9)
+                      if a.spans[f + 1][0] < bb.spans[f][1] and bb.spans[f][0] < a.spans[f + 1][1])
+    assert overlapping >= 5
 
 
 class Slow(Cell):
