@@ -101,11 +101,13 @@ class MatchDescriptors(Cell):
 
 
 def refine(model: Any, pose: np.ndarray, scene: np.ndarray, scene_normals: np.ndarray,
-           tree: cKDTree, distance: float, iterations: int, rounds: int = 2) -> np.ndarray:
-    """ICP of the model's camera-facing points to the scene near the hypothesis: the far
-    side of a thin part, never seen, would otherwise be pulled onto the near side. The
-    facing set is chosen again after each round."""
-    for _ in range(rounds):
+           tree: cKDTree, distance: float, iterations: int) -> np.ndarray:
+    """Point-to-point ICP of the model's camera-facing points to the scene near the
+    hypothesis, with the correspondence distance shrinking (d, d/2, 0.3 d) so a
+    neighbouring part cannot pull the pose over. Facing points only: the far side of a
+    thin part, never seen, would otherwise be pulled onto the near side. (Point-to-plane
+    slid along the flat faces of parts onto their neighbours in tests.)"""
+    for dist in (distance, distance / 2, distance * 0.3):
         r, t = pose[:3, :3], pose[:3, 3]
         moved = model.points @ r.T + t
         facing = np.einsum("ij,ij->i", model.normals @ r.T, -moved) > 0
@@ -113,8 +115,7 @@ def refine(model: Any, pose: np.ndarray, scene: np.ndarray, scene_normals: np.nd
                                      model.diameter * 0.75)
         if facing.sum() < 10 or len(near) < 10:
             break
-        pose, _ = cg.icp(model.points[facing], scene[near], scene_normals[near], pose,
-                         distance, iterations)
+        pose, _ = cg.icp(model.points[facing], scene[near], None, pose, dist, iterations)
     return pose
 
 
@@ -187,11 +188,12 @@ class EstimatePoses(Cell):
         ransac_inlier: float = Field(0.008, gt=0, description="RANSAC inlier distance, m.")
         ransac_iterations: int = Field(100, ge=1, description="RANSAC hypotheses per group.")
         icp_distance: float = Field(0.01, gt=0, description="ICP correspondence distance, m.")
-        icp_iterations: int = Field(30, ge=0, description="ICP iterations (0: no ICP).")
+        icp_iterations: int = Field(15, ge=0, description="ICP iterations per stage "
+                                    "(0: no ICP).")
         inlier: float = Field(0.005, gt=0, description="Verification distance, m.")
         conflict_weight: float = Field(1.0, ge=0, description="Penalty per model point "
                                        "the sensor saw through.")
-        min_score: float = Field(0.4, description="Smallest accepted score.")
+        min_score: float = Field(0.5, description="Smallest accepted score.")
         min_explained: int = Field(30, ge=1, description="Fewest scene points an accepted "
                                    "hypothesis explains.")
         max_overlap: float = Field(0.3, ge=0, le=1, description="Largest share of its "

@@ -6,7 +6,9 @@ scene point lies within ``inlier`` of it, *occluded* when the sensor saw somethi
 (allowed), and *in conflict* when the sensor saw through it — depth valid and farther than
 the model surface by more than ``inlier`` (Aldoma et al., "A Global Hypotheses
 Verification Method for 3D Object Recognition", ECCV 2012, uses the same cues). The score
-is explained / visible − ``conflict_weight`` × conflicts / visible; accepted hypotheses
+is (explained − ``conflict_weight`` × conflicts) / facing points — occluded points count
+against a hypothesis too, or a pose sunk into a pile would hide its flaws; an object
+half hidden by others scores about one half. Accepted hypotheses
 are chosen greedily by score, refusing ones whose explained scene points mostly belong
 to an accepted one.
 """
@@ -56,11 +58,11 @@ def score_hypothesis(h: Hypothesis, model_pts: np.ndarray, model_normals: np.nda
     dist, idx = scene_tree.query(p, distance_upper_bound=inlier) if len(p) else (
         np.zeros(0), np.zeros(0, np.int64))
     explained = np.isfinite(dist) & ~occluded
-    considered = ~occluded
-    visible = int(considered.sum())
-    h.visible, h.conflicts = visible, int((conflict & ~explained).sum())
+    h.visible, h.conflicts = int((~occluded).sum()), int((conflict & ~explained).sum())
     h.explained = np.unique(idx[explained])
-    h.score = (explained.sum() - conflict_weight * h.conflicts) / max(visible, 1)
+    # over all camera-facing points, occluded ones included: a pose sunk into the pile
+    # hides most of itself behind the surface, and must not score as if it were seen
+    h.score = (explained.sum() - conflict_weight * h.conflicts) / max(len(p), 1)
     return h
 
 
