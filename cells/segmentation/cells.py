@@ -145,6 +145,10 @@ class OrganizedObjectSegmentation(Cell):
         min_size: int = Field(60, ge=1, description="Smallest object, pixels.")
         regrow: int = Field(2, ge=0, description="Cut pixels rejoin a segment this close "
                             "(pixels) on the same surface.")
+        slope_ratio: float = Field(0.0, ge=0, description="A depth step is a break only "
+                                   "when also this many times the steps beside it (0: "
+                                   "any step over depth_jump; a steep smooth surface "
+                                   "changes depth evenly, an occluding edge once).")
         cut_dilation: int = Field(1, ge=0, description="Widen cuts by this many pixels "
                                   "(closes one-pixel leaks between objects).")
 
@@ -155,7 +159,7 @@ class OrganizedObjectSegmentation(Cell):
                       "no objects")
             return {"labels": _compose(plane, np.zeros(cloud.shape, np.int32), cloud.shape)}
         p = self.params
-        cut = depth_breaks(cloud.points, p.depth_jump) | concave_creases(
+        cut = depth_breaks(cloud.points, p.depth_jump, p.slope_ratio) | concave_creases(
             cloud.points, cloud.normals, p.crease_step, p.curvature)
         if p.cut_dilation:
             cut = dilate(cut, p.cut_dilation)

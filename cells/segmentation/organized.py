@@ -18,18 +18,36 @@ import numpy as np
 from scipy import ndimage
 
 
-def depth_breaks(points: np.ndarray, jump: float) -> np.ndarray:
-    """bool (H, W): pixels beside a depth step larger than ``jump``·z (or beside NaN)."""
+def depth_breaks(points: np.ndarray, jump: float, slope_ratio: float = 0.0) -> np.ndarray:
+    """bool (H, W): pixels beside a depth step larger than ``jump``·z.
+
+    With ``slope_ratio`` > 0, a step is a break only when it is also that many times the
+    smaller of the steps just before and after it along the same row or column: a
+    surface seen at a steep angle changes depth fast but evenly (a cylinder's flank far
+    away), an occluding edge changes it once. NaN neighbours are not breaks (they are no
+    candidates anyway)."""
     z = points[..., 2]
-    zf = np.where(np.isfinite(z), z, np.inf)
+    zf = np.where(np.isfinite(z), z, np.nan)
     out = np.zeros(z.shape, bool)
-    with np.errstate(invalid="ignore"):
-        dh = np.abs(zf[:, 1:] - zf[:, :-1]) > jump * np.minimum(zf[:, 1:], zf[:, :-1])
-        dv = np.abs(zf[1:] - zf[:-1]) > jump * np.minimum(zf[1:], zf[:-1])
-    out[:, 1:] |= dh
-    out[:, :-1] |= dh
-    out[1:] |= dv
-    out[:-1] |= dv
+    for axis in (0, 1):
+        d = np.abs(np.diff(zf, axis=axis))
+        lo = np.fmin(np.take(zf, range(1, zf.shape[axis]), axis=axis),
+                     np.take(zf, range(0, zf.shape[axis] - 1), axis=axis))
+        with np.errstate(invalid="ignore"):
+            step = d > jump * lo
+            if slope_ratio > 0:
+                pad = [(0, 0), (0, 0)]
+                pad[axis] = (1, 1)
+                dp = np.pad(d, pad, constant_values=np.nan)
+                before = np.take(dp, range(0, d.shape[axis]), axis=axis)
+                after = np.take(dp, range(2, d.shape[axis] + 2), axis=axis)
+                calm = np.fmin(before, after)
+                step &= ~(d <= slope_ratio * calm)  # NaN neighbours count as calm-less
+        sl_a = [slice(None)] * 2
+        sl_b = [slice(None)] * 2
+        sl_a[axis], sl_b[axis] = slice(1, None), slice(None, -1)
+        out[tuple(sl_a)] |= step
+        out[tuple(sl_b)] |= step
     return out
 
 
@@ -80,8 +98,10 @@ def label_segments(mask: np.ndarray, cut: np.ndarray, points: np.ndarray, min_si
     if m:
         rest_sizes = np.bincount(rest.ravel(), minlength=m + 1)
         big_rest = rest_sizes >= min_size
-        near_segment = np.unique(rest[ndimage.maximum_filter(labels, size=3) > 0])
-        big_rest[near_segment] = False  # a fringe of an existing segment, not an object
+        # a fringe of an existing segment (touching it at a similar depth) is not an
+        # object; a region that meets a segment only across a depth jump is one (an
+        # object partly hidden behind another keeps its own label)
+        big_rest[_fringes(rest, labels, points[..., 2], jump)] = False
         big_rest[0] = False
         if big_rest.any():
             ids = np.zeros(m + 1, labels.dtype)
@@ -96,6 +116,23 @@ def label_segments(mask: np.ndarray, cut: np.ndarray, points: np.ndarray, min_si
     big = order[sizes[order] >= min_size]
     rank[big] = np.arange(1, len(big) + 1, dtype=np.int32)
     return rank[labels]
+
+
+def _fringes(rest: np.ndarray, labels: np.ndarray, z: np.ndarray, jump: float
+             ) -> np.ndarray:
+    """Ids of ``rest`` regions touching a labelled pixel (4-neighbours, or diagonal) at a
+    depth within ``jump`` × depth."""
+    zf = np.where(np.isfinite(z), z, np.float32(np.inf))
+    fringe = np.zeros(rest.shape, bool)
+    h, w = rest.shape
+    for dy, dx in ((0, 1), (0, -1), (1, 0), (-1, 0), (1, 1), (1, -1), (-1, 1), (-1, -1)):
+        dst = (slice(max(0, -dy), h - max(0, dy)), slice(max(0, -dx), w - max(0, dx)))
+        src = (slice(max(0, dy), h - max(0, -dy)), slice(max(0, dx), w - max(0, -dx)))
+        with np.errstate(invalid="ignore"):
+            ok = ((rest[dst] > 0) & (labels[src] > 0)
+                  & (np.abs(zf[src] - zf[dst]) <= jump * zf[dst]))
+        fringe[dst] |= ok
+    return np.unique(rest[fringe])
 
 
 def _regrow(labels: np.ndarray, mask: np.ndarray, z: np.ndarray, steps: int,
