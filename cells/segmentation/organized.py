@@ -29,25 +29,17 @@ def depth_breaks(points: np.ndarray, jump: float, slope_ratio: float = 0.0) -> n
     z = points[..., 2]
     zf = np.where(np.isfinite(z), z, np.nan)
     out = np.zeros(z.shape, bool)
-    for axis in (0, 1):
-        d = np.abs(np.diff(zf, axis=axis))
-        lo = np.fmin(np.take(zf, range(1, zf.shape[axis]), axis=axis),
-                     np.take(zf, range(0, zf.shape[axis] - 1), axis=axis))
+    for zz, o in ((zf, out), (zf.T, out.T)):  # along rows, then along columns (views)
+        d = np.abs(zz[:, 1:] - zz[:, :-1])
         with np.errstate(invalid="ignore"):
-            step = d > jump * lo
+            step = d > jump * np.fmin(zz[:, 1:], zz[:, :-1])
             if slope_ratio > 0:
-                pad = [(0, 0), (0, 0)]
-                pad[axis] = (1, 1)
-                dp = np.pad(d, pad, constant_values=np.nan)
-                before = np.take(dp, range(0, d.shape[axis]), axis=axis)
-                after = np.take(dp, range(2, d.shape[axis] + 2), axis=axis)
-                calm = np.fmin(before, after)
-                step &= ~(d <= slope_ratio * calm)  # NaN neighbours count as calm-less
-        sl_a = [slice(None)] * 2
-        sl_b = [slice(None)] * 2
-        sl_a[axis], sl_b[axis] = slice(1, None), slice(None, -1)
-        out[tuple(sl_a)] |= step
-        out[tuple(sl_b)] |= step
+                calm = np.full(d.shape, np.nan, d.dtype)
+                calm[:, 1:] = d[:, :-1]  # the step before
+                calm[:, :-1] = np.fmin(calm[:, :-1], d[:, 1:])  # and the one after
+                step &= ~(d <= slope_ratio * calm)
+        o[:, 1:] |= step
+        o[:, :-1] |= step
     return out
 
 
