@@ -32,10 +32,12 @@ cells:
     cell: UniformKeypoints
   describe:
     cell: SHOTDescriptors
+    params: {radius: 0.03}
   match:
     cell: MatchDescriptors
   group:
     cell: GeometricConsistencyGrouping
+    params: {size: 0.006, threshold: 4}
   poses:
     cell: EstimatePoses
   score:
