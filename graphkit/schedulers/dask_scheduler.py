@@ -25,7 +25,7 @@ from typing import Any
 from graphkit.cell import RunContext
 from graphkit.errors import CellFailure, GraphkitError
 from graphkit.graph import Graph
-from graphkit.schedulers.plan import ABSENT, compile_plan
+from graphkit.schedulers.plan import ABSENT, compile_plan, start_steps, stop_steps
 from graphkit.schedulers.sequential import (
     ENDED,
     SKIPPED,
@@ -278,15 +278,7 @@ class _ClientSinks:
         self.started: list[Any] = []
 
     def start(self) -> None:
-        for step in self.steps:
-            step.cell.context = self.context
-            step.cell.node_id = step.node_id
-            try:
-                step.cell.start()
-            except Exception as err:
-                raise CellFailure(step.node_id, type(step.cell).name, -1, "start", "",
-                                  err) from err
-            self.started.append(step)
+        start_steps(self.steps, self.context, self.started)
 
     def run(self, frame: int, inputs: dict[str, dict[str, Any]]) -> CellFailure | None:
         self.context.frame = frame
@@ -305,14 +297,7 @@ class _ClientSinks:
         return None
 
     def stop(self, result: RunResult) -> None:
-        for step in reversed(self.started):
-            try:
-                step.cell.stop()
-            except Exception as err:
-                result.failures.append(CellFailure(step.node_id, type(step.cell).name, -1,
-                                                   "stop", "", err))
-                result.stopped_by = "error"
-        self.started.clear()
+        stop_steps(self.started, result)
 
 
 class _Streamer:

@@ -75,6 +75,34 @@ def compile_plan(graph: Graph, cells: Mapping[str, Cell] | None = None) -> Plan:
     return Plan(graph, steps, len(slot_of), slot_of)
 
 
+def start_steps(steps: list[Step], context: Any, started: list[Step]) -> None:
+    """Give each step's cell the run context and its id, then ``start()`` it, appending
+    it to ``started`` (so a failure part-way stops exactly those). A failing start is a
+    :class:`CellFailure` naming the cell."""
+    for step in steps:
+        step.cell.context = context
+        step.cell.node_id = step.node_id
+        try:
+            step.cell.start()
+        except Exception as err:
+            raise CellFailure(step.node_id, type(step.cell).name, -1, "start", "",
+                              err) from err
+        started.append(step)
+
+
+def stop_steps(started: list[Step], result: Any) -> None:
+    """``stop()`` the started cells in reverse order; a failing stop is recorded in
+    ``result`` (a RunResult) and the others are still stopped."""
+    for step in reversed(started):
+        try:
+            step.cell.stop()
+        except Exception as err:  # keep stopping the others
+            result.failures.append(CellFailure(step.node_id, type(step.cell).name, -1,
+                                               "stop", "", err))
+            result.stopped_by = "error"
+    started.clear()
+
+
 def _instantiate(node: Any) -> Cell:
     try:
         return node.instantiate()

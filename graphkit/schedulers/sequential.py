@@ -16,7 +16,15 @@ from typing import Any
 from graphkit.cell import Cell, EndOfStream, RunContext, SkipIteration
 from graphkit.errors import CellFailure, GraphkitError
 from graphkit.graph import Graph
-from graphkit.schedulers.plan import ABSENT, Plan, Step, compile_plan, summarize_value
+from graphkit.schedulers.plan import (
+    ABSENT,
+    Plan,
+    Step,
+    compile_plan,
+    start_steps,
+    stop_steps,
+    summarize_value,
+)
 from graphkit.timing import RunStats
 
 OK, SKIPPED, ENDED, INTERRUPTED = "ok", "skipped", "ended", "interrupted"
@@ -104,38 +112,20 @@ class SequentialScheduler:
         restore = install_sigint(flag) if handle_sigint else None
         started: list[Step] = []
         try:
-            for step in plan.steps:
-                step.cell.context = context
-                step.cell.node_id = step.node_id
-                try:
-                    step.cell.start()
-                except Exception as err:
-                    raise CellFailure(step.node_id, type(step.cell).name, -1, "start", "",
-                                      err) from err
-                started.append(step)
+            start_steps(plan.steps, context, started)
             self._loop(plan, frames, result, collect_slots, flag, on_frame, context)
         except CellFailure as err:
             result.stopped_by = "error"
             result.failures.append(err)
             err.result = result  # type: ignore[attr-defined]
-            self._stop(started, result)
+            stop_steps(started, result)
             raise
         finally:
             if restore is not None:
                 restore()
             result.warnings = context.warning_lines()
-        self._stop(started, result)
+        stop_steps(started, result)
         return result
-
-    def _stop(self, started: list[Step], result: RunResult) -> None:
-        for step in reversed(started):
-            try:
-                step.cell.stop()
-            except Exception as err:  # keep stopping the others
-                result.failures.append(CellFailure(step.node_id, type(step.cell).name, -1,
-                                                   "stop", "", err))
-                result.stopped_by = "error"
-        started.clear()
 
     def _loop(self, plan: Plan, frames: int | None, result: RunResult,
               collect_slots: list[tuple[str, int]], flag: StopFlag,

@@ -30,7 +30,7 @@ from typing import Any
 from graphkit.cell import Cell, RunContext
 from graphkit.errors import CellFailure, GraphkitError
 from graphkit.graph import Graph
-from graphkit.schedulers.plan import ABSENT, Step, compile_plan
+from graphkit.schedulers.plan import ABSENT, Step, compile_plan, start_steps, stop_steps
 from graphkit.schedulers.sequential import (
     ENDED,
     INTERRUPTED,
@@ -176,14 +176,7 @@ class ThreadedScheduler:
         restore = install_sigint(flag) if handle_sigint else None
         started: list[Step] = []
         try:
-            for step in plan.steps:
-                step.cell.context, step.cell.node_id = context, step.node_id
-                try:
-                    step.cell.start()
-                except Exception as err:
-                    raise CellFailure(step.node_id, type(step.cell).name, -1, "start", "",
-                                      err) from err
-                started.append(step)
+            start_steps(plan.steps, context, started)
             run.go()
             if run.failure is not None:
                 raise run.failure
@@ -192,14 +185,14 @@ class ThreadedScheduler:
             if err not in result.failures:
                 result.failures.append(err)
             err.result = result  # type: ignore[attr-defined]
-            _stop(started, result)
+            stop_steps(started, result)
             raise
         finally:
             if restore is not None:
                 restore()
             result.warnings = context.warning_lines() + run.drop_warnings()
             run.finish_collected()
-        _stop(started, result)
+        stop_steps(started, result)
         return result
 
 
@@ -439,14 +432,3 @@ class _Run:
     def drop_warnings(self) -> list[str]:
         return [f"connection to '{port}' dropped {n} frame(s) (drop-oldest queue full)"
                 for port, n in self.drops.items()]
-
-
-def _stop(started: list[Step], result: RunResult) -> None:
-    for step in reversed(started):
-        try:
-            step.cell.stop()
-        except Exception as err:  # keep stopping the others
-            result.failures.append(CellFailure(step.node_id, type(step.cell).name, -1,
-                                               "stop", "", err))
-            result.stopped_by = "error"
-    started.clear()
