@@ -135,16 +135,19 @@ def _trusted_type(name: str, where: str) -> Any:
     return obj
 
 
-class TapRecorder:
-    """Wraps the producing plan steps so chosen outputs are written every ``every``-th
-    frame (an observer for the sequential and threaded schedulers)."""
+class PortObserver:
+    """An observer for the sequential and threaded schedulers: wraps the plan steps that
+    produce the chosen ``cell.port`` outputs and calls ``record(name, frame, value)`` for
+    each value they return on a frame ``wants`` (taps, viewers)."""
 
-    def __init__(self, graph: Graph, taps: list[str], folder: Path, every: int = 1):
-        if every < 1:
-            raise GraphkitError(f"--tap-every must be >= 1; got {every}")
+    def __init__(self, graph: Graph, taps: list[str]):
         self.ports = tap_ports(graph, taps)
-        self.folder, self.every = Path(folder), every
-        self.manifests: dict[str, dict[str, Any]] = {}
+
+    def wants(self, frame: int) -> bool:
+        return True
+
+    def record(self, name: str, frame: int, value: Any) -> None:
+        raise NotImplementedError  # subclasses say what recording a value means
 
     def wrap(self, step: Any) -> None:
         ports = [p for c, p in self.ports if c == step.node_id]
@@ -152,18 +155,32 @@ class TapRecorder:
             return
         process, cell = step.process, step.cell
 
-        def tapped(**kwargs: Any) -> Any:
+        def observed(**kwargs: Any) -> Any:
             out = process(**kwargs)
             frame = cell.context.frame if cell.context is not None else -1
-            if out and frame % self.every == 0:
+            if out and self.wants(frame):
                 for port in ports:
                     if port in out:
-                        self._record(f"{step.node_id}.{port}", frame, out[port])
+                        self.record(f"{step.node_id}.{port}", frame, out[port])
             return out
 
-        step.process = tapped
+        step.process = observed
 
-    def _record(self, name: str, frame: int, value: Any) -> None:
+
+class TapRecorder(PortObserver):
+    """Writes the chosen outputs every ``every``-th frame into ``folder/<cell.port>/``."""
+
+    def __init__(self, graph: Graph, taps: list[str], folder: Path, every: int = 1):
+        if every < 1:
+            raise GraphkitError(f"--tap-every must be >= 1; got {every}")
+        super().__init__(graph, taps)
+        self.folder, self.every = Path(folder), every
+        self.manifests: dict[str, dict[str, Any]] = {}
+
+    def wants(self, frame: int) -> bool:
+        return frame % self.every == 0
+
+    def record(self, name: str, frame: int, value: Any) -> None:
         try:
             type_name, suffix, write = _writer_for(value)
         except TypeError as err:

@@ -21,39 +21,19 @@ import numpy as np
 from graphkit.errors import GraphkitError
 from graphkit.graph import Graph
 from graphkit.jsonable import to_jsonable
-from graphkit.taps import tap_ports
+from graphkit.taps import PortObserver
 
 FRAME_NS = 1_000_000  # MCAP log time per frame: 1 ms
 
 
-class _Observer:
-    """Wraps the steps producing tapped ports; calls ``self.log(name, frame, value)``."""
+class _Observer(PortObserver):
+    """A viewer: logs every value of the tapped ports (one lock for all threads)."""
 
     def __init__(self, graph: Graph, taps: list[str]):
         if not taps:
             raise GraphkitError("a viewer logs the tapped edges: add --tap cell.port")
-        self.ports = tap_ports(graph, taps)
+        super().__init__(graph, taps)
         self.lock = threading.Lock()
-
-    def wrap(self, step: Any) -> None:
-        ports = [p for c, p in self.ports if c == step.node_id]
-        if not ports:
-            return
-        process, cell = step.process, step.cell
-
-        def logged(**kwargs: Any) -> Any:
-            out = process(**kwargs)
-            frame = cell.context.frame if cell.context is not None else -1
-            if out:
-                for port in ports:
-                    if port in out:
-                        self.log(f"{step.node_id}.{port}", frame, out[port])
-            return out
-
-        step.process = logged
-
-    def log(self, name: str, frame: int, value: Any) -> None:  # pragma: no cover
-        raise NotImplementedError
 
 
 def _import(module: str, extra: str) -> Any:
@@ -112,7 +92,7 @@ class RerunLogger(_Observer):
         self.stream.save(str(self.path))
         self.logged = 0
 
-    def log(self, name: str, frame: int, value: Any) -> None:
+    def record(self, name: str, frame: int, value: Any) -> None:
         entity = name.replace(".", "/")
         with self.lock:  # one time-line cursor for all threads
             self.stream.set_time("frame", sequence=frame)
@@ -222,7 +202,7 @@ class McapRecorder(_Observer):
             self.channels[topic] = channel
         return channel
 
-    def log(self, name: str, frame: int, value: Any) -> None:
+    def record(self, name: str, frame: int, value: Any) -> None:
         message = foxglove_message(value, self.fm)
         if not type(message).__module__.startswith("foxglove") and \
                 not isinstance(message, dict):
