@@ -22,9 +22,10 @@ FEATURES_DOC = "scene points, normals and keypoint indices (descriptors once des
 MODEL_FEATURES_DOC = "model name -> the same for each model"
 
 
-def _scene_arrays(cloud: PointCloud) -> tuple[np.ndarray, np.ndarray]:
+def scene_arrays(cloud: PointCloud) -> tuple[np.ndarray, np.ndarray]:
+    """The finite points with finite normals of a cloud, (N, 3) float64 each."""
     if cloud.normals is None:
-        raise ValueError("the cloud has no normals: put a Normals cell before the keypoints")
+        raise ValueError("the cloud has no normals: put a Normals cell before this one")
     pts = cloud.points.reshape(-1, 3)
     nrm = cloud.normals.reshape(-1, 3)
     ok = np.isfinite(pts).all(axis=1) & np.isfinite(nrm).all(axis=1)
@@ -45,7 +46,7 @@ class KeypointCell(Cell):
 
     def process(self, cloud: PointCloud, models: ModelSet) -> dict[str, Any]:
         recipe = {"keypoints": type(self).name, **self.params.model_dump()}
-        pts, nrm = _scene_arrays(cloud)
+        pts, nrm = scene_arrays(cloud)
         scene = Features(pts, nrm, self.detect(pts, nrm, False) if len(pts) else
                          np.zeros(0, np.int64), recipe=recipe)
         if len(scene.keypoints) == 0:

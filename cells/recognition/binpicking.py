@@ -170,6 +170,25 @@ class Hough3DGrouping(GroupingCell):
         return {"groups": groups}
 
 
+class VerifyParams(Params):
+    """Verification and selection params shared by the pose cells."""
+
+    inlier: float = Field(0.005, gt=0, description="Verification distance, m.")
+    conflict_weight: float = Field(1.0, ge=0, description="Penalty per model point "
+                                   "the sensor saw through.")
+    min_score: float = Field(0.5, description="Smallest accepted score.")
+    min_explained: int = Field(30, ge=1, description="Fewest scene points an accepted "
+                               "hypothesis explains.")
+    max_overlap: float = Field(0.3, ge=0, le=1, description="Largest share of its "
+                               "explained points another accepted object may hold.")
+
+
+def accepted(hyps: list[Hypothesis], p: VerifyParams) -> list[Detection]:
+    """The consistent set of accepted hypotheses as detections, scores in [0, 1]."""
+    chosen = select(hyps, p.min_score, p.min_explained, p.max_overlap)
+    return [Detection(h.model, h.pose, float(np.clip(h.score, 0, 1))) for h in chosen]
+
+
 class EstimatePoses(Cell):
     """A pose per group (RANSAC on the correspondences, then ICP on the scene), verified
     against the depth image; the consistent set of accepted hypotheses as detections."""
@@ -184,20 +203,12 @@ class EstimatePoses(Cell):
     outputs = (Output("detections", list, "Detection per accepted object: model, pose "
                       "(4, 4) model -> camera in metres, score in [0, 1]"),)
 
-    class Params(Params):
+    class Params(VerifyParams):
         ransac_inlier: float = Field(0.008, gt=0, description="RANSAC inlier distance, m.")
         ransac_iterations: int = Field(100, ge=1, description="RANSAC hypotheses per group.")
         icp_distance: float = Field(0.01, gt=0, description="ICP correspondence distance, m.")
         icp_iterations: int = Field(15, ge=0, description="ICP iterations per stage "
                                     "(0: no ICP).")
-        inlier: float = Field(0.005, gt=0, description="Verification distance, m.")
-        conflict_weight: float = Field(1.0, ge=0, description="Penalty per model point "
-                                       "the sensor saw through.")
-        min_score: float = Field(0.5, description="Smallest accepted score.")
-        min_explained: int = Field(30, ge=1, description="Fewest scene points an accepted "
-                                   "hypothesis explains.")
-        max_overlap: float = Field(0.3, ge=0, le=1, description="Largest share of its "
-                                   "explained points another accepted object may hold.")
         max_groups: int = Field(30, ge=1, description="Groups kept per model, largest "
                                 "first.")
         refine_top: int = Field(40, ge=1, description="Hypotheses (best coarse score "
@@ -235,9 +246,7 @@ class EstimatePoses(Cell):
             hyps.append(score_hypothesis(Hypothesis(h.model, pose), model.points,
                                          model.normals, scene, tree, depth, intr, p.inlier,
                                          p.conflict_weight))
-        chosen = select(hyps, p.min_score, p.min_explained, p.max_overlap)
-        return {"detections": [Detection(h.model, h.pose, float(np.clip(h.score, 0, 1)))
-                               for h in chosen]}
+        return {"detections": accepted(hyps, p)}
 
 
 class RemovePlane(Cell):
@@ -296,7 +305,7 @@ class PPFPoses(Cell):
     outputs = (Output("detections", list, "Detection per accepted object: model, pose "
                       "(4, 4) model -> camera in metres, score in [0, 1]"),)
 
-    class Params(Params):
+    class Params(VerifyParams):
         sampling: float = Field(0.05, gt=0, le=0.5, description="Point spacing for the "
                                 "pairs, as a share of each model's diameter.")
         angle_step: float = Field(12.0, gt=0, le=90, description="Angle quantization, "
@@ -306,25 +315,13 @@ class PPFPoses(Cell):
         hypotheses: int = Field(12, ge=1, description="Pose clusters refined per model.")
         icp_distance: float = Field(0.008, gt=0, description="ICP correspondence distance, m.")
         icp_iterations: int = Field(20, ge=0, description="ICP iterations (0: none).")
-        inlier: float = Field(0.005, gt=0, description="Verification distance, m.")
-        conflict_weight: float = Field(1.0, ge=0, description="Penalty per model point "
-                                       "the sensor saw through.")
-        min_score: float = Field(0.5, description="Smallest accepted score.")
-        min_explained: int = Field(30, ge=1, description="Fewest scene points an accepted "
-                                   "hypothesis explains.")
-        max_overlap: float = Field(0.3, ge=0, le=1, description="Largest share of its "
-                                   "explained points another accepted object may hold.")
 
     def process(self, cloud: PointCloud, models: ModelSet,
                 frame: RGBDFrame | None) -> dict[str, Any]:
         from cells.recognition import ppf
         p = self.params
-        pts = cloud.points.reshape(-1, 3)
-        nrm = cloud.normals.reshape(-1, 3) if cloud.normals is not None else None
-        if nrm is None:
-            raise ValueError("the cloud has no normals: put a Normals cell before PPFPoses")
-        ok = np.isfinite(pts).all(axis=1) & np.isfinite(nrm).all(axis=1)
-        scene, scene_n = pts[ok].astype(np.float64), nrm[ok].astype(np.float64)
+        from cells.features.local_cells import scene_arrays
+        scene, scene_n = scene_arrays(cloud)
         if len(scene) < 10:
             return {"detections": []}
         tree = cKDTree(scene)
@@ -356,9 +353,7 @@ class PPFPoses(Cell):
                 hyps.append(score_hypothesis(Hypothesis(model.name, pose), model.points,
                                              model.normals, scene, tree, depth, intr,
                                              p.inlier, p.conflict_weight))
-        chosen = select(hyps, p.min_score, p.min_explained, p.max_overlap)
-        return {"detections": [Detection(h.model, h.pose, float(np.clip(h.score, 0, 1)))
-                               for h in chosen]}
+        return {"detections": accepted(hyps, p)}
 
     def _table(self, name: str, models: ModelSet, recipe: dict[str, Any], pts: np.ndarray,
                nrm: np.ndarray, step: float, angle: float) -> Any:
