@@ -219,6 +219,7 @@ def cmd_run(opts: argparse.Namespace) -> int:
 
     if opts.frames is not None and opts.frames < 0:
         raise UsageError(f"--frames must be >= 0; got {opts.frames}")
+    _check_output_files(opts, "stats", "trace", "rerun", "mcap")
     graph = _load(opts, opts.file)
     if not opts.quiet:
         for w in graph.warnings:
@@ -407,6 +408,21 @@ def _print_table(stats: Any) -> None:
     console.print(table)
 
 
+def _check_output_files(opts: argparse.Namespace, *names: str) -> None:
+    """Options naming a file to write must not name a folder, nor sit in a missing one
+    that cannot be made — said before anything runs, not as a traceback after."""
+    for name in names:
+        value = getattr(opts, name, None)
+        if not value:
+            continue
+        path = Path(value)
+        option = "-o" if name == "output" else "--" + name.replace("_", "-")
+        if path.is_dir():
+            raise UsageError(f"{option} {value}: is a folder; give a file name")
+        if path.parent.exists() and not path.parent.is_dir():
+            raise UsageError(f"{option} {value}: '{path.parent}' is not a folder")
+
+
 def _graph_args(opts: argparse.Namespace) -> dict[str, Any]:
     from graphkit.build import parse_arg
     args = {}
@@ -514,6 +530,7 @@ def cmd_inspect(opts: argparse.Namespace) -> int:
 
 
 def cmd_viz(opts: argparse.Namespace) -> int:
+    _check_output_files(opts, "output", "html")
     if not opts.output and not opts.html:
         raise UsageError("say what to write: -o graph.svg|.dot|.png and/or --html report.html")
     if (opts.run or opts.out) and not opts.html:

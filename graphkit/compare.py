@@ -114,6 +114,8 @@ def load_variants(path: str | Path, variants: list[Variant], base_sets: list[str
                   args: dict[str, Any], allow_import: bool = False) -> list[Graph]:
     """Load and check every variant before anything runs; all problems are reported
     together, each with the variant it belongs to."""
+    if not Path(path).is_file():
+        raise UsageError(f"graph file '{path}' does not exist")
     graphs, problems = [], []
     for v in variants:
         try:

@@ -266,3 +266,17 @@ def test_threaded_only_options_need_the_threaded_scheduler(capsys):
     assert "must be one of block, drop-oldest" in capsys.readouterr().err
     assert main(["run", HELLO, "--scheduler", "dask", "--trace", "t.json"]) == 2
     assert "does not work with --scheduler dask" in capsys.readouterr().err
+
+
+def test_output_options_naming_a_folder_are_refused_before_running(tmp_path, capsys):
+    assert main(["viz", HELLO, "--html", str(tmp_path)]) == 2
+    assert "--html" in capsys.readouterr().err
+    assert main(["run", HELLO, "--trace", str(tmp_path), "--out", str(tmp_path / "o")]) == 2
+    assert "is a folder" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()  # nothing ran
+
+
+def test_compare_missing_file_is_one_clear_error(capsys):
+    assert main(["compare", "nope.yaml", "--vary", "a.b=1,2"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("does not exist") == 1 and "nope.yaml" in err
