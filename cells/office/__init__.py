@@ -1,0 +1,1 @@
+"""Office furniture: structure removal, parts, part graphs and pattern recognition."""

@@ -1,0 +1,246 @@
+"""Office-object cells: plane segmentation, structure removal, parts, recognition.
+
+Wired by ``graphs/office_objects.yaml``: organized planes → floor and walls removed →
+parts → part graph matched against furniture patterns → objects with class, score, parts
+and box.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from pydantic import Field
+
+from cells.office.parts import PartSet, extract_parts
+from cells.office.patterns import load_patterns, match_all
+from cells.office.structure import Structure, remove_structure
+from cells.segmentation.range_planes import (
+    PlaneSegment,
+    PlaneSegments,
+    range_image_normals,
+    segment_planes,
+)
+from cells.types import PointCloud, RGBDFrame
+from graphkit import Cell, Input, Output, Params
+
+
+class RangeImagePlanes(Cell):
+    """Planar regions of an organized cloud by the range-image method (Holz et al. 2011):
+    smoothed tangent normals, normal clusters on the sphere, offsets, pixel connectivity."""
+
+    inputs = (Input("cloud", PointCloud, "organized (H, W, 3), metres"),)
+    outputs = (Output("planes", PlaneSegments, "labels (H, W) 0 none, k plane k−1; planes "
+                      "largest first"),)
+
+    class Params(Params):
+        sigma: float = Field(1.5, ge=0, description="Gaussian smoothing of the tangent "
+                             "vectors, pixels.")
+        bin_size: float = Field(0.1, gt=0, le=1, description="Normal-space bin width "
+                                "(unit-vector components).")
+        merge_angle: float = Field(12.0, gt=0, le=90, description="Normal clusters closer "
+                                   "than this merge, degrees.")
+        offset_tolerance: float = Field(0.02, gt=0, description="Offset histogram bin "
+                                        "separating parallel planes, metres.")
+        fit_tolerance: float = Field(0.03, gt=0, description="Largest distance of a pixel "
+                                     "from its refitted plane, metres.")
+        min_pixels: int = Field(100, ge=3, description="Smallest region, pixels.")
+
+    def process(self, cloud: PointCloud) -> dict[str, Any]:
+        if not cloud.organized:
+            raise ValueError("RangeImagePlanes needs an organized cloud (H, W, 3); use "
+                             "RansacPlanes for unorganized clouds")
+        p = self.params
+        normals = range_image_normals(cloud.points, 1, p.sigma)
+        return {"planes": segment_planes(cloud.points, normals, p.bin_size, p.merge_angle,
+                                         p.offset_tolerance, p.fit_tolerance,
+                                         p.min_pixels)}
+
+
+class RansacPlanes(Cell):
+    """Planes one after another by RANSAC (Open3D ``segment_plane``), each split into
+    connected pieces; the same output as RangeImagePlanes, so they swap."""
+
+    inputs = (Input("cloud", PointCloud, "organized or unorganized, metres"),)
+    outputs = (Output("planes", PlaneSegments, "labels of the leading shape; planes "
+                      "largest first"),)
+
+    class Params(Params):
+        threshold: float = Field(0.02, gt=0, description="Inlier distance, metres.")
+        iterations: int = Field(200, ge=1, description="RANSAC hypotheses per plane.")
+        max_planes: int = Field(8, ge=1, description="Planes at most.")
+        min_pixels: int = Field(100, ge=3, description="Smallest plane, points.")
+        seed: int = Field(0, ge=0, description="Random seed (repeatable runs).")
+
+    def process(self, cloud: PointCloud) -> dict[str, Any]:
+        from cells.o3d import open3d as o3d
+        p = self.params
+        o3d.utility.random.seed(p.seed)
+        flat = cloud.points.reshape(-1, 3)
+        left = np.flatnonzero(cloud.valid_mask().reshape(-1))
+        planes: list[PlaneSegment] = []
+        for _ in range(p.max_planes):
+            if len(left) < p.min_pixels:
+                break
+            pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(flat[left].astype(
+                np.float64)))
+            (a, b, c, d), inl = pc.segment_plane(p.threshold, 3, p.iterations)
+            if len(inl) < p.min_pixels:
+                break
+            normal = np.array([a, b, c])
+            norm = np.linalg.norm(normal)
+            normal, d = normal / norm, d / norm
+            if d < 0:
+                normal, d = -normal, -d
+            pix = left[np.asarray(inl)]
+            dist = np.abs(flat[pix] @ normal + d)
+            planes.append(PlaneSegment(normal, float(d), pix,
+                                       float(np.sqrt(np.mean(dist ** 2)))))
+            left = np.setdiff1d(left, pix, assume_unique=True)
+        planes.sort(key=lambda s: -s.size)
+        labels = np.zeros(cloud.shape, np.int32)
+        for i, s in enumerate(planes):
+            labels.reshape(-1)[s.pixels] = i + 1
+        return {"planes": PlaneSegments(labels, planes)}
+
+
+class RemoveStructure(Cell):
+    """Floor (by gravity from the sensor pose) and walls (large vertical planes) split off;
+    what is left is furniture and clutter."""
+
+    inputs = (Input("cloud", PointCloud, "organized, metres"),
+              Input("planes", PlaneSegments, "planar regions of the cloud"),
+              Input("frame", RGBDFrame | None, "its camera pose gives gravity and the "
+                    "floor height", default=None))
+    outputs = (Output("structure", Structure, "floor, walls, rest masks and the "
+                      "camera-to-world transform"),)
+
+    class Params(Params):
+        max_angle: float = Field(10.0, gt=0, le=45, description="Floor normal within this "
+                                 "of up; walls' within this of horizontal, degrees.")
+        floor_tolerance: float = Field(0.05, gt=0, description="Floor plane's height "
+                                       "within this of z = 0, metres.")
+        clearance: float = Field(0.03, ge=0, description="Points lower than this above "
+                                 "the floor are floor, metres.")
+        wall_height: float = Field(1.0, gt=0, description="Least vertical extent of a "
+                                   "wall, metres.")
+        wall_width: float = Field(1.0, gt=0, description="Least horizontal extent of a "
+                                  "wall, metres.")
+        default_up: list[float] = Field([0.0, -1.0, 0.0], min_length=3, max_length=3,
+                                        description="'Up' in the camera frame without a "
+                                        "pose (the floor is then the largest plane near "
+                                        "it).")
+
+    def process(self, cloud: PointCloud, planes: PlaneSegments, frame: RGBDFrame | None
+                ) -> dict[str, Any]:
+        p = self.params
+        if planes.labels.shape != cloud.shape:
+            raise ValueError(f"planes are of a cloud of shape {planes.labels.shape}, not "
+                             f"{cloud.shape}")
+        pose = None if frame is None else frame.pose
+        st = remove_structure(cloud.points, planes, pose, np.asarray(p.default_up),
+                              p.max_angle, p.floor_tolerance, p.clearance, p.wall_height,
+                              p.wall_width)
+        if not st.floor.any():
+            self.warn("no floor found")
+        return {"structure": st}
+
+
+class ExtractParts(Cell):
+    """Furniture parts: large planar regions, then sticks, strips and blobs of the rest
+    as Euclidean clusters, each described against gravity."""
+
+    inputs = (Input("cloud", PointCloud, "organized, metres"),
+              Input("planes", PlaneSegments, "planar regions of the cloud"),
+              Input("structure", Structure, "floor, walls and the rest"))
+    outputs = (Output("parts", PartSet, "parts with attributes (world frame) and their "
+                      "label image"),)
+
+    class Params(Params):
+        min_plane_area: float = Field(0.04, gt=0, description="A planar region smaller "
+                                      "than this (m²) is left to clustering.")
+        voxel: float = Field(0.02, gt=0, description="Cell size for the local shape "
+                             "classes, metres.")
+        radius: float = Field(0.06, gt=0, description="Neighbourhood of the local shape "
+                              "classes, metres.")
+        linearity: float = Field(4.0, gt=1, description="Largest/second eigenvalue above "
+                                 "this: a stick or strip.")
+        tolerance: float = Field(0.035, gt=0, description="Euclidean cluster link "
+                                 "distance, metres.")
+        min_size: int = Field(15, ge=1, description="Smallest part, points.")
+
+    def process(self, cloud: PointCloud, planes: PlaneSegments, structure: Structure
+                ) -> dict[str, Any]:
+        p = self.params
+        return {"parts": extract_parts(cloud.points, planes, structure, p.min_plane_area,
+                                       p.voxel, p.radius, p.linearity, tolerance=p.tolerance,
+                                       min_size=p.min_size)}
+
+
+@dataclass(eq=False)
+class FurnitureObject:
+    """A recognized piece of furniture: class, score (share of its pattern seen), the
+    parts and their roles, and an upright box in the world frame (centre, size, yaw)."""
+
+    cls: str
+    score: float
+    parts: dict[int, str]
+    center: np.ndarray
+    size: np.ndarray
+    yaw: float
+    camera_center: np.ndarray
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"class": self.cls, "score": round(float(self.score), 4),
+                "parts": {str(k): v for k, v in sorted(self.parts.items())},
+                "box": {"center": np.round(self.center, 4).tolist(),
+                        "size": np.round(self.size, 4).tolist(),
+                        "yaw": round(float(self.yaw), 4), "frame": "world"},
+                "camera_center": np.round(self.camera_center, 4).tolist()}
+
+
+def upright_box(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """Centre, size (length, width, height) and yaw (radians) of world points (N, 3)."""
+    xy = points[:, :2]
+    c = xy.mean(axis=0)
+    _, vecs = np.linalg.eigh(np.cov((xy - c).T)) if len(xy) > 2 else (None, np.eye(2))
+    axes = vecs[:, ::-1]
+    local = (xy - c) @ axes
+    lo, hi = local.min(axis=0), local.max(axis=0)
+    centre_xy = c + axes @ ((lo + hi) / 2)
+    z0, z1 = points[:, 2].min(), points[:, 2].max()
+    size = np.array([hi[0] - lo[0], hi[1] - lo[1], z1 - z0])
+    return np.array([*centre_xy, (z0 + z1) / 2]), size, float(np.arctan2(axes[1, 0],
+                                                                          axes[0, 0]))
+
+
+class RecognizeFurniture(Cell):
+    """Tables, chairs and shelves from their parts: the part graph matched against the
+    YAML patterns (networkx subgraph matching); partly seen objects get partial scores."""
+
+    inputs = (Input("parts", PartSet, "parts of the frame"),)
+    outputs = (Output("objects", list, "FurnitureObject per recognized object, best "
+                      "first"),)
+
+    class Params(Params):
+        patterns: str | None = Field(None, description="Pattern YAML file (default: the "
+                                     "shipped table, chair and shelf).")
+        touch_distance: float = Field(0.06, gt=0, description="Parts closer than this "
+                                      "touch, metres.")
+
+    def __init__(self, params: Any = None, **kwargs: Any):
+        super().__init__(params, **kwargs)
+        self._patterns = load_patterns(self.params.patterns)
+
+    def process(self, parts: PartSet) -> dict[str, Any]:
+        matches = match_all(parts.parts, self._patterns, self.params.touch_distance)
+        by_id = {q.id: q for q in parts.parts}
+        cam = np.linalg.inv(parts.to_world)
+        out = []
+        for m in sorted(matches, key=lambda m: -m.score):
+            pts = np.concatenate([by_id[i].points for i in m.roles])
+            centre, size, yaw = upright_box(pts)
+            out.append(FurnitureObject(m.name, m.score, m.roles, centre, size, yaw,
+                                       cam[:3, :3] @ centre + cam[:3, 3]))
+        return {"objects": out}

@@ -1,0 +1,289 @@
+"""Furniture parts: planar regions and Euclidean clusters of what structure removal left.
+
+Large non-structure plane regions (a chair's back, a box's side, a table top seen from
+above) are parts as they are. The remaining points are classed by the shape of their
+neighbourhood in the image — a vertical stick (a leg), a horizontal strip (a table top or
+seat seen edge-on) or a blob — by the eigenvectors of the local covariance, and each class
+is split into Euclidean clusters (KD-tree). Every part is then described against gravity:
+PCA of its horizontal spread, bottom and top heights above the floor, and the best of a
+plane, cylinder or box fit with its fit quality.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from cells.office.structure import Structure
+from cells.segmentation.range_planes import PlaneSegments
+
+KINDS = ("vertical_plane", "horizontal_plane", "vertical_stick", "horizontal_strip", "blob")
+
+
+@dataclass(eq=False)
+class FurniturePart:
+    """One part, in world coordinates (z up, floor at 0), metres.
+
+    pixels : flat indices into the cloud. kind : one of ``KINDS``. length ≥ width : the
+    horizontal extents (PCA of x, y). bottom, top : 2nd/98th height percentiles.
+    primitive : best of plane / cylinder / box; fit : its share of points within 1 cm.
+    """
+
+    id: int
+    kind: str
+    pixels: np.ndarray
+    centroid: np.ndarray
+    length: float
+    width: float
+    bottom: float
+    top: float
+    primitive: str
+    fit: float
+    points: np.ndarray = field(repr=False, default_factory=lambda: np.empty((0, 3)))
+
+    @property
+    def height(self) -> float:
+        """Vertical extent, metres."""
+        return self.top - self.bottom
+
+    def attributes(self) -> dict[str, Any]:
+        """The attributes patterns test (plain numbers and strings)."""
+        return {"kind": self.kind, "length": self.length, "width": self.width,
+                "bottom": self.bottom, "top": self.top, "height": self.height,
+                "primitive": self.primitive, "fit": self.fit, "size": len(self.pixels)}
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"id": self.id, **{k: (round(v, 4) if isinstance(v, float) else v)
+                                  for k, v in self.attributes().items()},
+                "centroid": np.round(self.centroid, 4).tolist()}
+
+
+@dataclass(eq=False)
+class PartSet:
+    """The parts of one frame; ``labels`` (leading shape, int32): 0 none, k = part k−1."""
+
+    parts: list[FurniturePart]
+    labels: np.ndarray
+    to_world: np.ndarray
+
+    def __graphkit_preview__(self) -> dict[str, Any]:
+        from graphkit.preview import image_preview
+        if self.labels.ndim == 2:
+            return {"title": f"{len(self.parts)} parts",
+                    **image_preview(self.labels.astype(np.uint32), "labels")}
+        return {"kind": "text", "text": f"{len(self.parts)} parts"}
+
+
+def voxel_centres(points: np.ndarray, voxel: float) -> tuple[np.ndarray, np.ndarray]:
+    """(M, 3) centroids of the occupied ``voxel``-sized cells and the cell of each point."""
+    keys = np.floor(points / voxel).astype(np.int64)
+    _, inverse = np.unique(keys, axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    m = int(inverse.max()) + 1
+    sums = np.zeros((m, 3))
+    np.add.at(sums, inverse, points)
+    return sums / np.bincount(inverse, minlength=m)[:, None], inverse
+
+
+def local_classes(points: np.ndarray, radius: float, linearity: float,
+                  max_tilt_deg: float, smoothing: int = 2) -> np.ndarray:
+    """Class per point (N, 3), world frame: 0 vertical stick, 1 horizontal strip, 2 blob;
+    from the eigenvectors of the covariance of the points within ``radius``."""
+    from scipy.sparse import identity
+    n = len(points)
+    pairs = cKDTree(points).query_pairs(radius, output_type="ndarray")
+    adj = coo_matrix((np.ones(2 * len(pairs)), (np.r_[pairs[:, 0], pairs[:, 1]],
+                                                 np.r_[pairs[:, 1], pairs[:, 0]])),
+                     shape=(n, n)).tocsr() + identity(n, format="csr")
+    count = np.asarray(adj.sum(axis=1)).reshape(-1)
+    mean = (adj @ points) / count[:, None]
+    cov = np.empty((n, 3, 3))
+    for i in range(3):
+        for j in range(i, 3):
+            c = (adj @ (points[:, i] * points[:, j])) / count - mean[:, i] * mean[:, j]
+            cov[:, i, j] = cov[:, j, i] = c
+    vals, vecs = np.linalg.eigh(cov)
+    major = np.abs(vecs[:, 2, 2])  # z component of the largest axis
+    linear = vals[:, 2] > linearity * np.maximum(vals[:, 1], 1e-12)
+    cls = np.full(n, 2, np.int8)
+    cls[linear & (major > np.cos(np.deg2rad(max_tilt_deg)))] = 0
+    cls[linear & (major < np.sin(np.deg2rad(max_tilt_deg)))] = 1
+    cls[count < 4] = 2
+    for _ in range(smoothing):  # majority vote of the neighbourhood
+        votes = np.stack([adj @ (cls == c).astype(np.float64) for c in range(3)], axis=1)
+        cls = np.argmax(votes, axis=1).astype(np.int8)
+    return cls
+
+
+def shape_kind(part: FurniturePart, narrow: float) -> str:
+    """A non-planar part's kind from its whole extent: tall and narrow is a stick, long and
+    low a strip, anything else a blob."""
+    if part.length <= narrow and part.height >= 2.5 * part.length:
+        return "vertical_stick"
+    if part.length >= 3.0 * max(part.height, part.width):
+        return "horizontal_strip"
+    return "blob"
+
+
+def merge_sticks(parts: list[FurniturePart], gap: float, reach: float, narrow: float
+                 ) -> list[list[int]]:
+    """Groups of narrow non-planar part indices that are pieces of one stick: centres
+    within ``reach`` horizontally and vertical gap below ``gap`` (a leg split by
+    occlusion or noise)."""
+    sticks = [i for i, p in enumerate(parts) if p.kind in ("vertical_stick", "blob")
+              and p.length <= narrow]
+    group = {i: i for i in sticks}
+
+    def root(i: int) -> int:
+        while group[i] != i:
+            i = group[i]
+        return i
+
+    for a_i, a in enumerate(sticks):
+        for b in sticks[a_i + 1:]:
+            pa, pb = parts[a], parts[b]
+            near = np.linalg.norm(pa.centroid[:2] - pb.centroid[:2]) < reach
+            between = max(pa.bottom, pb.bottom) - min(pa.top, pb.top)
+            if near and between < gap:
+                group[root(a)] = root(b)
+    out: dict[int, list[int]] = {}
+    for i in sticks:
+        out.setdefault(root(i), []).append(i)
+    return list(out.values())
+
+
+def euclidean_clusters(points: np.ndarray, tolerance: float, min_size: int
+                       ) -> list[np.ndarray]:
+    """Index arrays of the clusters (points closer than ``tolerance`` linked), largest
+    first, at least ``min_size`` points."""
+    if len(points) < min_size:
+        return []
+    pairs = cKDTree(points).query_pairs(tolerance, output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])),
+                       shape=(len(points), len(points)))
+    _, comp = connected_components(graph, directed=False)
+    sizes = np.bincount(comp)
+    order = np.argsort(-sizes)
+    return [np.flatnonzero(comp == c) for c in order if sizes[c] >= min_size]
+
+
+def describe_part(pid: int, kind: str, pixels: np.ndarray, world: np.ndarray,
+                  fit_tolerance: float = 0.01) -> FurniturePart:
+    """Attributes of one part from its world points (N, 3)."""
+    xy = world[:, :2] - world[:, :2].mean(axis=0)
+    if len(xy) >= 3:
+        vals, vecs = np.linalg.eigh(xy.T @ xy)
+        proj = xy @ vecs
+        ext = np.percentile(proj, 98, axis=0) - np.percentile(proj, 2, axis=0)
+        length, width = float(ext[1]), float(ext[0])
+    else:
+        length = width = 0.0
+    bottom, top = (float(v) for v in np.percentile(world[:, 2], [2, 98]))
+    primitive, fit = best_primitive(world, fit_tolerance)
+    return FurniturePart(pid, kind, pixels, world.mean(axis=0), length, width, bottom, top,
+                         primitive, fit, world)
+
+
+def best_primitive(pts: np.ndarray, tol: float) -> tuple[str, float]:
+    """The simplest of plane, cylinder (vertical axis) and box that explains the points
+    nearly as well as the best, with its share of points within ``tol``."""
+    from cells.recognition.describe import fit_circle
+    c = pts.mean(axis=0)
+    x = pts - c
+    _, vecs = np.linalg.eigh(x.T @ x)
+    plane_q = float((np.abs(x @ vecs[:, 0]) < tol).mean())
+    circle = fit_circle(x[:, :2]) if len(x) >= 3 else None
+    cyl_q = 0.0
+    if circle is not None and circle[1] < 1.0:
+        cyl_q = float((np.abs(np.linalg.norm(x[:, :2] - circle[0], axis=1) - circle[1])
+                       < tol).mean())
+    ax = vecs.T
+    local = x @ ax.T
+    half = (np.percentile(local, 98, axis=0) - np.percentile(local, 2, axis=0)) / 2
+    box_q = float((np.abs(np.abs(local) - half).min(axis=1) < tol).mean())
+    scores = {"plane": plane_q, "cylinder": cyl_q, "box": box_q}
+    best = max(scores.values())
+    name = next(k for k in ("plane", "cylinder", "box") if scores[k] >= best - 0.05)
+    return name, scores[name]
+
+
+def plane_area(points: np.ndarray) -> float:
+    """Area (m²) of a planar patch (N, 3): the product of its two in-plane extents."""
+    x = points - points.mean(axis=0)
+    _, vecs = np.linalg.eigh(x.T @ x)
+    proj = x @ vecs[:, 1:]
+    ext = np.percentile(proj, 98, axis=0) - np.percentile(proj, 2, axis=0)
+    return float(ext[0] * ext[1])
+
+
+def extract_parts(points: np.ndarray, planes: PlaneSegments, structure: Structure,
+                  min_plane_area: float = 0.04, voxel: float = 0.02, radius: float = 0.06,
+                  linearity: float = 4.0, max_tilt_deg: float = 25.0,
+                  tolerance: float = 0.035,
+                  min_size: int = 15, max_points: int = 4000) -> PartSet:
+    """The parts of an organized cloud (H, W, 3), camera frame (see module doc)."""
+    shape = points.shape[:-1]
+    flat = points.reshape(-1, 3)
+    rest = structure.rest.reshape(-1).copy()
+    to_world = structure.to_world
+    world = np.full_like(flat, np.nan)
+    world[rest] = flat[rest] @ to_world[:3, :3].T.astype(np.float32) + \
+        to_world[:3, 3].astype(np.float32)
+    up = to_world[2, :3]
+    labels = np.zeros(len(flat), np.int32)
+    parts: list[FurniturePart] = []
+    rng = np.random.default_rng(0)
+
+    def add(kind: str, pix: np.ndarray) -> None:
+        w = world[pix]
+        if len(w) > max_points:
+            w = w[rng.choice(len(w), max_points, replace=False)]
+        parts.append(describe_part(len(parts), kind, pix, w))
+
+    free = rest.copy()
+    for seg in planes.planes:
+        pix = seg.pixels[rest[seg.pixels]]
+        if len(pix) < min_size:
+            continue
+        if plane_area(flat[pix]) < min_plane_area:
+            continue
+        horizontal = abs(float(seg.normal @ up)) > np.cos(np.deg2rad(max_tilt_deg))
+        add("horizontal_plane" if horizontal else "vertical_plane", pix)
+        free[pix] = False
+    idx = np.flatnonzero(free)
+    if len(idx) >= min_size:
+        centres, cell_of = voxel_centres(world[idx], voxel)
+        classes = local_classes(centres, radius, linearity, max_tilt_deg)
+        for c, kind in enumerate(KINDS[2:]):
+            cells = np.flatnonzero(classes == c)
+            for members in euclidean_clusters(centres[cells], tolerance, 2):
+                keep = np.zeros(len(centres), bool)
+                keep[cells[members]] = True
+                pix = idx[keep[cell_of]]
+                if len(pix) >= min_size:
+                    add(kind, pix)
+    merged: list[FurniturePart] = []
+    groups = [g for g in merge_sticks(parts, gap=0.025, reach=0.06, narrow=0.15)
+              if len(g) > 1]
+    in_group = {i for g in groups for i in g}
+    for i, part in enumerate(parts):
+        if i not in in_group:
+            merged.append(part)
+    for g in groups:
+        pix = np.concatenate([parts[i].pixels for i in g])
+        w = world[pix]
+        if len(w) > max_points:
+            w = w[rng.choice(len(w), max_points, replace=False)]
+        merged.append(describe_part(0, "blob", pix, w))
+    parts = merged
+    for i, part in enumerate(parts):
+        part.id = i
+        if not part.kind.endswith("plane"):
+            part.kind = shape_kind(part, 0.15)
+        labels[part.pixels] = i + 1
+    return PartSet(parts, labels.reshape(shape), to_world)

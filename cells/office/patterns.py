@@ -1,0 +1,210 @@
+"""Furniture patterns (YAML) and their matching on a part graph with networkx.
+
+A pattern names roles (``top``, ``leg`` …), each with a weight, a count of instances, and
+attribute ranges a part must meet; ``touch`` lists which roles must touch (for each
+instance of the second role, the first listed partner role present in the match). The part
+graph has a vertex per part and an edge between parts closer than ``touch_distance``
+(minimum point distance, KD-tree). A match is a subgraph monomorphism from a pattern graph
+— some instances of each role — into the part graph (networkx ``GraphMatcher``); partial
+matches are tried from the highest score down, so a partly seen object still gets the
+share of its pattern's weight that was seen: score = matched weight / total weight.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import networkx as nx
+import numpy as np
+import pydantic
+import yaml
+from networkx.algorithms.isomorphism import GraphMatcher
+from pydantic import ConfigDict, Field
+from scipy.spatial import cKDTree
+
+from cells.office.parts import FurniturePart
+
+DEFAULT_PATTERNS = Path(__file__).with_name("data") / "patterns.yaml"
+Range = tuple[float, float]
+
+
+class RoleSpec(pydantic.BaseModel):
+    """One role of a pattern: a kind of part and how many of them."""
+
+    model_config = ConfigDict(extra="forbid")
+    weight: float = Field(gt=0, description="Share of the score per matched instance.")
+    count: int = Field(1, ge=1, le=8, description="Instances at most.")
+    required: bool = Field(False, description="A match must contain this role.")
+    where: dict[str, Range | list[str]] = Field(
+        default_factory=dict, description="Attribute ranges [min, max] or allowed values.")
+
+
+class PatternSpec(pydantic.BaseModel):
+    """An object class as parts and which of them touch."""
+
+    model_config = ConfigDict(extra="forbid")
+    doc: str = ""
+    threshold: float = Field(0.5, gt=0, le=1, description="Least score reported.")
+    parts: dict[str, RoleSpec]
+    anchor: list[str] = Field(default_factory=list, description="A match must contain one "
+                              "of these roles (default: any required role, else any).")
+    touch: list[tuple[str, str] | tuple[str, str, float]] = Field(
+        default_factory=list, description="[a, b] or [a, b, distance]: each b lies within "
+        "distance (default: the cell's touch_distance) of an a, metres.")
+
+    @pydantic.model_validator(mode="after")
+    def _roles(self) -> PatternSpec:
+        known = set(self.parts)
+        for name in [*self.anchor, *(r for pair in self.touch for r in pair[:2])]:
+            if name not in known:
+                raise ValueError(f"unknown role '{name}'; roles: {', '.join(sorted(known))}")
+        return self
+
+    @property
+    def total_weight(self) -> float:
+        return sum(r.weight * r.count for r in self.parts.values())
+
+
+class PatternFile(pydantic.BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    patterns: dict[str, PatternSpec]
+
+
+def load_patterns(path: str | Path | None = None) -> dict[str, PatternSpec]:
+    """The patterns of a YAML file (default: the shipped table, chair and shelf)."""
+    path = Path(path) if path else DEFAULT_PATTERNS
+    try:
+        data = yaml.safe_load(path.read_text())
+        return PatternFile.model_validate(data).patterns
+    except OSError as err:
+        raise ValueError(f"{path}: cannot read patterns ({err.strerror})") from None
+    except (yaml.YAMLError, pydantic.ValidationError) as err:
+        raise ValueError(f"{path}: not a valid pattern file:\n{err}") from None
+
+
+def fits(attrs: dict[str, Any], where: dict[str, Any]) -> bool:
+    """Whether part attributes meet every condition of a role."""
+    for key, cond in where.items():
+        value = attrs.get(key)
+        if value is None:
+            return False
+        if isinstance(value, str):
+            if value not in cond:
+                return False
+        elif not (cond[0] <= value <= cond[1]):
+            return False
+    return True
+
+
+def part_graph(parts: list[FurniturePart], touch_distance: float) -> nx.Graph:
+    """Vertices: part ids with their attributes; edges: parts closer than
+    ``touch_distance`` (metres, minimum distance between their points)."""
+    g = nx.Graph()
+    for p in parts:
+        g.add_node(p.id, **p.attributes())
+    trees = [cKDTree(p.points) for p in parts]
+    lo = np.array([p.points.min(axis=0) for p in parts]).reshape(-1, 3)
+    hi = np.array([p.points.max(axis=0) for p in parts]).reshape(-1, 3)
+    for a, b in itertools.combinations(range(len(parts)), 2):
+        if np.any(lo[a] - touch_distance > hi[b]) or np.any(lo[b] - touch_distance > hi[a]):
+            continue
+        d, _ = trees[b].query(parts[a].points, distance_upper_bound=touch_distance)
+        if np.isfinite(d).any():
+            g.add_edge(parts[a].id, parts[b].id, distance=float(d.min()))
+    return g
+
+
+@dataclass(eq=False)
+class Match:
+    """Pattern ``name`` matched with ``score``; ``roles``: part id → role name."""
+
+    name: str
+    score: float
+    roles: dict[int, str]
+
+
+def relation_distance(spec: PatternSpec, pair: tuple, default: float) -> float:
+    return float(pair[2]) if len(pair) > 2 else default
+
+
+def _pattern_graph(spec: PatternSpec, counts: dict[str, int], default: float) -> nx.Graph:
+    p = nx.Graph()
+    for role, n in counts.items():
+        for i in range(n):
+            p.add_node((role, i), role=role)
+    for role, n in counts.items():
+        partners = [t for t in spec.touch if t[1] == role and counts.get(t[0], 0)]
+        if not partners:
+            continue
+        first, limit = partners[0][0], relation_distance(spec, partners[0], default)
+        for i in range(n):
+            for j in range(counts[first]):
+                p.add_edge((first, j), (role, i), limit=limit)
+    return p
+
+
+def _combinations(spec: PatternSpec) -> list[tuple[float, dict[str, int]]]:
+    """Instance counts per role, highest score first (ties: fewer parts first)."""
+    roles = list(spec.parts)
+    anchors = set(spec.anchor or [r for r, s in spec.parts.items() if s.required] or roles)
+    out = []
+    for counts in itertools.product(*[range(spec.parts[r].count + 1) for r in roles]):
+        chosen = dict(zip(roles, counts))
+        if not any(chosen[a] for a in anchors):
+            continue
+        if any(s.required and not chosen[r] for r, s in spec.parts.items()):
+            continue
+        score = sum(spec.parts[r].weight * n for r, n in chosen.items()) / spec.total_weight
+        if score >= spec.threshold - 1e-9:
+            out.append((score, {r: n for r, n in chosen.items() if n}))
+    out.sort(key=lambda t: (-t[0], sum(t[1].values())))
+    return out
+
+
+def _edge_ok(g_edge: dict[str, Any], p_edge: dict[str, Any]) -> bool:
+    return g_edge["distance"] <= p_edge["limit"]
+
+
+def best_match(graph: nx.Graph, patterns: dict[str, PatternSpec], touch_distance: float
+               ) -> Match | None:
+    """The highest-scoring match of any pattern in ``graph`` (ties: pattern order)."""
+    best: Match | None = None
+    for name, spec in patterns.items():
+        # Which roles each part could play prunes the search before networkx runs.
+        able = {r: {n for n, a in graph.nodes(data=True) if fits(a, s.where)}
+                for r, s in spec.parts.items()}
+        for score, counts in _combinations(spec):
+            if best is not None and score <= best.score:
+                break
+            if any(len(able[r]) < n for r, n in counts.items()):
+                continue
+            pattern = _pattern_graph(spec, counts, touch_distance)
+            matcher = GraphMatcher(graph, pattern, node_match=lambda g, p, _s=spec: fits(
+                g, _s.parts[p["role"]].where), edge_match=_edge_ok)
+            found = next(matcher.subgraph_monomorphisms_iter(), None)
+            if found is not None:
+                best = Match(name, score, {part: role[0] for part, role in found.items()})
+                break
+    return best
+
+
+def match_all(parts: list[FurniturePart], patterns: dict[str, PatternSpec],
+              touch_distance: float) -> list[Match]:
+    """Objects in a part set: per connected group of touching parts, the best match, its
+    parts removed, again, until nothing matches."""
+    reach = max([touch_distance] + [relation_distance(s, t, touch_distance)
+                                     for s in patterns.values() for t in s.touch])
+    graph = part_graph(parts, reach)
+    out = []
+    for component in nx.connected_components(graph):
+        sub = graph.subgraph(component).copy()
+        while sub.number_of_nodes():
+            m = best_match(sub, patterns, touch_distance)
+            if m is None:
+                break
+            out.append(m)
+            sub.remove_nodes_from(m.roles)
+    return out

@@ -1,0 +1,40 @@
+graph: office_objects
+doc: >
+  Office furniture from its parts, as a TurtleBot-height Kinect sees it. Planar regions
+  by the range-image method (swap in RansacPlanes with --set planes.cell=RansacPlanes),
+  the floor removed by gravity from the sensor pose and walls as large vertical planes;
+  the rest split into parts (planar regions, vertical sticks, horizontal strips, blobs),
+  each described against gravity; the part graph matched against the table, chair and
+  shelf patterns (--set recognize.patterns=FILE for your own). Works on a half-resolution
+  image. Writes per frame a JSON list of objects with class, score, parts and box.
+outputs:
+  objects: recognize.objects
+  parts: parts.parts
+  truth: kinect.truth
+cells:
+  kinect:
+    cell: KinectSource
+    params: {family: office}
+    discard: [truth]
+  half:
+    cell: OrganizedDownsample
+    params: {stride: 2}
+  planes:
+    cell: RangeImagePlanes
+  structure:
+    cell: RemoveStructure
+  parts:
+    cell: ExtractParts
+  recognize:
+    cell: RecognizeFurniture
+  write_objects:
+    cell: ObjectsJsonWriter
+    params: {prefix: "objects/frame_"}
+connections:
+  - kinect.cloud -> half.cloud
+  - kinect.frame -> structure.frame
+  - half.cloud -> [planes.cloud, structure.cloud, parts.cloud]
+  - planes.planes -> [structure.planes, parts.planes]
+  - structure.structure -> parts.structure
+  - parts.parts -> recognize.parts
+  - recognize.objects -> write_objects.objects
