@@ -228,6 +228,10 @@ class RecognizeFurniture(Cell):
                                      "shipped table, chair and shelf).")
         touch_distance: float = Field(0.06, gt=0, description="Parts closer than this "
                                       "touch, metres.")
+        merge_distance: float = Field(0.35, ge=0, description="Two objects of one class "
+                                      "whose box centres are closer than this (metres, "
+                                      "horizontally) are one: the lower-scored one's "
+                                      "parts join the other.")
 
     def __init__(self, params: Any = None, **kwargs: Any):
         super().__init__(params, **kwargs)
@@ -237,10 +241,18 @@ class RecognizeFurniture(Cell):
         matches = match_all(parts.parts, self._patterns, self.params.touch_distance)
         by_id = {q.id: q for q in parts.parts}
         cam = np.linalg.inv(parts.to_world)
-        out = []
+        out: list[FurnitureObject] = []
         for m in sorted(matches, key=lambda m: -m.score):
             pts = np.concatenate([by_id[i].points for i in m.roles])
             centre, size, yaw = upright_box(pts)
-            out.append(FurnitureObject(m.name, m.score, m.roles, centre, size, yaw,
+            same = next((o for o in out if o.cls == m.name and np.linalg.norm(
+                o.center[:2] - centre[:2]) < self.params.merge_distance), None)
+            if same is not None:
+                same.parts.update(m.roles)
+                pts = np.concatenate([by_id[i].points for i in same.parts])
+                same.center, same.size, same.yaw = upright_box(pts)
+                same.camera_center = cam[:3, :3] @ same.center + cam[:3, 3]
+                continue
+            out.append(FurnitureObject(m.name, m.score, dict(m.roles), centre, size, yaw,
                                        cam[:3, :3] @ centre + cam[:3, 3]))
         return {"objects": out}

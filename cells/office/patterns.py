@@ -42,6 +42,24 @@ class RoleSpec(pydantic.BaseModel):
         default_factory=dict, description="Attribute ranges [min, max] or allowed values.")
 
 
+class Relation(pydantic.BaseModel):
+    """Each part of role ``between[1]`` lies within ``distance`` of a part of role
+    ``between[0]``; with ``align: [attr_b, attr_a, tol]`` also |b.attr_b − a.attr_a| ≤
+    tol (e.g. a leg's top at the table top's underside)."""
+
+    model_config = ConfigDict(extra="forbid")
+    between: tuple[str, str]
+    distance: float | None = Field(None, gt=0, description="Metres (default: the cell's "
+                                   "touch_distance).")
+    align: tuple[str, str, float] | None = None
+
+
+def _relation(value: Any) -> Any:
+    if isinstance(value, (list, tuple)) and len(value) in (2, 3):
+        return {"between": value[:2], "distance": value[2] if len(value) == 3 else None}
+    return value
+
+
 class PatternSpec(pydantic.BaseModel):
     """An object class as parts and which of them touch."""
 
@@ -51,14 +69,16 @@ class PatternSpec(pydantic.BaseModel):
     parts: dict[str, RoleSpec]
     anchor: list[str] = Field(default_factory=list, description="A match must contain one "
                               "of these roles (default: any required role, else any).")
-    touch: list[tuple[str, str] | tuple[str, str, float]] = Field(
-        default_factory=list, description="[a, b] or [a, b, distance]: each b lies within "
-        "distance (default: the cell's touch_distance) of an a, metres.")
+    touch: list[Relation] = Field(default_factory=list, description="[a, b], [a, b, "
+                                  "distance] or a Relation mapping.")
+
+    _touch = pydantic.field_validator("touch", mode="before")(
+        classmethod(lambda cls, v: [_relation(t) for t in v] if isinstance(v, list) else v))
 
     @pydantic.model_validator(mode="after")
     def _roles(self) -> PatternSpec:
         known = set(self.parts)
-        for name in [*self.anchor, *(r for pair in self.touch for r in pair[:2])]:
+        for name in [*self.anchor, *(r for rel in self.touch for r in rel.between)]:
             if name not in known:
                 raise ValueError(f"unknown role '{name}'; roles: {', '.join(sorted(known))}")
         return self
@@ -126,8 +146,8 @@ class Match:
     roles: dict[int, str]
 
 
-def relation_distance(spec: PatternSpec, pair: tuple, default: float) -> float:
-    return float(pair[2]) if len(pair) > 2 else default
+def relation_distance(rel: Relation, default: float) -> float:
+    return float(rel.distance) if rel.distance is not None else default
 
 
 def _pattern_graph(spec: PatternSpec, counts: dict[str, int], default: float) -> nx.Graph:
@@ -136,14 +156,30 @@ def _pattern_graph(spec: PatternSpec, counts: dict[str, int], default: float) ->
         for i in range(n):
             p.add_node((role, i), role=role)
     for role, n in counts.items():
-        partners = [t for t in spec.touch if t[1] == role and counts.get(t[0], 0)]
+        partners = [t for t in spec.touch if t.between[1] == role
+                    and counts.get(t.between[0], 0)]
         if not partners:
             continue
-        first, limit = partners[0][0], relation_distance(spec, partners[0], default)
+        rel = partners[0]
+        first, limit = rel.between[0], relation_distance(rel, default)
         for i in range(n):
             for j in range(counts[first]):
-                p.add_edge((first, j), (role, i), limit=limit)
+                p.add_edge((first, j), (role, i), limit=limit, align=rel.align,
+                           ends=((first, j), (role, i)))
     return p
+
+
+def _aligned(graph: nx.Graph, pattern: nx.Graph, mapping: dict[Any, Any]) -> bool:
+    """Whether a mapping (part → pattern node) meets the pattern's align conditions."""
+    back = {v: k for k, v in mapping.items()}
+    for _, _, e in pattern.edges(data=True):
+        if e["align"] is None:
+            continue
+        attr_b, attr_a, tol = e["align"]
+        a, b = (graph.nodes[back[n]] for n in e["ends"])
+        if abs(b[attr_b] - a[attr_a]) > tol:
+            return False
+    return True
 
 
 def _combinations(spec: PatternSpec) -> list[tuple[float, dict[str, int]]]:
@@ -184,7 +220,8 @@ def best_match(graph: nx.Graph, patterns: dict[str, PatternSpec], touch_distance
             pattern = _pattern_graph(spec, counts, touch_distance)
             matcher = GraphMatcher(graph, pattern, node_match=lambda g, p, _s=spec: fits(
                 g, _s.parts[p["role"]].where), edge_match=_edge_ok)
-            found = next(matcher.subgraph_monomorphisms_iter(), None)
+            found = next((m for m in matcher.subgraph_monomorphisms_iter()
+                          if _aligned(graph, pattern, m)), None)
             if found is not None:
                 best = Match(name, score, {part: role[0] for part, role in found.items()})
                 break
@@ -195,7 +232,7 @@ def match_all(parts: list[FurniturePart], patterns: dict[str, PatternSpec],
               touch_distance: float) -> list[Match]:
     """Objects in a part set: per connected group of touching parts, the best match, its
     parts removed, again, until nothing matches."""
-    reach = max([touch_distance] + [relation_distance(s, t, touch_distance)
+    reach = max([touch_distance] + [relation_distance(t, touch_distance)
                                      for s in patterns.values() for t in s.touch])
     graph = part_graph(parts, reach)
     out = []

@@ -17,9 +17,11 @@ patterns:
         where: {kind: [vertical_stick], bottom: [-0.05, 0.15], top: [0.55, 0.95],
                 length: [0.0, 0.15]}
     touch:
-      - [top, leg, 0.8]   # far legs stand under the unseen part of the top
+      # far legs stand under the unseen part of the top; every leg ends at its underside
+      - {between: [top, leg], distance: 0.8, align: [top, bottom, 0.08]}
   chair:
-    doc: a seat at 0.38–0.56 m with a back above it and legs below
+    doc: a seat at 0.38–0.56 m with a back above it and legs below (rear legs may run on
+      up into the back)
     threshold: 0.5
     parts:
       seat:
@@ -32,12 +34,12 @@ patterns:
       leg:
         weight: 0.1
         count: 4
-        where: {kind: [vertical_stick], bottom: [-0.05, 0.15], top: [0.25, 0.52],
+        where: {kind: [vertical_stick], bottom: [-0.05, 0.15], top: [0.25, 1.15],
                 length: [0.0, 0.12]}
     anchor: [seat, back]
     touch:
-      - [seat, back]
-      - [seat, leg]
+      - [seat, back, 0.5]
+      - [seat, leg, 0.5]
       - [back, leg, 0.5]
   shelf:
     doc: two or more horizontal boards one above the other, joined by vertical sides

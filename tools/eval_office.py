@@ -1,0 +1,170 @@
+"""Table and chair recognition of graphs/office_objects.yaml on simulated office scenes.
+
+Protocol (the original study's 27 scenes, now with ground truth): scenes of the ``office``
+family are taken in seed order from ``--seed``; the first 12 in which a table shows at
+least ``--min-pixels`` pixels are "table" scenes, the first 15 in which no table shows at
+all are "no table" scenes (scenes in between are ambiguous and skipped). A scene is
+classified "table" when a table is reported. Chairs: the first 30 scenes showing a chair
+of at least ``--min-pixels`` pixels and 30 % visible; such chairs must be found (recall);
+a reported chair is correct when its box centre lies within ``--reach`` of a true chair's
+footprint (any chair: barely seen ones are neither required nor counted against).
+``--json`` ends with one JSON object: ``tables_correct``, ``scenes``, ``chair_precision``,
+``chair_recall``, ``ms_per_frame`` and the confusion table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cells.sim.families import make_scene
+from cells.sim.render import SceneRenderer
+from cells.sim.kinect_model import KinectNoise
+from graphkit import RunContext, load_graph
+from graphkit.build import Override
+from graphkit.schedulers import ABSENT, SequentialScheduler
+
+ROOT = Path(__file__).resolve().parents[1]
+STAGES = ["half", "planes", "structure", "parts", "recognize"]
+
+
+def visible(scene: Any) -> dict[str, tuple[int, float]]:
+    """Object name → (visible pixels, visible fraction), from a noise-free render."""
+    objs = SceneRenderer(scene).objects()
+    names = [o.name for o in scene.objects if o.role == "object"]
+    return {n: (o.pixels, o.visible_fraction) for n, o in zip(names, objs)}
+
+
+def select(seed: int, min_pixels: int, tables: int, empty: int, chairs: int
+           ) -> dict[str, list[int]]:
+    """Seeds of the table, no-table and chair scenes of the protocol."""
+    out: dict[str, list[int]] = {"table": [], "empty": [], "chair": []}
+    s = seed
+    while (len(out["table"]) < tables or len(out["empty"]) < empty
+           or len(out["chair"]) < chairs):
+        scene = make_scene("office", s)
+        vis = visible(scene)
+        cat = {o.name: o.category for o in scene.objects}
+        table_px = [vis[n][0] for n in vis if cat[n] == "table"]
+        if max(table_px, default=0) >= min_pixels and len(out["table"]) < tables:
+            out["table"].append(s)
+        elif max(table_px, default=0) == 0 and len(out["empty"]) < empty:
+            out["empty"].append(s)
+        if (any(cat[n] == "chair" and vis[n][0] >= min_pixels and vis[n][1] >= 0.3
+                for n in vis) and len(out["chair"]) < chairs):
+            out["chair"].append(s)
+        s += 1
+    return out
+
+
+def footprint_distance(point_xy: np.ndarray, obj: dict[str, Any]) -> float:
+    """Distance (m) from a world point to an object's footprint rectangle (its parts)."""
+    pose = np.asarray(obj["pose"])
+    local = np.linalg.inv(pose) @ np.array([*point_xy, pose[2, 3], 1.0])
+    lo, hi = np.full(2, np.inf), np.full(2, -np.inf)
+    for part in obj["parts"]:
+        off = np.asarray(part["offset"])[:2, 3]
+        size = part["size"]
+        half = np.array(size[:2]) / 2 if part["kind"] == "box" else np.full(2, size[0])
+        lo, hi = np.minimum(lo, off - half), np.maximum(hi, off + half)
+    return float(np.linalg.norm(np.maximum(0, np.maximum(lo - local[:2], local[:2] - hi))))
+
+
+def run(seeds: list[int], sets: list[str]) -> tuple[list[list[Any]], list[Any], dict]:
+    """Run the graph on the scenes; (objects per scene, truths, per-cell ms per frame)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        files = [make_scene("office", s).save(Path(tmp) / f"scene_{s}.json") for s in seeds]
+        overrides = [Override("kinect", ("scene_file",), [str(f) for f in files],
+                              "kinect.scene_file=…"), *sets]
+        graph = load_graph(ROOT / "graphs" / "office_objects.yaml", overrides=overrides)
+        result = SequentialScheduler(on_error="stop").run(
+            graph, context=RunContext(tmp, graph.name),
+            collect=["recognize.objects", "kinect.truth"])
+    cells = result.stats.cells
+    ms = {s: cells[s].total_ns * 1e-6 / max(len(seeds), 1) for s in STAGES}
+    objects = [o if o is not ABSENT else [] for o in result.collected["recognize.objects"]]
+    return objects, result.collected["kinect.truth"], ms
+
+
+def chair_counts(objects: list[Any], truth: Any, min_pixels: int, reach: float
+                 ) -> tuple[int, int, int, int]:
+    """(required chairs, found, reported chairs counted, correct) of one scene."""
+    scene_objs = [o for o in truth.scene["objects"] if o["role"] == "object"]
+    chairs = [(so, ot) for so, ot in zip(scene_objs, truth.objects)
+              if ot.category == "chair"]
+    required = {i for i, (_, ot) in enumerate(chairs)
+                if ot.pixels >= min_pixels and ot.visible_fraction >= 0.3}
+    taken: set[int] = set()
+    reported = correct = 0
+    for det in sorted((o for o in objects if o.cls == "chair"), key=lambda o: -o.score):
+        d = [footprint_distance(det.center[:2], so) for so, _ in chairs]
+        order = [i for i in np.argsort(d) if d[i] <= reach and i not in taken]
+        if order:
+            taken.add(order[0])
+            if order[0] in required or chairs[order[0]][1].pixels > 0:
+                reported += 1
+                correct += 1
+        else:
+            reported += 1
+    return len(required), len(required & taken), reported, correct
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seed", type=int, default=7000)
+    parser.add_argument("--tables", type=int, default=12)
+    parser.add_argument("--empty", type=int, default=15)
+    parser.add_argument("--chairs", type=int, default=30)
+    parser.add_argument("--min-pixels", type=int, default=1500)
+    parser.add_argument("--reach", type=float, default=0.35)
+    parser.add_argument("--set", dest="sets", action="append", default=[])
+    parser.add_argument("--json", action="store_true")
+    opts = parser.parse_args(argv)
+    chosen = select(opts.seed, opts.min_pixels, opts.tables, opts.empty, opts.chairs)
+    table_seeds = chosen["table"] + chosen["empty"]
+    objects, _, ms = run(table_seeds, opts.sets)
+    confusion = {"table": {"table": 0, "no table": 0}, "no table": {"table": 0,
+                                                                     "no table": 0}}
+    wrong = []
+    for seed, objs in zip(table_seeds, objects):
+        true = "table" if seed in chosen["table"] else "no table"
+        said = "table" if any(o.cls == "table" for o in objs) else "no table"
+        confusion[true][said] += 1
+        if true != said:
+            wrong.append(seed)
+    tables_correct = confusion["table"]["table"] + confusion["no table"]["no table"]
+    c_objects, c_truth, c_ms = run(chosen["chair"], opts.sets)
+    req = found = rep = good = 0
+    for objs, truth in zip(c_objects, c_truth):
+        a, b, c, d = chair_counts(objs, truth, opts.min_pixels, opts.reach)
+        req, found, rep, good = req + a, found + b, rep + c, good + d
+    frame_ms = statistics.mean([sum(ms.values()), sum(c_ms.values())])
+    out = {"tables_correct": tables_correct, "scenes": len(table_seeds),
+           "confusion": confusion, "misclassified_seeds": wrong,
+           "chair_precision": good / rep if rep else 0.0,
+           "chair_recall": found / req if req else 0.0, "chairs_required": req,
+           "chairs_reported": rep, "chair_scenes": len(chosen["chair"]),
+           "ms_per_frame": frame_ms, "stages_ms": {k: (ms[k] + c_ms[k]) / 2 for k in ms},
+           "seeds": chosen}
+    print(f"tables: {tables_correct}/{len(table_seeds)} scenes classified correctly "
+          f"(true table → said table {confusion['table']['table']}, no table "
+          f"{confusion['table']['no table']}; true no table → said table "
+          f"{confusion['no table']['table']}, no table {confusion['no table']['no table']})")
+    print(f"chairs on {len(chosen['chair'])} scenes: precision {out['chair_precision']:.3f} "
+          f"({good}/{rep}), recall {out['chair_recall']:.3f} ({found}/{req})")
+    print(f"{frame_ms:.1f} ms per frame (source excluded): " + ", ".join(
+        f"{k} {v:.1f}" for k, v in out["stages_ms"].items()))
+    if opts.json:
+        print(json.dumps(out))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
