@@ -5,7 +5,8 @@ family are taken in seed order from ``--seed``; the first 12 in which a table sh
 least ``--min-pixels`` pixels are "table" scenes, the first 15 in which no table shows at
 all are "no table" scenes (scenes in between are ambiguous and skipped). A scene is
 classified "table" when a table is reported. Chairs: the first 30 scenes showing a chair
-of at least ``--min-pixels`` pixels and 30 % visible; such chairs must be found (recall);
+at least half in the image (mesh vertices), 30 % of that unoccluded and of at least
+``--min-pixels`` pixels; such chairs must be found (recall);
 a reported chair is correct when its box centre lies within ``--reach`` of a true chair's
 footprint (any chair: barely seen ones are neither required nor counted against).
 ``--json`` ends with one JSON object: ``tables_correct``, ``scenes``, ``chair_precision``,
@@ -37,7 +38,7 @@ STAGES = ["half", "planes", "structure", "parts", "recognize"]
 
 def visible(scene: Any) -> dict[str, tuple[int, float]]:
     """Object name → (visible pixels, visible fraction), from a noise-free render."""
-    objs = SceneRenderer(scene).objects()
+    objs = SceneRenderer(scene).objects()  # cached per renderer; cheap beside the run
     names = [o.name for o in scene.objects if o.role == "object"]
     return {n: (o.pixels, o.visible_fraction) for n, o in zip(names, objs)}
 
@@ -57,11 +58,32 @@ def select(seed: int, min_pixels: int, tables: int, empty: int, chairs: int
             out["table"].append(s)
         elif max(table_px, default=0) == 0 and len(out["empty"]) < empty:
             out["empty"].append(s)
-        if (any(cat[n] == "chair" and vis[n][0] >= min_pixels and vis[n][1] >= 0.3
-                for n in vis) and len(out["chair"]) < chairs):
+        truths = SceneRenderer(scene).objects()
+        camera = scene.camera.model_dump()
+        if (any(required_chair(o, camera, min_pixels) for o in truths)
+                and len(out["chair"]) < chairs):
             out["chair"].append(s)
         s += 1
     return out
+
+
+def in_view(obj: Any, camera: dict[str, Any]) -> float:
+    """Share of an object's mesh vertices (ObjectTruth) that project inside the image."""
+    if obj.mesh is None:
+        return 1.0
+    v = obj.mesh.vertices @ obj.pose[:3, :3].T + obj.pose[:3, 3]
+    w, h, f = camera["width"], camera["height"], camera["focal"]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = f * v[:, 0] / v[:, 2] + (w - 1) / 2
+        r = f * v[:, 1] / v[:, 2] + (h - 1) / 2
+    return float(np.mean((v[:, 2] > 0) & (u >= 0) & (u < w) & (r >= 0) & (r < h)))
+
+
+def required_chair(obj: Any, camera: dict[str, Any], min_pixels: int) -> bool:
+    """A chair that must be found: at least half of it in the image, 30 % of that
+    unoccluded, and ``min_pixels`` pixels."""
+    return (obj.category == "chair" and obj.pixels >= min_pixels
+            and obj.visible_fraction >= 0.3 and in_view(obj, camera) >= 0.5)
 
 
 def footprint_distance(point_xy: np.ndarray, obj: dict[str, Any]) -> float:
@@ -99,8 +121,9 @@ def chair_counts(objects: list[Any], truth: Any, min_pixels: int, reach: float
     scene_objs = [o for o in truth.scene["objects"] if o["role"] == "object"]
     chairs = [(so, ot) for so, ot in zip(scene_objs, truth.objects)
               if ot.category == "chair"]
+    camera = truth.scene["camera"]
     required = {i for i, (_, ot) in enumerate(chairs)
-                if ot.pixels >= min_pixels and ot.visible_fraction >= 0.3}
+                if required_chair(ot, camera, min_pixels)}
     taken: set[int] = set()
     reported = correct = 0
     for det in sorted((o for o in objects if o.cls == "chair"), key=lambda o: -o.score):

@@ -223,7 +223,7 @@ def plane_area(points: np.ndarray) -> float:
 
 def extract_parts(points: np.ndarray, planes: PlaneSegments, structure: Structure,
                   min_plane_area: float = 0.04, voxel: float = 0.02, radius: float = 0.06,
-                  linearity: float = 4.0, max_tilt_deg: float = 25.0,
+                  linearity: float = 3.0, max_tilt_deg: float = 25.0,
                   tolerance: float = 0.035,
                   min_size: int = 15, max_points: int = 4000) -> PartSet:
     """The parts of an organized cloud (H, W, 3), camera frame (see module doc)."""
