@@ -405,12 +405,14 @@ class GroundTruth:
     objects : one :class:`ObjectTruth` per object label present in the scene.
     ideal_depth : (H, W) float32 noise-free depth (metres), or None.
     scene : the scene description the frame was rendered from (plain data), or None.
+    camera_pose : (4, 4) true camera-to-world pose (the frame's own pose may be odometry).
     """
 
     labels: np.ndarray
     objects: list[ObjectTruth] = field(default_factory=list)
     ideal_depth: np.ndarray | None = None
     scene: dict[str, Any] | None = None
+    camera_pose: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.labels = _as(self.labels, np.uint32, "labels")
@@ -428,6 +430,8 @@ class GroundTruth:
                   "scene": np.array(json.dumps(self.scene))}
         if self.ideal_depth is not None:
             arrays["ideal_depth"] = self.ideal_depth
+        if self.camera_pose is not None:
+            arrays["camera_pose"] = np.asarray(self.camera_pose, np.float64)
         _save_npz(path, arrays)
 
     @classmethod
@@ -441,7 +445,8 @@ class GroundTruth:
                        for o in json.loads(str(z["objects"]))]
             return cls(z["labels"], objects,
                        z["ideal_depth"] if "ideal_depth" in z else None,
-                       json.loads(str(z["scene"])))
+                       json.loads(str(z["scene"])),
+                       z["camera_pose"] if "camera_pose" in z else None)
 
     def __graphkit_preview__(self) -> dict[str, Any]:
         """The true labels as an image and the objects as text, for the HTML report."""

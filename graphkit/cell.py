@@ -161,6 +161,9 @@ class Cell:
     #: started the run: console output, one file appended frame after frame). Only sinks
     #: (cells without outputs) may run on the client.
     placement: ClassVar[str] = "worker"
+    #: The cell carries state from one frame to the next (a map, a tracker): it needs all
+    #: frames, in order, on one instance. Schedulers that split frames refuse it.
+    sequential: ClassVar[bool] = False
 
     context: RunContext | None = None
     node_id: str = ""  # the cell's id in the running graph, set by the scheduler

@@ -372,8 +372,51 @@ def office(seed: int) -> Scene:
                  objects=objs)
 
 
+def office_tour(seed: int, frames: int = 50) -> Scene:
+    """A closed 6 × 5 m office (four walls) with tables, chairs and boxes along the walls,
+    and a TurtleBot-height Kinect driving once round a circle in the middle, looking
+    outwards: ``frames`` true camera poses in ``trajectory``."""
+    rng = np.random.default_rng([seed, 5])
+    width, depth = 6.0, 5.0
+    objs = [_obj("floor", [box_part(width, depth, 0.02)], translation(0, 0, -0.01),
+                 [0.55, 0.5, 0.45], "support", "floor", "floor")]
+    for name, size, at in (("wall_n", (width, 0.1, 2.5), (0, depth / 2, 1.25)),
+                           ("wall_s", (width, 0.1, 2.5), (0, -depth / 2, 1.25)),
+                           ("wall_e", (0.1, depth, 2.5), (width / 2, 0, 1.25)),
+                           ("wall_w", (0.1, depth, 2.5), (-width / 2, 0, 1.25))):
+        objs.append(_obj(name, [box_part(*size)], translation(*at), [0.85, 0.85, 0.8],
+                         "background", "wall", "wall"))
+    for i in range(8):  # furniture along the walls
+        ang = 2 * np.pi * (i + rng.uniform(-0.2, 0.2)) / 8
+        r = np.array([np.cos(ang) * (width / 2 - 0.7), np.sin(ang) * (depth / 2 - 0.7)])
+        yaw = ang + np.pi / 2
+        kind = rng.choice(["table", "chair", "box"])
+        if kind == "table":
+            top, legs = _table_parts(rng.uniform(0.9, 1.3), rng.uniform(0.6, 0.8),
+                                     rng.uniform(0.70, 0.76), False)
+            parts, cat = [top, *legs], "table"
+        elif kind == "chair":
+            parts, cat = _chair(rng), "chair"
+        else:
+            s3 = rng.uniform(0.3, 0.5, 3)
+            parts, cat = [box_part(*s3, (0, 0, s3[2] / 2))], "box"
+        objs.append(_obj(f"{cat}{i}", parts, translation(*r, 0) @ rot_z(yaw), _color(rng),
+                         model=cat, category=cat))
+    radius, cam_h = rng.uniform(0.5, 0.8), 0.45
+    phase = rng.uniform(0, 2 * np.pi)
+    poses = []
+    for j in range(frames):
+        a = phase + 2 * np.pi * j / frames
+        eye = np.array([radius * np.cos(a), radius * np.sin(a), cam_h])
+        out = np.array([np.cos(a + 0.5), np.sin(a + 0.5), 0.0])  # outwards, a bit ahead
+        poses.append(look_at(eye, eye + out + np.array([0, 0, -0.1])).tolist())
+    return Scene(family="office_tour", seed=seed, camera=Camera(pose=poses[0]),
+                 objects=objs, trajectory=poses)
+
+
 FAMILIES: dict[str, Callable[[int], Scene]] = {
-    "tabletop": tabletop, "bin": bin_scene, "occlusion": occlusion, "office": office}
+    "tabletop": tabletop, "bin": bin_scene, "occlusion": occlusion, "office": office,
+    "office_tour": office_tour}
 
 
 def make_scene(family: str, seed: int) -> Scene:

@@ -221,3 +221,41 @@ def apply_depth_noise(ideal: np.ndarray, theta: np.ndarray, focal: float,
         with np.errstate(invalid="ignore"):
             z[(z < noise.min_range) | (z > noise.max_range)] = np.nan
     return z.astype(np.float32, copy=False)
+
+
+class OdometryNoise(Params):
+    """Wheel-odometry drift of a ground robot for scenes with a trajectory: each step's
+    motion is perturbed in x, y and yaw only (gravity stays known), so the frames' poses
+    drift from the truth as real odometry does."""
+
+    translation: float = Field(0.05, ge=0, description="1-sigma error per metre "
+                               "travelled (fraction).")
+    rotation: float = Field(0.05, ge=0, description="1-sigma yaw error per radian "
+                            "turned (fraction).")
+    yaw_per_metre: float = Field(0.05, ge=0, description="1-sigma yaw error per metre "
+                                 "travelled, radians.")
+
+
+def odometry_poses(true_poses: np.ndarray, noise: OdometryNoise,
+                   rng: np.random.Generator) -> np.ndarray:
+    """(N, 4, 4) drifting odometry of (N, 4, 4) true camera-to-world poses (z up);
+    the first pose is exact."""
+    out = np.empty_like(true_poses)
+    out[0] = true_poses[0]
+    for j in range(1, len(true_poses)):
+        step = np.linalg.inv(true_poses[j - 1]) @ true_poses[j]  # in the camera frame
+        world_step = true_poses[j][:3, 3] - true_poses[j - 1][:3, 3]
+        dist = float(np.linalg.norm(world_step[:2]))
+        a, b = true_poses[j - 1][:2, 2], true_poses[j][:2, 2]  # headings (optical axes)
+        turned = abs(float(np.arctan2(a[0] * b[1] - a[1] * b[0], a @ b)))
+        dyaw = rng.normal(0, noise.rotation * turned + noise.yaw_per_metre * dist + 1e-9)
+        dxy = rng.normal(0, noise.translation * dist + 1e-9, 2)
+        err = np.eye(4)  # world-frame perturbation about the new position
+        c, s = np.cos(dyaw), np.sin(dyaw)
+        err[:2, :2] = [[c, -s], [s, c]]
+        pred = out[j - 1] @ step
+        centre = pred[:3, 3].copy()
+        pred[:3, :3] = err[:3, :3] @ pred[:3, :3]
+        pred[:3, 3] = centre + np.array([dxy[0], dxy[1], 0.0])
+        out[j] = pred
+    return out

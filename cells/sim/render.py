@@ -68,6 +68,15 @@ class SceneRenderer:
         rgba = np.zeros(lut.shape[:2] + (4,), np.uint8)
         rgba[..., :3] = lut
         self._color_lut = rgba.reshape(-1, 4).view(np.uint32).reshape(-1)
+        self._ideal: dict[str, np.ndarray] | None = None
+        self._objects: list[ObjectTruth] | None = None
+        self.set_camera(self.cam_pose)
+
+    def set_camera(self, pose: np.ndarray) -> None:
+        """Move the camera to ``pose`` (camera-to-world 4×4) and forget cached renders."""
+        from cells.o3d import open3d as o3d
+        self.cam_pose = np.asarray(pose, np.float64)
+        self.world_to_cam = np.linalg.inv(self.cam_pose)
         cam_dirs = self.intrinsics.pixel_rays().reshape(-1, 3)  # camera frame, z = 1
         rot = self.cam_pose[:3, :3].astype(np.float32)
         self._dirs = cam_dirs @ rot.T  # world frame, |d| = 1/cos(angle to the axis)
@@ -75,12 +84,13 @@ class SceneRenderer:
         self._rays = o3d.core.Tensor(np.concatenate(
             [np.broadcast_to(self.cam_pose[:3, 3].astype(np.float32), self._dirs.shape),
              self._dirs], axis=1).astype(np.float32))
-        self._ideal: dict[str, np.ndarray] | None = None
-        self._objects: list[ObjectTruth] | None = None
+        self._ideal = None
+        self._objects = None
 
     def reset(self) -> None:
         """Forget the cached noise-free render (as after the camera moved)."""
         self._ideal = None
+        self._objects = None
 
     def ideal(self) -> dict[str, np.ndarray]:
         """Noise-free render (cached): depth, labels, incidence angle, color."""
@@ -224,7 +234,7 @@ class SceneRenderer:
             return frame, None
         out_labels = np.where(np.isfinite(noisy), labels, 0).astype(np.uint32)
         gt = GroundTruth(out_labels, self.objects(), ideal["depth"],
-                         self.scene.model_dump(mode="json"))
+                         self.scene.model_dump(mode="json"), self.cam_pose.copy())
         return frame, gt
 
 

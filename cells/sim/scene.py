@@ -86,6 +86,9 @@ class Scene(_Model):
     seed: int = 0
     camera: Camera
     objects: list[SceneObject]
+    trajectory: list[list[list[float]]] | None = Field(
+        None, description="camera-to-world 4×4 poses of a moving camera, one per frame "
+        "(frame j uses pose j modulo their number); None: the camera stays put")
 
     def labels(self) -> dict[str, int]:
         """Ground-truth label of each object name (0 background, 1 support, ≥ 2 objects)."""

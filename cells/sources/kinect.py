@@ -14,7 +14,7 @@ from typing import Any, Literal
 import pydantic
 from pydantic import Field
 
-from cells.sim.kinect_model import KinectNoise
+from cells.sim.kinect_model import KinectNoise, OdometryNoise
 from cells.sources.base import FrameSource
 from cells.types import GroundTruth, PointCloud, RGBDFrame
 from graphkit import Cell, EndOfStream, Output, Params
@@ -34,7 +34,7 @@ class KinectParams(Params):
                            "'rate' when unknown) instead of as fast as possible.")
     rate: float = Field(30.0, gt=0, description="Frames per second for realtime playback "
                         "when the data has no timestamps, and for sim timestamps.")
-    family: Literal["tabletop", "bin", "occlusion", "office"] = Field(
+    family: Literal["tabletop", "bin", "occlusion", "office", "office_tour"] = Field(
         "tabletop", description="sim: scene family.")
     seed: int = Field(0, ge=0, description="sim: seed of the first scene.")
     scenes: int | None = Field(10, ge=1, description="sim: number of scenes (null: endless).")
@@ -43,6 +43,9 @@ class KinectParams(Params):
                                                "files (JSON/YAML) instead of generating.")
     noise: KinectNoise = Field(default_factory=KinectNoise,
                                description="sim: Kinect v1 error model switches.")
+    odometry: OdometryNoise = Field(default_factory=OdometryNoise,
+                                    description="sim: odometry drift of scenes with a "
+                                    "trajectory (office_tour).")
     width: int = Field(640, ge=16, le=4096, description="sim: image width (px).")
     height: int = Field(480, ge=16, le=4096, description="sim: image height (px).")
     truth: bool = Field(True, description="sim: compute ground truth.")
@@ -70,7 +73,7 @@ def make_backend(p: KinectParams) -> FrameSource:
         from cells.sources.sim import SimSource
         files = [p.scene_file] if isinstance(p.scene_file, str) else p.scene_file
         return SimSource(p.family, p.seed, p.scenes, p.frames_per_scene, p.noise, p.truth,
-                         files, p.width, p.height, p.rate)
+                         files, p.width, p.height, p.rate, p.odometry)
     if p.backend == "pcd":
         from cells.sources.files import PcdSource
         return PcdSource(p.path)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from cells.sim.families import make_scene
-from cells.sim.kinect_model import KinectNoise
+from cells.sim.kinect_model import KinectNoise, OdometryNoise, odometry_poses
 from cells.sim.render import SceneRenderer
 from cells.sim.scene import Scene
 from cells.sources.base import FrameSource, Sample
@@ -16,17 +16,22 @@ class SimSource(FrameSource):
 
     Scene k is generated from (family, seed + k); frame j of it draws its noise from the
     seed sequence (seed + k, j), so any frame is reproducible on its own. With
-    ``scene_files`` the listed scene descriptions are rendered instead.
+    ``scene_files`` the listed scene descriptions are rendered instead. A scene with a
+    ``trajectory`` moves the camera along it (frame j: pose j); the frames then carry
+    drifting odometry as their pose (``odometry``), the truth the true pose.
     """
 
     def __init__(self, family: str, seed: int, scenes: int | None, frames_per_scene: int,
                  noise: KinectNoise, truth: bool = True, scene_files: list[str] | None = None,
-                 width: int = 640, height: int = 480, rate: float = 30.0):
+                 width: int = 640, height: int = 480, rate: float = 30.0,
+                 odometry: OdometryNoise | None = None):
         self.family, self.seed, self.scenes = family, seed, scenes
         self.frames_per_scene, self.noise, self.truth = frames_per_scene, noise, truth
         self.scene_files = scene_files
         self.width, self.height, self.rate = width, height, rate
+        self.odometry = odometry or OdometryNoise()
         self._renderer: tuple[int, SceneRenderer] | None = None
+        self._odometry: np.ndarray | None = None
         self._loaded: list[Scene] = []
 
     def open(self) -> None:
@@ -52,10 +57,21 @@ class SimSource(FrameSource):
             raise IndexError(index)
         k, j = divmod(index, self.frames_per_scene)
         if self._renderer is None or self._renderer[0] != k:
-            self._renderer = (k, SceneRenderer(self.scene(k)))
+            scene = self.scene(k)
+            self._renderer = (k, SceneRenderer(scene))
+            self._odometry = None
+            if scene.trajectory:
+                truth_poses = np.asarray(scene.trajectory, np.float64)
+                self._odometry = odometry_poses(truth_poses, self.odometry,
+                                                np.random.default_rng([self.seed + k, 7]))
         renderer = self._renderer[1]
+        trajectory = renderer.scene.trajectory
+        if trajectory:
+            renderer.set_camera(np.asarray(trajectory[j % len(trajectory)]))
         rng = np.random.default_rng([self.seed + k, j])
         frame, truth = renderer.render(self.noise, rng, index=index,
                                        timestamp=index / self.rate, truth=self.truth)
+        if self._odometry is not None:
+            frame.pose = self._odometry[j % len(self._odometry)].copy()
         cloud = frame.to_cloud(None if truth is None else truth.labels)
         return Sample(frame, cloud, truth, frame.timestamp)

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from graphkit.cell import RunContext
-from graphkit.errors import CellFailure, GraphkitError
+from graphkit.errors import CellFailure, GraphkitError, UsageError
 from graphkit.graph import Graph
 from graphkit.schedulers.plan import ABSENT, compile_plan, start_steps, stop_steps
 from graphkit.schedulers.sequential import (
@@ -175,6 +175,13 @@ class DaskScheduler:
             context: RunContext | None = None, collect: list[str] | tuple = (),
             **_: Any) -> RunResult:
         from distributed import Client, LocalCluster
+        stateful = [graph.nodes[nid].label for nid in graph.order
+                    if graph.nodes[nid].cls.sequential]
+        if stateful:
+            raise UsageError(f"{', '.join(stateful)} keep(s) state across frames and "
+                                 "need every frame in order; the dask scheduler splits "
+                                 "frames over workers: run this graph with the sequential "
+                                 "or threaded scheduler")
         context = context or RunContext(".", graph.name)
         n = self._frame_count(graph, frames)
         result = RunResult()

@@ -1,0 +1,1 @@
+"""Multi-frame registration and occupancy mapping."""

@@ -1,0 +1,135 @@
+"""3D occupancy mapping with OctoMap (Hornung et al., Autonomous Robots 2013) through
+``pyoctomap``: each frame's points are inserted as rays from the sensor origin, so cells
+along a ray become more free and its end cell more occupied (log-odds, clamped)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from pydantic import Field, field_validator
+
+from cells.sinks.paths import check_prefix
+from cells.types import PointCloud, RGBDFrame
+from graphkit import Cell, Input, Output, Params
+
+FREE, OCCUPIED, UNKNOWN = 0, 1, -1
+
+
+class OccupancyMap:
+    """A live OctoMap octree: query cells, export occupied centres, save ``.bt``."""
+
+    def __init__(self, resolution: float, prob_hit: float, prob_miss: float,
+                 clamp_min: float, clamp_max: float):
+        import pyoctomap
+        self.tree = pyoctomap.OcTree(resolution)
+        self.tree.setProbHit(prob_hit)
+        self.tree.setProbMiss(prob_miss)
+        self.tree.setClampingThresMin(clamp_min)
+        self.tree.setClampingThresMax(clamp_max)
+        self.resolution = resolution
+        self.frames = 0
+
+    def insert(self, points: np.ndarray, origin: np.ndarray, max_range: float) -> None:
+        """Rays from ``origin`` (3,) to world points (N, 3), metres."""
+        if len(points):
+            self.tree.insertPointCloud(np.ascontiguousarray(points, np.float64),
+                                       np.asarray(origin, np.float64), max_range)
+        self.frames += 1
+
+    def query(self, points: np.ndarray) -> np.ndarray:
+        """int8 per world point (N, 3): 1 occupied, 0 free, −1 unknown."""
+        out = np.full(len(points), UNKNOWN, np.int8)
+        for i, p in enumerate(np.asarray(points, np.float64)):
+            node = self.tree.search(p)
+            if node is not None:
+                out[i] = OCCUPIED if self.tree.isNodeOccupied(node) else FREE
+        return out
+
+    def occupied_centers(self) -> np.ndarray:
+        """(M, 3) float64 centres of the occupied leaves, metres."""
+        occupied = self.tree.extractPointCloud()[0]
+        return np.asarray(occupied, np.float64).reshape(-1, 3)
+
+    def save(self, path: str | Path) -> None:
+        """Write the tree as an OctoMap binary ``.bt`` file (octovis, ROS octomap)."""
+        self.tree.writeBinary(str(path))
+
+    def __graphkit_preview__(self) -> dict[str, Any]:
+        from graphkit.preview import points_preview
+        return {"title": f"occupied cells ({self.frames} frames)",
+                **points_preview(self.occupied_centers())}
+
+
+class OctoMapper(Cell):
+    """Insert every frame into one OctoMap (camera pose from the frame: give it the
+    registered frame), optionally leaving the floor out; write ``.bt`` and the occupied
+    cell centres as a PCD when the run ends."""
+
+    sequential = True
+    inputs = (Input("cloud", PointCloud, "organized or unorganized, camera frame, metres"),
+              Input("frame", RGBDFrame | None, "its pose places the sensor "
+                    "(camera-to-world): the registered frame"))
+    outputs = (Output("map", OccupancyMap, "the live map (the same object every frame)"),)
+
+    class Params(Params):
+        resolution: float = Field(0.025, gt=0.001, description="Leaf size, metres.")
+        prob_hit: float = Field(0.7, gt=0.5, lt=1, description="Occupancy probability of "
+                                "a ray's end cell.")
+        prob_miss: float = Field(0.4, gt=0, lt=0.5, description="Occupancy probability of "
+                                 "cells a ray passes.")
+        clamp_min: float = Field(0.12, gt=0, lt=0.5, description="Lower clamping "
+                                 "threshold (probability).")
+        clamp_max: float = Field(0.97, gt=0.5, lt=1, description="Upper clamping "
+                                 "threshold (probability).")
+        max_range: float = Field(4.0, gt=0, description="Rays longer than this are cut, m.")
+        filter_ground: bool = Field(False, description="Leave points lower than "
+                                    "ground_clearance (world z) out of the map.")
+        ground_clearance: float = Field(0.04, ge=0, description="Metres above z = 0.")
+        file: str | None = Field("map.bt", description="OctoMap file written at the end, "
+                                 "in the run folder (null: none).")
+        cloud_file: str | None = Field("map_occupied.pcd", description="Occupied centres "
+                                       "as PCD at the end (null: none).")
+
+        _files = field_validator("file", "cloud_file")(classmethod(
+            lambda cls, v: v if v is None else check_prefix(v)))
+
+    def __init__(self, params: Any = None, **kwargs: Any):
+        super().__init__(params, **kwargs)
+        self.map: OccupancyMap | None = None
+
+    def start(self) -> None:
+        p = self.params
+        self.map = OccupancyMap(p.resolution, p.prob_hit, p.prob_miss, p.clamp_min,
+                                p.clamp_max)
+
+    def process(self, cloud: PointCloud, frame: RGBDFrame | None) -> dict[str, Any]:
+        from cells.o3d import open3d as o3d
+        if self.map is None:
+            self.start()
+        if frame is None or frame.pose is None:
+            raise ValueError("the frame has no pose: connect the registered frame "
+                             "(RegisterFrames.frame)")
+        p = self.params
+        pts = cloud.points.reshape(-1, 3)
+        pts = pts[np.isfinite(pts).all(axis=1)]
+        world = pts @ frame.pose[:3, :3].T.astype(np.float32) + frame.pose[:3, 3]
+        if p.filter_ground:
+            world = world[world[:, 2] > p.ground_clearance]
+        # One ray per occupied leaf is as good as one per pixel and far cheaper.
+        pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(world.astype(np.float64)))
+        world = np.asarray(pc.voxel_down_sample(p.resolution / 2).points)
+        self.map.insert(world, frame.pose[:3, 3], p.max_range)
+        return {"map": self.map}
+
+    def stop(self) -> None:
+        if self.map is None or self.context is None or not self.map.frames:
+            return
+        p = self.params
+        if p.file:
+            self.map.save(self.context.output_path(p.file))
+        if p.cloud_file:
+            from cells.io.pcd import write_pcd
+            write_pcd(self.context.output_path(p.cloud_file),
+                      PointCloud(self.map.occupied_centers().astype(np.float32)))
