@@ -3,7 +3,7 @@ doc: >
   Multi-frame registration and 3D occupancy mapping. The simulated robot drives once
   round an office (50 frames, drifting odometry as the frames' poses); each frame is
   registered by point-to-plane ICP against the fused model, seeded by the odometry, and
-  inserted into an OctoMap from its registered sensor origin. Writes the map as map.bt
+  depth-smoothed (edge-preserving) and inserted into an OctoMap from its registered sensor origin. Writes the map as map.bt
   and its occupied cells as map_occupied.pcd at the end, and one JSON line per frame
   with the registered pose (poses.jsonl). Stateful cells: run it with the sequential or
   threaded scheduler.
@@ -17,6 +17,8 @@ cells:
     cell: KinectSource
     params: {family: office_tour, scenes: 1, frames_per_scene: 50}
     discard: [truth]
+  smooth:
+    cell: DepthSmoothing
   register:
     cell: RegisterFrames
     discard: [fused, fitness]
@@ -27,7 +29,8 @@ cells:
     cell: JsonLinesWriter
     params: {file: poses.jsonl}
 connections:
-  - kinect.cloud -> [register.cloud, octomap.cloud]
+  - kinect.cloud -> smooth.cloud
+  - smooth.cloud -> [register.cloud, octomap.cloud]
   - kinect.frame -> register.frame
   - register.frame -> octomap.frame
   - register.pose -> log_poses.value

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 from pydantic import Field, field_validator
 
+from cells.mapping.registration import reliable_points
 from cells.sinks.paths import check_prefix
 from cells.types import PointCloud, RGBDFrame
 from graphkit import Cell, Input, Output, Params
@@ -21,9 +22,10 @@ class OccupancyMap:
     """A live OctoMap octree: query cells, export occupied centres, save ``.bt``."""
 
     def __init__(self, resolution: float, prob_hit: float, prob_miss: float,
-                 clamp_min: float, clamp_max: float):
+                 clamp_min: float, clamp_max: float, occupancy: float = 0.5):
         import pyoctomap
         self.tree = pyoctomap.OcTree(resolution)
+        self.tree.setOccupancyThres(occupancy)
         self.tree.setProbHit(prob_hit)
         self.tree.setProbMiss(prob_miss)
         self.tree.setClampingThresMin(clamp_min)
@@ -48,9 +50,14 @@ class OccupancyMap:
         return out
 
     def occupied_centers(self) -> np.ndarray:
-        """(M, 3) float64 centres of the occupied leaves, metres."""
-        occupied = self.tree.extractPointCloud()[0]
-        return np.asarray(occupied, np.float64).reshape(-1, 3)
+        """(M, 3) float64 centres of the occupied leaves, metres.
+
+        From the leaf iterator (each leaf's own centre), not ``extractPointCloud``, whose
+        points sit half a cell off the cells' centres in pyoctomap 1.2."""
+        tree = self.tree
+        out = [leaf.getCoordinate() for leaf in tree.begin_leafs()
+               if tree.isNodeOccupied(leaf.current_node)]
+        return np.asarray(out, np.float64).reshape(-1, 3)
 
     def save(self, path: str | Path) -> None:
         """Write the tree as an OctoMap binary ``.bt`` file (octovis, ROS octomap)."""
@@ -83,7 +90,14 @@ class OctoMapper(Cell):
                                  "threshold (probability).")
         clamp_max: float = Field(0.97, gt=0.5, lt=1, description="Upper clamping "
                                  "threshold (probability).")
-        max_range: float = Field(4.0, gt=0, description="Rays longer than this are cut, m.")
+        occupancy: float = Field(0.5, gt=0, lt=1, description="A cell above this "
+                                 "probability is occupied (OctoMap's occupancy "
+                                 "threshold; higher asks for more hits).")
+        max_range: float = Field(4.0, gt=0, description="Points farther than this are "
+                                 "left out (their noise grows with the square of "
+                                 "range), m.")
+        edge_margin: int = Field(2, ge=0, description="Pixels beside depth jumps left "
+                                 "out (mixed pixels), pixels.")
         filter_ground: bool = Field(False, description="Leave points lower than "
                                     "ground_clearance (world z) out of the map.")
         ground_clearance: float = Field(0.04, ge=0, description="Metres above z = 0.")
@@ -102,7 +116,7 @@ class OctoMapper(Cell):
     def start(self) -> None:
         p = self.params
         self.map = OccupancyMap(p.resolution, p.prob_hit, p.prob_miss, p.clamp_min,
-                                p.clamp_max)
+                                p.clamp_max, p.occupancy)
 
     def process(self, cloud: PointCloud, frame: RGBDFrame | None) -> dict[str, Any]:
         from cells.o3d import open3d as o3d
@@ -112,15 +126,14 @@ class OctoMapper(Cell):
             raise ValueError("the frame has no pose: connect the registered frame "
                              "(RegisterFrames.frame)")
         p = self.params
-        pts = cloud.points.reshape(-1, 3)
-        pts = pts[np.isfinite(pts).all(axis=1)]
+        pts = reliable_points(cloud, p.max_range, p.edge_margin)
         world = pts @ frame.pose[:3, :3].T.astype(np.float32) + frame.pose[:3, 3]
         if p.filter_ground:
             world = world[world[:, 2] > p.ground_clearance]
         # One ray per occupied leaf is as good as one per pixel and far cheaper.
         pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(world.astype(np.float64)))
         world = np.asarray(pc.voxel_down_sample(p.resolution / 2).points)
-        self.map.insert(world, frame.pose[:3, 3], p.max_range)
+        self.map.insert(world, frame.pose[:3, 3], -1.0)
         return {"map": self.map}
 
     def stop(self) -> None:
