@@ -19,6 +19,8 @@ cells:
   half:
     cell: OrganizedDownsample
     params: {stride: 2}
+  smooth:
+    cell: DepthSmoothing
   planes:
     cell: RangeImagePlanes
   structure:
@@ -33,7 +35,8 @@ cells:
 connections:
   - kinect.cloud -> half.cloud
   - kinect.frame -> structure.frame
-  - half.cloud -> [planes.cloud, structure.cloud, parts.cloud]
+  - half.cloud -> smooth.cloud
+  - smooth.cloud -> [planes.cloud, structure.cloud, parts.cloud]
   - planes.planes -> [structure.planes, parts.planes]
   - structure.structure -> parts.structure
   - parts.parts -> recognize.parts

@@ -33,7 +33,7 @@ from graphkit.build import Override
 from graphkit.schedulers import ABSENT, SequentialScheduler
 
 ROOT = Path(__file__).resolve().parents[1]
-STAGES = ["half", "planes", "structure", "parts", "recognize"]
+STAGES = ["half", "smooth", "planes", "structure", "parts", "recognize"]
 
 
 def visible(scene: Any) -> dict[str, tuple[int, float]]:

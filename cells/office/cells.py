@@ -164,7 +164,7 @@ class ExtractParts(Cell):
                              "classes, metres.")
         radius: float = Field(0.06, gt=0, description="Neighbourhood of the local shape "
                               "classes, metres.")
-        linearity: float = Field(3.0, gt=1, description="Largest/second eigenvalue above "
+        linearity: float = Field(3.5, gt=1, description="Largest/second eigenvalue above "
                                  "this: a stick or strip.")
         tolerance: float = Field(0.035, gt=0, description="Euclidean cluster link "
                                  "distance, metres.")

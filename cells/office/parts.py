@@ -223,8 +223,9 @@ def plane_area(points: np.ndarray) -> float:
 
 def extract_parts(points: np.ndarray, planes: PlaneSegments, structure: Structure,
                   min_plane_area: float = 0.04, voxel: float = 0.02, radius: float = 0.06,
-                  linearity: float = 3.0, max_tilt_deg: float = 25.0,
-                  tolerance: float = 0.035,
+                  linearity: float = 3.5, max_tilt_deg: float = 25.0,
+                  tolerance: float = 0.035, fringe: int = 2,
+                  fringe_distance: float = 0.025,
                   min_size: int = 15, max_points: int = 4000) -> PartSet:
     """The parts of an organized cloud (H, W, 3), camera frame (see module doc)."""
     shape = points.shape[:-1]
@@ -253,8 +254,18 @@ def extract_parts(points: np.ndarray, planes: PlaneSegments, structure: Structur
         if plane_area(flat[pix]) < min_plane_area:
             continue
         horizontal = abs(float(seg.normal @ up)) > np.cos(np.deg2rad(max_tilt_deg))
-        add("horizontal_plane" if horizontal else "vertical_plane", pix)
         free[pix] = False
+        if fringe and len(shape) == 2:  # the plane's ragged border belongs to it
+            from cells.sim.kinect_model import dilate
+            mask = np.zeros(len(flat), bool)
+            mask[pix] = True
+            ring = np.flatnonzero(dilate(mask.reshape(shape), fringe).reshape(-1) & free)
+            with np.errstate(invalid="ignore"):
+                near = np.abs(flat[ring] @ seg.normal.astype(np.float32)
+                              + np.float32(seg.offset)) < fringe_distance
+            pix = np.concatenate([pix, ring[near]])
+            free[ring[near]] = False
+        add("horizontal_plane" if horizontal else "vertical_plane", pix)
     idx = np.flatnonzero(free)
     if len(idx) >= min_size:
         centres, cell_of = voxel_centres(world[idx], voxel)
