@@ -82,11 +82,13 @@ class PartSet:
 def voxel_centres(points: np.ndarray, voxel: float) -> tuple[np.ndarray, np.ndarray]:
     """(M, 3) centroids of the occupied ``voxel``-sized cells and the cell of each point."""
     keys = np.floor(points / voxel).astype(np.int64)
-    _, inverse = np.unique(keys, axis=0, return_inverse=True)
+    keys -= keys.min(axis=0)
+    span = keys.max(axis=0) + 1
+    flat = (keys[:, 0] * span[1] + keys[:, 1]) * span[2] + keys[:, 2]
+    _, inverse = np.unique(flat, return_inverse=True)
     inverse = inverse.reshape(-1)
     m = int(inverse.max()) + 1
-    sums = np.zeros((m, 3))
-    np.add.at(sums, inverse, points)
+    sums = np.stack([np.bincount(inverse, points[:, i], m) for i in range(3)], axis=1)
     return sums / np.bincount(inverse, minlength=m)[:, None], inverse
 
 
@@ -176,14 +178,10 @@ def describe_part(pid: int, kind: str, pixels: np.ndarray, world: np.ndarray,
                   fit_tolerance: float = 0.01) -> FurniturePart:
     """Attributes of one part from its world points (N, 3)."""
     xy = world[:, :2] - world[:, :2].mean(axis=0)
-    if len(xy) >= 3:
-        vals, vecs = np.linalg.eigh(xy.T @ xy)
-        proj = xy @ vecs
-        ext = np.percentile(proj, 98, axis=0) - np.percentile(proj, 2, axis=0)
-        length, width = float(ext[1]), float(ext[0])
-    else:
-        length = width = 0.0
-    bottom, top = (float(v) for v in np.percentile(world[:, 2], [2, 98]))
+    _, vecs = np.linalg.eigh(xy.T @ xy) if len(xy) >= 3 else (None, np.eye(2))
+    lo, hi = np.percentile(np.column_stack([xy @ vecs, world[:, 2]]), [2, 98], axis=0)
+    width, length = (float(v) for v in (hi - lo)[:2])
+    bottom, top = float(lo[2]), float(hi[2])
     primitive, fit = best_primitive(world, fit_tolerance)
     return FurniturePart(pid, kind, pixels, world.mean(axis=0), length, width, bottom, top,
                          primitive, fit, world)
@@ -204,7 +202,8 @@ def best_primitive(pts: np.ndarray, tol: float) -> tuple[str, float]:
                        < tol).mean())
     ax = vecs.T
     local = x @ ax.T
-    half = (np.percentile(local, 98, axis=0) - np.percentile(local, 2, axis=0)) / 2
+    lo, hi = np.percentile(local, [2, 98], axis=0)
+    half = (hi - lo) / 2
     box_q = float((np.abs(np.abs(local) - half).min(axis=1) < tol).mean())
     scores = {"plane": plane_q, "cylinder": cyl_q, "box": box_q}
     best = max(scores.values())
@@ -217,7 +216,8 @@ def plane_area(points: np.ndarray) -> float:
     x = points - points.mean(axis=0)
     _, vecs = np.linalg.eigh(x.T @ x)
     proj = x @ vecs[:, 1:]
-    ext = np.percentile(proj, 98, axis=0) - np.percentile(proj, 2, axis=0)
+    lo, hi = np.percentile(proj, [2, 98], axis=0)
+    ext = hi - lo
     return float(ext[0] * ext[1])
 
 
@@ -226,7 +226,7 @@ def extract_parts(points: np.ndarray, planes: PlaneSegments, structure: Structur
                   linearity: float = 3.5, max_tilt_deg: float = 25.0,
                   tolerance: float = 0.035, fringe: int = 2,
                   fringe_distance: float = 0.025,
-                  min_size: int = 15, max_points: int = 4000) -> PartSet:
+                  min_size: int = 15, max_points: int = 1000) -> PartSet:
     """The parts of an organized cloud (H, W, 3), camera frame (see module doc)."""
     shape = points.shape[:-1]
     flat = points.reshape(-1, 3)

@@ -119,19 +119,26 @@ def fits(attrs: dict[str, Any], where: dict[str, Any]) -> bool:
     return True
 
 
-def part_graph(parts: list[FurniturePart], touch_distance: float) -> nx.Graph:
+def part_graph(parts: list[FurniturePart], touch_distance: float,
+               max_points: int = 150) -> nx.Graph:
     """Vertices: part ids with their attributes; edges: parts closer than
-    ``touch_distance`` (metres, minimum distance between their points)."""
+    ``touch_distance`` (metres, minimum distance between their points, each part thinned
+    to ``max_points`` evenly spread points)."""
     g = nx.Graph()
     for p in parts:
         g.add_node(p.id, **p.attributes())
-    trees = [cKDTree(p.points) for p in parts]
-    lo = np.array([p.points.min(axis=0) for p in parts]).reshape(-1, 3)
-    hi = np.array([p.points.max(axis=0) for p in parts]).reshape(-1, 3)
-    for a, b in itertools.combinations(range(len(parts)), 2):
-        if np.any(lo[a] - touch_distance > hi[b]) or np.any(lo[b] - touch_distance > hi[a]):
-            continue
-        d, _ = trees[b].query(parts[a].points, distance_upper_bound=touch_distance)
+    if len(parts) < 2:
+        return g
+    thin = [p.points[:: max(1, len(p.points) // max_points)] for p in parts]
+    lo = np.array([t.min(axis=0) for t in thin])
+    hi = np.array([t.max(axis=0) for t in thin])
+    # Gap between bounding boxes: a lower bound of the distance, for every pair at once.
+    gap = np.maximum(0, np.maximum(lo[:, None] - hi[None], lo[None] - hi[:, None]))
+    near = np.linalg.norm(gap, axis=2) <= touch_distance
+    trees: dict[int, cKDTree] = {}
+    for a, b in zip(*np.nonzero(np.triu(near, 1))):
+        tree = trees.get(b) or trees.setdefault(b, cKDTree(thin[b]))
+        d, _ = tree.query(thin[a], distance_upper_bound=touch_distance)
         if np.isfinite(d).any():
             g.add_edge(parts[a].id, parts[b].id, distance=float(d.min()))
     return g

@@ -64,27 +64,15 @@ class PlaneSegments:
         return {"kind": "text", "text": f"{len(self.planes)} planes"}
 
 
-def _smooth(values: np.ndarray, weight: np.ndarray, sigma: float) -> np.ndarray:
-    """Gaussian normalized convolution of (H, W, C) values with (H, W) 0/1 weights."""
-    if sigma <= 0:
-        return values
-    w = ndimage.gaussian_filter(weight, sigma, mode="constant")
-    out = np.empty_like(values)
-    for c in range(values.shape[-1]):
-        out[..., c] = ndimage.gaussian_filter(values[..., c] * weight, sigma, mode="constant")
-    with np.errstate(invalid="ignore", divide="ignore"):
-        out /= w[..., None]
-    out[w < 1e-3] = np.nan
-    return out
-
-
 def range_image_normals(points: np.ndarray, step: int = 1, sigma: float = 1.5,
                         max_depth_change: float = 0.03) -> np.ndarray:
     """(H, W, 3) float32 unit normals of an organized cloud (NaN where undefined).
 
     Tangents are differences ``step`` pixels apart along rows and columns; a difference
-    across a depth jump above ``max_depth_change``·z is left out. The tangent fields are
-    Gaussian-smoothed (``sigma`` pixels) before their cross product is taken.
+    across a depth jump above ``max_depth_change``·z is left out (zero). The tangent fields
+    are Gaussian-smoothed (``sigma`` pixels) before their cross product is taken; the
+    smoothing is not renormalized by the number of valid neighbours, as scaling a tangent
+    does not change the direction of the cross product.
     """
     p = np.asarray(points, np.float32)
     h, w, _ = p.shape
@@ -92,25 +80,30 @@ def range_image_normals(points: np.ndarray, step: int = 1, sigma: float = 1.5,
     s = step
     if h <= 2 * s or w <= 2 * s:
         return out
-    tx = np.full_like(p, np.nan)
-    ty = np.full_like(p, np.nan)
-    tx[:, s:-s] = p[:, 2 * s:] - p[:, :-2 * s]
-    ty[s:-s] = p[2 * s:] - p[:-2 * s]
     z = p[..., 2]
     limit = np.float32(max_depth_change * 2 * s) * z
-    with np.errstate(invalid="ignore"):
-        tx[~(np.abs(tx[..., 2]) <= limit)] = np.nan
-        ty[~(np.abs(ty[..., 2]) <= limit)] = np.nan
-    wx, wy = finite_points(tx), finite_points(ty)
-    tx = _smooth(np.where(wx[..., None], tx, 0), wx.astype(np.float32), sigma)
-    ty = _smooth(np.where(wy[..., None], ty, 0), wy.astype(np.float32), sigma)
-    n = np.cross(ty, tx)
+    tangents = []
+    for axis in (1, 0):
+        t = np.zeros_like(p)
+        if axis == 1:
+            t[:, s:-s] = p[:, 2 * s:] - p[:, :-2 * s]
+        else:
+            t[s:-s] = p[2 * s:] - p[:-2 * s]
+        with np.errstate(invalid="ignore"):
+            bad = ~(np.abs(t[..., 2]) <= limit[...])
+        t[bad] = 0.0
+        if sigma > 0:
+            t = np.stack([ndimage.gaussian_filter(t[..., c], sigma, mode="constant",
+                                                  truncate=2.5) for c in range(3)], -1)
+        tangents.append(t)
+    (ax, ay, az), (bx, by, bz) = (np.moveaxis(t, -1, 0) for t in tangents)
+    nx, ny, nz = by * az - bz * ay, bz * ax - bx * az, bx * ay - by * ax  # ty × tx
     with np.errstate(invalid="ignore", divide="ignore"):
-        n /= np.linalg.norm(n, axis=-1, keepdims=True)
-        flip = np.einsum("hwc,hwc->hw", n, p) > 0
-    n[flip] *= -1
-    n[~(finite_points(p) & wx & wy)] = np.nan
-    out[...] = n
+        norm = np.sqrt(nx * nx + ny * ny + nz * nz)
+        sign = np.where(nx * p[..., 0] + ny * p[..., 1] + nz * p[..., 2] > 0,
+                        np.float32(-1), np.float32(1)) / norm
+    sign[~finite_points(p) | (norm < 1e-12)] = np.nan
+    out[..., 0], out[..., 1], out[..., 2] = nx * sign, ny * sign, nz * sign
     return out
 
 
@@ -121,8 +114,8 @@ def _normal_clusters(normals: np.ndarray, bin_size: float, min_bin: int,
     side = int(np.ceil(2.0 / bin_size)) + 1
     flat = (keys[:, 0] * side + keys[:, 1]) * side + keys[:, 2]
     uniq, inverse, counts = np.unique(flat, return_inverse=True, return_counts=True)
-    sums = np.zeros((len(uniq), 3))
-    np.add.at(sums, inverse, normals)
+    inverse = inverse.reshape(-1)
+    sums = np.stack([np.bincount(inverse, normals[:, i], len(uniq)) for i in range(3)], 1)
     cos_merge = np.cos(merge_angle)
     cluster_of_bin = np.full(len(uniq), -1, np.int64)
     means: list[np.ndarray] = []
