@@ -2,8 +2,9 @@ graph: mapping
 doc: >
   Multi-frame registration and 3D occupancy mapping. The simulated robot drives once
   round an office (50 frames, drifting odometry as the frames' poses); each frame is
-  registered by point-to-plane ICP against the fused model, seeded by the odometry, and
-  depth-smoothed (edge-preserving) and inserted into an OctoMap from its registered sensor origin. Writes the map as map.bt
+  depth-smoothed (edge-preserving), registered by point-to-plane ICP against the fused
+  model seeded by the odometry, and inserted into an OctoMap from its registered sensor
+  origin. Writes the map as map.bt
   and its occupied cells as map_occupied.pcd at the end, and one JSON line per frame
   with the registered pose (poses.jsonl). Stateful cells: run it with the sequential or
   threaded scheduler.
@@ -21,7 +22,7 @@ cells:
     cell: DepthSmoothing
   register:
     cell: RegisterFrames
-    discard: [fused, fitness]
+    discard: [frame, fused, fitness]
   octomap:
     cell: OctoMapper
     discard: [map]
@@ -32,5 +33,4 @@ connections:
   - kinect.cloud -> smooth.cloud
   - smooth.cloud -> [register.cloud, octomap.cloud]
   - kinect.frame -> register.frame
-  - register.frame -> octomap.frame
-  - register.pose -> log_poses.value
+  - register.pose -> [octomap.pose, log_poses.value]

@@ -29,12 +29,14 @@ def smooth_depth(points: np.ndarray, radius: int, range_tolerance: float) -> np.
     total = np.zeros_like(z)
     count = np.zeros_like(z)
     tol = np.float32(range_tolerance) * np.where(valid, z, 0)
+    diff = np.empty_like(z)
     for dy in range(2 * radius + 1):
         for dx in range(2 * radius + 1):
             nb = pad[dy:dy + h, dx:dx + w]
             with np.errstate(invalid="ignore"):
-                near = np.abs(nb - zz) <= tol
-            total += np.where(near, nb, 0)
+                np.subtract(nb, zz, out=diff)
+                near = np.abs(diff, out=diff) <= tol
+            np.add(total, nb, out=total, where=near)
             count += near
     with np.errstate(invalid="ignore", divide="ignore"):
         scale = np.where(valid, (total / count) / z, np.nan)
@@ -55,6 +57,7 @@ class DepthSmoothing(Cell):
 
     def process(self, cloud: PointCloud) -> dict[str, Any]:
         if not cloud.organized:
-            raise ValueError("DepthSmoothing needs an organized cloud (H, W, 3)")
+            self.warn("the cloud is not organized: passed on unsmoothed")
+            return {"cloud": cloud}
         pts = smooth_depth(cloud.points, self.params.radius, self.params.range_tolerance)
         return {"cloud": PointCloud(pts, cloud.colors, None, cloud.labels)}

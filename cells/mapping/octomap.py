@@ -12,7 +12,7 @@ from pydantic import Field, field_validator
 
 from cells.mapping.registration import reliable_points
 from cells.sinks.paths import check_prefix
-from cells.types import PointCloud, RGBDFrame
+from cells.types import PointCloud
 from graphkit import Cell, Input, Output, Params
 
 FREE, OCCUPIED, UNKNOWN = 0, 1, -1
@@ -70,14 +70,14 @@ class OccupancyMap:
 
 
 class OctoMapper(Cell):
-    """Insert every frame into one OctoMap (camera pose from the frame: give it the
-    registered frame), optionally leaving the floor out; write ``.bt`` and the occupied
-    cell centres as a PCD when the run ends."""
+    """Insert every frame into one OctoMap from its sensor pose (the registered one),
+    optionally leaving the floor out; write ``.bt`` and the occupied cell centres as a PCD
+    when the run ends."""
 
     sequential = True
     inputs = (Input("cloud", PointCloud, "organized or unorganized, camera frame, metres"),
-              Input("frame", RGBDFrame | None, "its pose places the sensor "
-                    "(camera-to-world): the registered frame"))
+              Input("pose", np.ndarray, "(4, 4) camera-to-world pose placing the sensor: "
+                    "RegisterFrames.pose"))
     outputs = (Output("map", OccupancyMap, "the live map (the same object every frame)"),)
 
     class Params(Params):
@@ -118,22 +118,22 @@ class OctoMapper(Cell):
         self.map = OccupancyMap(p.resolution, p.prob_hit, p.prob_miss, p.clamp_min,
                                 p.clamp_max, p.occupancy)
 
-    def process(self, cloud: PointCloud, frame: RGBDFrame | None) -> dict[str, Any]:
+    def process(self, cloud: PointCloud, pose: np.ndarray) -> dict[str, Any]:
         from cells.o3d import open3d as o3d
         if self.map is None:
             self.start()
-        if frame is None or frame.pose is None:
-            raise ValueError("the frame has no pose: connect the registered frame "
-                             "(RegisterFrames.frame)")
+        pose = np.asarray(pose, np.float64)
+        if pose.shape != (4, 4) or not np.isfinite(pose).all():
+            raise ValueError(f"pose must be a finite 4x4 matrix; got shape {pose.shape}")
         p = self.params
         pts = reliable_points(cloud, p.max_range, p.edge_margin)
-        world = pts @ frame.pose[:3, :3].T.astype(np.float32) + frame.pose[:3, 3]
+        world = pts @ pose[:3, :3].T.astype(np.float32) + pose[:3, 3].astype(np.float32)
         if p.filter_ground:
             world = world[world[:, 2] > p.ground_clearance]
         # One ray per occupied leaf is as good as one per pixel and far cheaper.
         pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(world.astype(np.float64)))
         world = np.asarray(pc.voxel_down_sample(p.resolution / 2).points)
-        self.map.insert(world, frame.pose[:3, 3], -1.0)
+        self.map.insert(world, pose[:3, 3], -1.0)
         return {"map": self.map}
 
     def stop(self) -> None:

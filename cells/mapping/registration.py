@@ -24,6 +24,9 @@ from cells.types import PointCloud, RGBDFrame
 from graphkit import Cell, Input, Output, Params
 
 
+MIN_POINTS = 10  # fewer usable points in a frame: no registration, no fusion
+
+
 def _to_o3d(points: np.ndarray, normals: np.ndarray | None = None) -> Any:
     from cells.o3d import open3d as o3d
     pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points.astype(np.float64)))
@@ -153,6 +156,8 @@ class RegisterFrames(Cell):
         from cells.o3d import open3d as o3d
         pts = reliable_points(cloud, self.params.max_range, self.params.edge_margin)
         pc = _to_o3d(pts).voxel_down_sample(self.params.voxel)
+        if len(pc.points) < MIN_POINTS:
+            return pc
         pc.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(self.params.normal_radius,
                                                                  30))
         pc.orient_normals_towards_camera_location(np.zeros(3))
@@ -170,7 +175,11 @@ class RegisterFrames(Cell):
             predicted = self._last_pose @ self._last_step
         source = self._frame_cloud(cloud)
         pose, fitness = predicted, 1.0
-        if self._model is not None and len(source.points) >= 10 and p.motion == "planar":
+        if len(source.points) < MIN_POINTS:
+            self.warn(f"fewer than {MIN_POINTS} usable points: pose predicted, frame not "
+                      "fused")
+            return self._result(frame, predicted, 0.0)
+        if self._model is not None and p.motion == "planar":
             from scipy.spatial import cKDTree
             step = np.linalg.inv(self._last_pose) @ predicted
             moved = float(np.linalg.norm(step[:2, 3]))
@@ -188,7 +197,7 @@ class RegisterFrames(Cell):
             else:
                 self.warn(f"ICP fitness {fitness:.2f} below {p.min_fitness}: kept the "
                           "odometry prediction")
-        elif self._model is not None and len(source.points) >= 10:
+        elif self._model is not None:
             est = o3d.pipelines.registration.TransformationEstimationPointToPlane()
             crit = o3d.pipelines.registration.ICPConvergenceCriteria(
                 max_iteration=p.iterations)
@@ -209,8 +218,15 @@ class RegisterFrames(Cell):
         if self._last_pose is not None:
             self._last_step = np.linalg.inv(self._last_pose) @ pose
         self._last_pose, self._last_odom = pose, odom
-        fused = PointCloud(np.asarray(self._model.points, np.float32),
-                           normals=np.asarray(self._model.normals, np.float32))
+        return self._result(frame, pose, fitness)
+
+    def _result(self, frame: RGBDFrame | None, pose: np.ndarray, fitness: float
+                ) -> dict[str, Any]:
+        if self._model is None:
+            fused = PointCloud(np.zeros((0, 3), np.float32))
+        else:
+            fused = PointCloud(np.asarray(self._model.points, np.float32),
+                               normals=np.asarray(self._model.normals, np.float32))
         out_frame = None
         if frame is not None:
             out_frame = RGBDFrame(frame.depth, frame.intrinsics, frame.color, pose,

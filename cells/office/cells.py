@@ -49,8 +49,9 @@ class RangeImagePlanes(Cell):
 
     def process(self, cloud: PointCloud) -> dict[str, Any]:
         if not cloud.organized:
-            raise ValueError("RangeImagePlanes needs an organized cloud (H, W, 3); use "
-                             "RansacPlanes for unorganized clouds")
+            self.warn("the cloud is not organized: no planes (RansacPlanes takes "
+                      "unorganized clouds)")
+            return {"planes": PlaneSegments(np.zeros(cloud.shape, np.int32))}
         p = self.params
         normals = range_image_normals(cloud.points, 1, p.sigma)
         return {"planes": segment_planes(cloud.points, normals, p.bin_size, p.merge_angle,

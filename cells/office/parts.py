@@ -182,7 +182,7 @@ def describe_part(pid: int, kind: str, pixels: np.ndarray, world: np.ndarray,
     lo, hi = np.percentile(np.column_stack([xy @ vecs, world[:, 2]]), [2, 98], axis=0)
     width, length = (float(v) for v in (hi - lo)[:2])
     bottom, top = float(lo[2]), float(hi[2])
-    primitive, fit = best_primitive(world, fit_tolerance)
+    primitive, fit = best_primitive(world[:: max(1, len(world) // 300)], fit_tolerance)
     return FurniturePart(pid, kind, pixels, world.mean(axis=0), length, width, bottom, top,
                          primitive, fit, world)
 
