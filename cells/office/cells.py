@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from pydantic import Field
+from pydantic import Field, field_validator
 
 from cells.office.parts import PartSet, extract_parts
 from cells.office.patterns import load_patterns, match_all
@@ -225,14 +225,21 @@ class RecognizeFurniture(Cell):
                       "first"),)
 
     class Params(Params):
-        patterns: str | None = Field(None, description="Pattern YAML file (default: the "
-                                     "shipped table, chair and shelf).")
+        patterns: str | None = Field(None, description="Pattern YAML file, relative to "
+                                     "the working directory (default: the shipped "
+                                     "table, chair and shelf).")
         touch_distance: float = Field(0.06, gt=0, description="Parts closer than this "
                                       "touch, metres.")
         merge_distance: float = Field(0.35, ge=0, description="Two objects of one class "
                                       "whose box centres are closer than this (metres, "
                                       "horizontally) are one: the lower-scored one's "
                                       "parts join the other.")
+
+        @field_validator("patterns")
+        @classmethod
+        def _readable(cls, v: str | None) -> str | None:
+            load_patterns(v)  # a bad file is refused when the graph is checked
+            return v
 
     def __init__(self, params: Any = None, **kwargs: Any):
         super().__init__(params, **kwargs)

@@ -101,8 +101,12 @@ def load_patterns(path: str | Path | None = None) -> dict[str, PatternSpec]:
         return PatternFile.model_validate(data).patterns
     except OSError as err:
         raise ValueError(f"{path}: cannot read patterns ({err.strerror})") from None
-    except (yaml.YAMLError, pydantic.ValidationError) as err:
-        raise ValueError(f"{path}: not a valid pattern file:\n{err}") from None
+    except yaml.YAMLError as err:
+        raise ValueError(f"{path}: not valid YAML ({err})") from None
+    except pydantic.ValidationError as err:
+        lines = [f"{path}: {'.'.join(str(x) for x in e['loc'])}: "
+                 f"{e['msg'].removeprefix('Value error, ')}" for e in err.errors()]
+        raise ValueError("\n".join(lines)) from None
 
 
 def fits(attrs: dict[str, Any], where: dict[str, Any]) -> bool:

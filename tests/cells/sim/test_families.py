@@ -111,3 +111,29 @@ def test_ground_truth_poses_and_visible_fraction():
         assert 0.0 <= obj.visible_fraction <= 1.0
         assert obj.mesh is not None and len(obj.mesh.triangles) > 0
         assert obj.pixels == int((renderer.ideal()["labels"] == obj.label).sum())
+
+
+def test_office_tour_moves_the_camera_and_drifts_the_odometry():
+    import numpy as np
+
+    from cells.sim.families import make_scene
+    from cells.sim.kinect_model import KinectNoise, OdometryNoise
+    from cells.sources.sim import SimSource
+    scene = make_scene("office_tour", 0)
+    assert len(scene.trajectory) == 50
+    src = SimSource("office_tour", 0, 1, 50, KinectNoise())
+    src.open()
+    a, b = src.read(0), src.read(30)
+    assert np.allclose(a.truth.camera_pose, scene.trajectory[0])
+    assert np.allclose(b.truth.camera_pose, scene.trajectory[30])
+    assert np.allclose(a.frame.pose, a.truth.camera_pose)  # odometry starts exact
+    drift = b.frame.pose - b.truth.camera_pose
+    assert np.abs(drift[:2, 3]).max() > 1e-3 and abs(drift[2, 3]) < 1e-9  # x, y only
+    assert not np.array_equal(a.frame.depth, b.frame.depth)
+    again = SimSource("office_tour", 0, 1, 50, KinectNoise())
+    again.open()
+    assert np.array_equal(again.read(30).frame.pose, b.frame.pose)  # reproducible
+    exact = SimSource("office_tour", 0, 1, 50, KinectNoise(),
+                      odometry=OdometryNoise(translation=0, rotation=0, yaw_per_metre=0))
+    exact.open()
+    assert np.allclose(exact.read(30).frame.pose, b.truth.camera_pose, atol=1e-6)

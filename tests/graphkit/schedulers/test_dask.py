@@ -138,3 +138,18 @@ connections: [src.value -> score.x]
     assert [r.metrics for r in dist] == [r.metrics for r in local]
     assert [r.metrics["value"] for r in dist] == [4.0, 12.0]
     assert all(r.frames == 9 and r.cell_ms["score"] > 0 for r in dist)
+
+
+def test_cells_with_state_across_frames_are_refused():
+    from graphkit import UsageError
+    from graphkit.graph import GraphBuilder as Builder
+    from graphkit.testing import AddOne as Base
+
+    class Tracker(Base):
+        sequential = True
+
+    graph = Builder("stateful").add("src", Source, count=3).add("t", Tracker).connect(
+        "src.value", "t.x").build()
+    with pytest.raises(UsageError, match="'t' .*state across frames.*sequential or "
+                       "threaded"):
+        DaskScheduler(workers=1).run(graph)

@@ -1,0 +1,172 @@
+"""Office furniture: structure removal, parts, patterns and recognition."""
+
+import numpy as np
+import pytest
+
+from cells.filters.smoothing import DepthSmoothing
+from cells.office.cells import (
+    ExtractParts,
+    RangeImagePlanes,
+    RecognizeFurniture,
+    RemoveStructure,
+)
+from cells.office.parts import FurniturePart
+from cells.office.patterns import load_patterns, match_all
+from cells.sim import families
+from cells.sim.render import render_scene
+from cells.sim.scene import Camera, Scene, box_part, look_at, rot_z, translation
+from cells.types import PointCloud
+
+
+def _office() -> Scene:
+    """Floor, a table on four legs, a chair turned towards the camera and a box."""
+    rng = np.random.default_rng(3)
+    top, legs = families._table_parts(1.2, 0.7, 0.73, pedestal=False)
+    objs = [families._obj("floor", [box_part(8, 8, 0.02)], translation(0, 0, -0.01),
+                          [0.5, 0.5, 0.5], "support", "floor", "floor"),
+            families._obj("table", [top, *legs], translation(-0.4, 2.0, 0), [0.6, 0.4, 0.3],
+                          model="table_legs", category="table"),
+            families._obj("chair", families._chair(rng), translation(0.8, 1.6, 0)
+                          @ rot_z(np.pi), [0.2, 0.6, 0.8], model="chair", category="chair"),
+            families._obj("box", [box_part(0.4, 0.4, 0.35, (0, 0, 0.175))],
+                          translation(-1.2, 1.3, 0), [0.8, 0.7, 0.2], model="box",
+                          category="box")]
+    cam = Camera(pose=look_at((0, -0.5, 0.45), (0, 2.2, 0.35)).tolist())
+    return Scene(camera=cam, objects=objs)
+
+
+@pytest.fixture(scope="module")
+def office_frame():
+    frame, truth = render_scene(_office(), seed=1)
+    return frame, truth
+
+
+def _pipeline(frame):
+    cloud = PointCloud(frame.to_cloud().points[::2, ::2])
+    cloud = DepthSmoothing().process(cloud)["cloud"]
+    planes = RangeImagePlanes().process(cloud)["planes"]
+    structure = RemoveStructure().process(cloud, planes, frame)["structure"]
+    parts = ExtractParts().process(cloud, planes, structure)["parts"]
+    return cloud, planes, structure, parts
+
+
+def test_floor_comes_from_gravity_and_is_removed(office_frame):
+    frame, truth = office_frame
+    cloud, _, structure, _ = _pipeline(frame)
+    floor_truth = truth.labels[::2, ::2] == 1
+    assert structure.known
+    assert (structure.floor & floor_truth).sum() > 0.95 * floor_truth.sum()
+    furniture = truth.labels[::2, ::2] >= 2
+    assert (structure.rest & furniture).sum() > 0.9 * furniture.sum()
+    assert not structure.walls.any()  # nothing here is a large vertical plane
+
+
+def test_without_a_pose_the_floor_plane_gives_gravity(office_frame):
+    frame, _ = office_frame
+    cloud, planes, with_pose, _ = _pipeline(frame)
+    without = RemoveStructure().process(cloud, planes, None)["structure"]
+    assert not without.known
+    up_true = with_pose.to_world[2, :3]
+    assert without.to_world[2, :3] @ up_true > np.cos(np.deg2rad(2))
+    assert abs(without.to_world[2, 3] - with_pose.to_world[2, 3]) < 0.03  # camera height
+    assert (without.floor == with_pose.floor).mean() > 0.98
+
+
+def test_walls_are_large_vertical_planes_not_a_share_of_points():
+    scene = _office()
+    scene.objects.append(families._obj("wall", [box_part(8, 0.1, 2.5)],
+                                       translation(0, 3.0, 1.25), [0.9, 0.9, 0.9],
+                                       "background", "wall", "wall"))
+    frame, truth = render_scene(scene, seed=2)
+    _, _, structure, _ = _pipeline(frame)
+    wall_label = truth.labels[::2, ::2] == 0
+    wall_pixels = wall_label & np.isfinite(frame.depth[::2, ::2])
+    assert (structure.walls & wall_pixels).sum() > 0.9 * wall_pixels.sum()
+    for label in (2, 3, 4):  # the chair's back is a vertical plane, but small: not a wall
+        furniture = truth.labels[::2, ::2] == label  # (edge pixels may read wall depth)
+        assert (structure.walls & furniture).sum() < 0.01 * furniture.sum()
+
+
+def test_parts_of_a_table_are_a_top_strip_and_legs_reaching_the_floor(office_frame):
+    frame, truth = office_frame
+    _, _, _, parts = _pipeline(frame)
+    table = truth.labels[::2, ::2].reshape(-1) == 2
+    mine = [p for p in parts.parts if table[p.pixels].mean() > 0.8]
+    tops = [p for p in mine if p.height < 0.1 and p.length > 0.8 and 0.65 < p.top < 0.8]
+    legs = [p for p in mine if p.kind == "vertical_stick" and p.bottom < 0.1
+            and p.top > 0.6]
+    assert tops and len(legs) >= 3
+    assert all(p.primitive in ("plane", "cylinder", "box") and 0 <= p.fit <= 1
+               for p in parts.parts)
+    assert parts.labels.shape == table.reshape(truth.labels[::2, ::2].shape).shape
+
+
+def test_table_and_chair_recognized_and_the_box_is_not(office_frame):
+    frame, truth = office_frame
+    _, _, _, parts = _pipeline(frame)
+    objects = RecognizeFurniture().process(parts)["objects"]
+    by_class = {}
+    for o in objects:
+        by_class.setdefault(o.cls, []).append(o)
+    assert len(by_class.get("table", [])) == 1 and len(by_class.get("chair", [])) == 1
+    table, chair = by_class["table"][0], by_class["chair"][0]
+    assert np.linalg.norm(table.center[:2] - [-0.4, 2.0]) < 0.4
+    assert np.linalg.norm(chair.center[:2] - [0.8, 1.6]) < 0.35
+    assert table.score >= 0.75 and "top" in table.parts.values()
+    d = table.as_dict()
+    assert d["class"] == "table" and d["box"]["frame"] == "world" and d["parts"]
+
+
+def _part(pid, kind, bottom, top, length, xy, width=0.03):
+    z = np.linspace(bottom, top, 20)
+    pts = np.column_stack([np.full(20, xy[0]), np.full(20, xy[1]), z])
+    return FurniturePart(pid, kind, np.arange(20), pts.mean(axis=0), length, width, bottom,
+                         top, "box", 1.0, pts)
+
+
+def test_partial_matches_get_the_seen_share_of_the_pattern():
+    top = _part(0, "horizontal_strip", 0.70, 0.73, 1.2, (0, 0))
+    top.points = np.column_stack([np.linspace(-0.6, 0.6, 20), np.zeros(20),
+                                  np.full(20, 0.72)])
+    legs = [_part(i, "vertical_stick", 0.0, 0.69, 0.04, (x, 0.05))
+            for i, x in ((1, -0.55), (2, 0.55))]
+    patterns = load_patterns()
+    full = match_all([top, *legs], patterns, 0.06)
+    assert [(m.name, m.score) for m in full] == [("table", 0.75)]
+    alone = match_all([top], patterns, 0.06)
+    assert [(m.name, m.score) for m in alone] == [("table", 0.5)]
+    assert match_all(legs, patterns, 0.06) == []  # legs without a top are not a table
+
+
+def test_a_leg_must_end_under_the_top():
+    top = _part(0, "horizontal_strip", 0.70, 0.73, 1.2, (0, 0))
+    top.points = np.column_stack([np.linspace(-0.6, 0.6, 20), np.zeros(20),
+                                  np.full(20, 0.72)])
+    post = _part(1, "vertical_stick", 0.0, 0.90, 0.04, (0.5, 0.3))  # a chair's rear post
+    matches = match_all([top, post], load_patterns(), 0.06)
+    assert matches[0].roles == {0: "top"}
+
+
+def test_own_patterns_from_yaml(tmp_path):
+    path = tmp_path / "stool.yaml"
+    path.write_text("patterns:\n  stool:\n    threshold: 0.5\n    parts:\n"
+                    "      seat: {weight: 0.5, required: true, where: {top: [0.6, 0.8],"
+                    " height: [0, 0.1]}}\n"
+                    "      leg: {weight: 0.25, count: 2, where: {kind: [vertical_stick]}}\n"
+                    "    touch:\n      - [seat, leg, 0.3]\n")
+    seat = _part(0, "blob", 0.68, 0.72, 0.3, (0, 0))
+    leg = _part(1, "vertical_stick", 0.0, 0.66, 0.03, (0.1, 0))
+    cell = RecognizeFurniture(patterns=str(path))
+    from cells.office.parts import PartSet
+    out = cell.process(PartSet([seat, leg], np.zeros(2, np.int32), np.eye(4)))["objects"]
+    assert [(o.cls, o.score) for o in out] == [("stool", 0.75)]
+
+
+def test_bad_pattern_files_are_named(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("patterns:\n  t:\n    parts:\n      top: {weight: 1}\n"
+                   "    touch:\n      - [top, leg]\n")
+    with pytest.raises(ValueError, match=r"bad\.yaml.*unknown role 'leg'"):
+        RecognizeFurniture(patterns=str(bad))
+    with pytest.raises(ValueError, match="missing.yaml: cannot read"):
+        RecognizeFurniture(patterns=str(tmp_path / "missing.yaml"))
