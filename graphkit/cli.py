@@ -266,6 +266,9 @@ def cmd_run(opts: argparse.Namespace) -> int:
     except CellFailure as err:
         failure = err
         result = err.result  # type: ignore[attr-defined]
+    except UsageError as err:  # a graph the scheduler cannot run, refused before it ran
+        print(f"graphkit: error: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     except GraphkitError as err:  # the dask scheduler's stop at a failing frame
         print(f"graphkit: {err}", file=sys.stderr)
         return EXIT_FAILED
