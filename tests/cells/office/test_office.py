@@ -170,3 +170,19 @@ def test_bad_pattern_files_are_named(tmp_path):
         RecognizeFurniture(patterns=str(bad))
     with pytest.raises(ValueError, match="missing.yaml: cannot read"):
         RecognizeFurniture(patterns=str(tmp_path / "missing.yaml"))
+
+
+def test_a_shelf_is_boards_between_sides():
+    def board(pid, z, xy=(0.0, 0.0)):
+        p = _part(pid, "horizontal_strip", z - 0.01, z + 0.01, 0.8, xy)
+        p.points = np.column_stack([np.linspace(-0.4, 0.4, 20), np.zeros(20),
+                                    np.full(20, z)])
+        return p
+
+    sides = [_part(10 + i, "vertical_plane", 0.0, 1.6, 0.3, (x, 0.0), width=0.02)
+             for i, x in enumerate((-0.41, 0.41))]
+    boards = [board(i, z) for i, z in enumerate((0.3, 0.7, 1.1, 1.5))]
+    matches = match_all([*boards, *sides], load_patterns(), 0.06)
+    assert [(m.name, m.score) for m in matches] == [("shelf", 1.0)]
+    one_side = match_all([*boards[:2], sides[0]], load_patterns(), 0.06)
+    assert "shelf" not in [m.name for m in one_side]  # 0.5 < the shelf's threshold 0.6
