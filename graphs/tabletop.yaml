@@ -9,12 +9,16 @@ doc: >
   image (stride 2) and writes full-resolution labels. Writes per frame an organized PCD
   with a label field (0 nothing, 1 plane, 2.. objects) and a JSON list of objects.
   Included by tabletop_eval.yaml, which scores the labels against the truth.
+args:
+  family: tabletop
 outputs:
   labels: full_labels.labels
   truth: kinect.truth
+  cloud: kinect.cloud
 cells:
   kinect:
     cell: KinectSource
+    params: {family: "${family}"}
     discard: [truth]
   half:
     cell: OrganizedDownsample

@@ -1,0 +1,1 @@
+"""Occlusion repair: what hides an object's surface, and reconstructing it."""

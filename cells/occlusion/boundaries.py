@@ -1,0 +1,236 @@
+"""Object boundary pixels in the organized frame: true contour, occluded, or missing data.
+
+For every object pixel p with a 4-neighbour q outside the object (direction d = q − p):
+
+* q measured: the surface beyond is compared with the object's own depth just inside the
+  boundary (the median of p, p − d, p − 2d). Nearer by more than ``jump``·z: the object
+  continues behind it — **occluded**. Otherwise (farther, or the support it stands on):
+  the object ends — **true contour**.
+* q missing (NaN): the missing region is grown from q along d until a measured pixel r is
+  reached (at most ``max_gap`` pixels). r on the object itself: a hole in its data —
+  **missing**. r nearer, and the object on the shadow side of it (projector shadows fall
+  on the far surface beside a near surface's edge on the side away from the projector:
+  the left in a Kinect's image): the region is that surface's shadow falling on the
+  object, which goes on under it — **missing**. r nearer on any other side: the gap is the
+  nearer surface's lost edge pixels — **occluded**. r farther or level: the object's own
+  shadow or lost silhouette on what lies behind it — **true contour**. Nothing reached: the missing region's cluster
+  decides — mostly surrounded by the object, or at the image border: **missing**.
+
+A pixel with several outside neighbours takes the strongest class: occluded over missing
+over contour (the object goes on behind at least one of them). This is the study's
+proposal — work in the organized image and cluster and grow the NaN regions — because on
+a mesh a true edge and an occlusion edge look the same.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import Field
+from scipy import ndimage
+
+from cells.types import PointCloud
+from graphkit import Cell, Input, Output, Params
+
+NONE, CONTOUR, OCCLUDED, MISSING = 0, 1, 2, 3
+CLASS_NAMES = {CONTOUR: "contour", OCCLUDED: "occluded", MISSING: "missing"}
+_PRIORITY = np.array([0, 1, 3, 2])  # NONE < CONTOUR < MISSING < OCCLUDED
+DIRECTIONS = ((0, 1), (0, -1), (1, 0), (-1, 0))
+
+
+@dataclass(eq=False)
+class Boundaries:
+    """Classified object boundaries of one organized frame.
+
+    classes : uint8 (H, W): 0 not a boundary, 1 contour, 2 occluded, 3 missing.
+    objects : the object labels (H, W) the boundaries belong to (≥ 2 objects).
+    """
+
+    classes: np.ndarray
+    objects: np.ndarray
+
+    def summary(self) -> list[dict[str, Any]]:
+        """Per object: label and the pixel count of each class."""
+        out = []
+        for label in np.unique(self.objects[self.classes > 0]):
+            c = self.classes[self.objects == label]
+            out.append({"label": int(label), **{name: int((c == k).sum())
+                                                for k, name in CLASS_NAMES.items()}})
+        return out
+
+    def __graphkit_preview__(self) -> dict[str, Any]:
+        from graphkit.preview import image_preview
+        return {"title": "boundaries: 1 contour, 2 occluded, 3 missing",
+                **image_preview(self.classes.astype(np.uint32), "labels")}
+
+
+def _shift(a: np.ndarray, dy: int, dx: int, fill: Any) -> np.ndarray:
+    """b[y, x] = a[y + dy, x + dx] (``fill`` outside the image)."""
+    out = np.full_like(a, fill)
+    h, w = a.shape
+    ys, yd = (slice(dy, h), slice(0, h - dy)) if dy >= 0 else (slice(0, h + dy),
+                                                                 slice(-dy, h))
+    xs, xd = (slice(dx, w), slice(0, w - dx)) if dx >= 0 else (slice(0, w + dx),
+                                                                 slice(-dx, w))
+    out[yd, xd] = a[ys, xs]
+    return out
+
+
+def focal_length(points: np.ndarray) -> float:
+    """The horizontal focal length (pixels) of an organized cloud, from u = f·x/z + c
+    fitted on a sample of its pixels (580 for 640 px wide when it cannot be fitted)."""
+    h, w = points.shape[:2]
+    sample = points[::8, ::8]
+    u = np.broadcast_to(np.arange(0, w, 8, dtype=np.float64), sample.shape[:2])
+    ok = np.isfinite(sample).all(axis=-1) & (sample[..., 2] > 0)
+    if ok.sum() < 10:
+        return 580.0 * w / 640.0
+    a = np.column_stack([(sample[..., 0] / sample[..., 2])[ok], np.ones(int(ok.sum()))])
+    f, _ = np.linalg.lstsq(a, u[ok], rcond=None)[0]
+    return float(f) if f > 0 else 580.0 * w / 640.0
+
+
+def classify_boundaries(points: np.ndarray, objects: np.ndarray, jump: float = 0.01,
+                        max_gap: int = 30, enclosed_share: float = 0.6,
+                        shadow_side: str = "left", look: int = 6, min_missing: int = 3,
+                        baseline: float = 0.075) -> Boundaries:
+    """Boundary classes of the objects (labels ≥ 2) of an organized cloud (H, W, 3).
+
+    min_missing : a missing gap at least this wide can hide part of the object (narrower:
+    lost edge pixels). baseline : projector-camera distance, metres.
+    jump : relative depth step that makes a surface nearer. look : pixels beyond the
+    boundary over which another object's nearest depth counts. max_gap : longest walk across
+    missing data, pixels. shadow_side : where projector shadows fall beside a near edge in
+    the image ("left" for a Kinect, whose projector is to the right of the camera)."""
+    toward_shadow_edge = 1 if shadow_side == "left" else -1  # walking +x from the shadow
+    focal = focal_length(points)
+    z = points[..., 2].astype(np.float32)
+    valid = np.isfinite(z)
+    obj = np.asarray(objects).astype(np.int64)
+    h, w = obj.shape
+    classes = np.zeros((h, w), np.uint8)
+    inside = (obj >= 2) & valid
+    missing_regions, _ = ndimage.label(~valid)
+    for dy, dx in DIRECTIONS:
+        q_obj = _shift(obj, dy, dx, -1)
+        q_valid = _shift(valid, dy, dx, False)
+        on_edge = inside & (q_obj != obj)
+        ys, xs = np.nonzero(on_edge)
+        if not len(ys):
+            continue
+        lab, zp = obj[ys, xs], z[ys, xs]
+        # the object's depth just inside: median of p, p - d, p - 2d where on the object
+        stack = [zp]
+        for k in (1, 2):
+            yy, xx = np.clip(ys - k * dy, 0, h - 1), np.clip(xs - k * dx, 0, w - 1)
+            zk = z[yy, xx]
+            stack.append(np.where((obj[yy, xx] == lab) & valid[yy, xx], zk, np.nan))
+        z_in = np.nanmedian(np.stack(stack), axis=0)
+        cls = np.full(len(ys), CONTOUR, np.uint8)
+        qv = q_valid[ys, xs]
+        qy, qx = ys + dy, xs + dx
+        # the surface beyond: its nearest depth over ``look`` pixels, on whatever lies there
+        # (a touching occluder meets the object at equal depth and comes nearer after)
+        q_lab = obj[np.clip(qy, 0, h - 1), np.clip(qx, 0, w - 1)]
+        z_out = np.full(len(ys), np.inf, np.float32)
+        for k in range(1, look + 1):
+            yy, xx = ys + k * dy, xs + k * dx
+            ok = (yy >= 0) & (yy < h) & (xx >= 0) & (xx < w)
+            yy, xx = np.clip(yy, 0, h - 1), np.clip(xx, 0, w - 1)
+            same_surface = ok & valid[yy, xx] & (obj[yy, xx] == q_lab) & (q_lab >= 2)
+            if k == 1:
+                same_surface = ok & valid[yy, xx]
+            z_out = np.where(same_surface, np.fmin(z_out, z[yy, xx]), z_out)
+        with np.errstate(invalid="ignore"):
+            cls[qv & (z_out < z_in * (1 - jump))] = OCCLUDED
+        # across missing data: grow the NaN region along d to the first measured pixel
+        todo = np.flatnonzero(~qv & (qy >= 0) & (qy < h) & (qx >= 0) & (qx < w))
+        result = np.full(len(todo), -1, np.int8)  # -1 unresolved
+        for k in range(1, max_gap + 1):
+            open_ = result < 0
+            if not open_.any():
+                break
+            ry, rx = ys[todo] + k * dy, xs[todo] + k * dx
+            outside = (ry < 0) | (ry >= h) | (rx < 0) | (rx >= w)
+            result[open_ & outside] = MISSING  # ran off the image
+            ryc, rxc = np.clip(ry, 0, h - 1), np.clip(rx, 0, w - 1)
+            hit = open_ & ~outside & valid[ryc, rxc]
+            if hit.any():
+                zr = z[ryc[hit], rxc[hit]]
+                same = obj[ryc[hit], rxc[hit]] == lab[todo[hit]]
+                ref = z_in[todo[hit]]
+                nearer = zr < ref * (1 - jump)
+                gap = k - 1
+                wide = np.full(len(zr), gap >= min_missing)
+                # the projector shadow a depth step casts, in pixels: f·b·(1/z_near − 1/z_far)
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    cast = focal * baseline * np.abs(1.0 / zr - 1.0 / ref)
+                explained = gap <= cast + 2
+                # a nearer surface's shadow falls on the object (it goes on under it)
+                under_shadow = nearer & wide & (dy == 0) & (dx == toward_shadow_edge)
+                # the object's own shadow on what lies behind it: it ends here
+                own_shadow = ~nearer & wide & (dy == 0) & (dx == -toward_shadow_edge) & \
+                    explained
+                result[hit] = np.select(
+                    [same, under_shadow, nearer, ~wide | own_shadow],
+                    [MISSING, MISSING, OCCLUDED, CONTOUR], MISSING)
+        left = result < 0
+        if left.any():  # the missing region's cluster decides
+            idx = todo[left]
+            regions = missing_regions[qy[idx], qx[idx]]
+            result[left] = [_region_class(missing_regions, r, obj, int(o), enclosed_share)
+                            for r, o in zip(regions, lab[idx])]
+        cls[todo] = result
+        current = classes[ys, xs]
+        classes[ys, xs] = np.where(_PRIORITY[cls] > _PRIORITY[current], cls, current)
+    return Boundaries(classes, np.where(classes > 0, obj, 0))
+
+
+def _region_class(regions: np.ndarray, region: int, obj: np.ndarray, label: int,
+                  enclosed_share: float) -> int:
+    """MISSING when the missing-data region is mostly surrounded by the object or touches
+    the image border; else CONTOUR."""
+    mask = regions == region
+    if mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any():
+        return MISSING
+    rim = ndimage.binary_dilation(mask) & ~mask
+    return MISSING if (obj[rim] == label).mean() >= enclosed_share else CONTOUR
+
+
+class ClassifyBoundaries(Cell):
+    """Each object's boundary pixels as true contour, occluded or missing data, in the
+    organized frame (see the module doc)."""
+
+    inputs = (Input("cloud", PointCloud, "organized (H, W, 3), camera frame, metres"),
+              Input("labels", np.ndarray, "(H, W) 0 none, 1 support, 2.. objects"))
+    outputs = (Output("boundaries", Boundaries, "class image (0 none, 1 contour, "
+                      "2 occluded, 3 missing) and the objects they belong to"),
+               Output("summary", list, "per object: label and pixels of each class"))
+
+    class Params(Params):
+        jump: float = Field(0.01, gt=0, lt=1, description="Relative depth step that makes "
+                            "a surface nearer.")
+        look: int = Field(6, ge=1, le=50, description="Pixels beyond the boundary over "
+                          "which another object's nearest depth counts.")
+        max_gap: int = Field(30, ge=1, description="Longest walk across missing data, px.")
+        min_missing: int = Field(3, ge=1, description="Narrower missing gaps are lost "
+                                 "edge pixels, not hidden surface, px.")
+        shadow_side: Literal["left", "right"] = Field(
+            "left", description="Image side of a near edge where projector shadows fall "
+            "(left for a Kinect).")
+        baseline: float = Field(0.075, gt=0, description="Projector-camera distance, m.")
+
+    def process(self, cloud: PointCloud, labels: np.ndarray) -> dict[str, Any]:
+        if not cloud.organized or labels.shape != cloud.shape:
+            self.warn(f"needs an organized cloud and labels of its shape; got "
+                      f"{cloud.shape} and {labels.shape}: no boundaries")
+            shape = labels.shape if labels.ndim == 2 else (0, 0)
+            empty = Boundaries(np.zeros(shape, np.uint8), np.zeros(shape, np.int64))
+            return {"boundaries": empty, "summary": []}
+        p = self.params
+        b = classify_boundaries(cloud.points, labels, p.jump, p.max_gap,
+                                shadow_side=p.shadow_side, look=p.look,
+                                min_missing=p.min_missing, baseline=p.baseline)
+        return {"boundaries": b, "summary": b.summary()}

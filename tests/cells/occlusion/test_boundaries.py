@@ -1,0 +1,82 @@
+"""Object boundaries in the organized frame: true contour, occluded, missing data."""
+
+import numpy as np
+
+from cells.occlusion.boundaries import (
+    CONTOUR,
+    MISSING,
+    OCCLUDED,
+    ClassifyBoundaries,
+    classify_boundaries,
+    focal_length,
+)
+from cells.types import Intrinsics, PointCloud
+
+K = Intrinsics(160, 120, 145.0, 145.0, 79.5, 59.5)
+
+
+def _cloud(z: np.ndarray) -> np.ndarray:
+    return (K.pixel_rays() * z[..., None]).astype(np.float32)
+
+
+def _scene():
+    """Background at 2 m; object 2 (far, 1.5 m) in columns 40–99; object 3 (near, 1.0 m)
+    in columns 90–129, rows 30–89, in front of it."""
+    z = np.full((120, 160), 2.0, np.float32)
+    labels = np.ones((120, 160), np.int64)
+    z[20:100, 40:100], labels[20:100, 40:100] = 1.5, 2
+    z[30:90, 90:130], labels[30:90, 90:130] = 1.0, 3
+    return z, labels
+
+
+def test_a_nearer_object_occludes_and_the_background_is_a_contour():
+    z, labels = _scene()
+    classes = classify_boundaries(_cloud(z), labels).classes
+    assert (classes[40:80, 89] == OCCLUDED).all()  # object 2 goes on behind object 3
+    assert (classes[40:80, 40] == CONTOUR).all()  # its left edge: background beyond
+    assert (classes[20, 50:80] == CONTOUR).all()
+    assert (classes[40:80, 90] == CONTOUR).all()  # the occluder itself ends there
+    assert (classes[labels == 1] == 0).all()  # the support has no boundary classes
+
+
+def test_a_hole_in_the_data_is_missing_and_an_edge_gap_is_not():
+    z, labels = _scene()
+    z[50:60, 55:65], labels[50:60, 55:65] = np.nan, 0  # dropout inside object 2
+    z[20:100, 38:40], labels[20:100, 38:40] = np.nan, 0  # 2 lost pixels at its left edge
+    classes = classify_boundaries(_cloud(z), labels).classes
+    assert (classes[52:58, 54] == MISSING).all()
+    assert (classes[40:80, 40] == CONTOUR).all()
+
+
+def test_a_shadow_on_the_object_is_missing_and_its_own_shadow_a_contour():
+    z, labels = _scene()
+    # the near object's projector shadow: a band left of its left edge, on object 2
+    z[30:90, 84:90], labels[30:90, 84:90] = np.nan, 0
+    # object 2's own shadow on the background, left of it: f·b·(1/1.5 − 1/2) ≈ 1.8 px
+    # cast, 3 px missing (wider than lost edge pixels, as wide as a shadow can be here)
+    z[20:100, 37:40], labels[20:100, 37:40] = np.nan, 0
+    classes = classify_boundaries(_cloud(z), labels).classes
+    assert (classes[40:80, 83] == MISSING).all()  # object 2 goes on under the shadow
+    assert (classes[40:80, 40] == CONTOUR).all()  # object 2 ends; its shadow is beyond
+    right = classify_boundaries(_cloud(z), labels, shadow_side="right").classes
+    assert (right[40:80, 83] == OCCLUDED).all()  # on the other side it is no shadow
+    z[20:100, 30:37], labels[20:100, 30:37] = np.nan, 0  # 10 px: more than a shadow
+    classes = classify_boundaries(_cloud(z), labels).classes
+    assert (classes[40:80, 40] == MISSING).all()  # so the object may go on there
+
+
+def test_focal_length_is_read_off_the_cloud():
+    z, _ = _scene()
+    assert abs(focal_length(_cloud(z)) - 145.0) < 0.5
+
+
+def test_the_cell_summarizes_per_object_and_warns_on_unorganized_clouds():
+    z, labels = _scene()
+    cell = ClassifyBoundaries()
+    out = cell.process(PointCloud(_cloud(z)), labels)
+    far = next(s for s in out["summary"] if s["label"] == 2)
+    assert far["occluded"] >= 40 and far["contour"] > far["occluded"]
+    warned = []
+    cell.warn = warned.append
+    empty = cell.process(PointCloud(np.ones((5, 3), np.float32)), np.ones(5, np.int64))
+    assert empty["summary"] == [] and warned

@@ -1,0 +1,171 @@
+"""Boundary classification of the occlusion pipeline against ground truth.
+
+Simulated occlusion scenes (``--scenes``, default 30): every object boundary pixel (an
+object pixel with a 4-neighbour outside the object, in the measured labels) gets a true
+class from the noise-free render at that neighbour: the object itself there (its data is
+missing) → missing; a nearer object → occluded; anything else → true contour. Pixels on
+the image border are left out. Per class: precision, recall, F (``boundary_f``).
+
+mOSD learn scenes with occluded objects (``--mosd``, default learn25 and learn29 in
+../shared/data/mosd): a boundary pixel whose neighbour belongs to another, nearer object
+(measured depth) is occluded; precision and recall of the ``occluded`` class.
+
+The classifier sees only depth and the object masks (the true labels here, so segmentation
+errors do not mix in). ``--json`` ends with one JSON object: ``boundary_f`` per class,
+``boundary`` (P/R/F per class), ``mosd_occluded`` (P/R), ``ms_per_frame`` and
+``chamfer_before``, ``chamfer_after``, ``false_fill_area`` (null: repair is not built).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cells.occlusion.boundaries import (
+    CLASS_NAMES,
+    CONTOUR,
+    DIRECTIONS,
+    MISSING,
+    NONE,
+    OCCLUDED,
+    _PRIORITY,
+    _shift,
+    classify_boundaries,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT.parent / "shared" / "data" / "mosd"
+
+
+def true_classes(labels: np.ndarray, ideal_labels: np.ndarray, ideal_depth: np.ndarray,
+                 continues: int = 3) -> np.ndarray:
+    """(H, W) uint8 true boundary classes of the objects (labels ≥ 2) of a simulated frame;
+    labels: measured (0 where depth is NaN); ideal_*: the noise-free render.
+
+    Along each direction out of the object, the noise-free render says what is really
+    there: the object going on for ``continues`` pixels or more → missing (its data was
+    lost); the object ending first (a lost silhouette pixel) or nothing of it → what comes
+    after it decides: a nearer object → occluded, anything else → true contour."""
+    h, w = labels.shape
+    out = np.zeros((h, w), np.uint8)
+    inside = labels >= 2
+    lab = labels.astype(np.int64)
+    ideal = ideal_labels.astype(np.int64)
+    for dy, dx in DIRECTIONS:
+        q_lab = _shift(lab, dy, dx, -1)
+        edge = inside & (q_lab != lab) & (q_lab >= 0)
+        run = np.ones((h, w), bool)  # the object still there at q, q + d, …
+        after = np.full((h, w), -1, np.int64)
+        after_depth = np.full((h, w), np.nan, np.float32)
+        for k in range(1, continues + 1):
+            ik = _shift(ideal, k * dy, k * dx, -1)
+            dk = _shift(ideal_depth, k * dy, k * dx, np.nan)
+            ends = run & (ik != lab)
+            after = np.where(ends, ik, after)
+            after_depth = np.where(ends, dk, after_depth)
+            run &= ik == lab
+        cls = np.full((h, w), CONTOUR, np.uint8)
+        cls[run] = MISSING
+        with np.errstate(invalid="ignore"):
+            cls[~run & (after >= 2) & (after != lab) & (after_depth < ideal_depth)] = \
+                OCCLUDED
+        cls[~edge] = NONE
+        out = np.where(_PRIORITY[cls] > _PRIORITY[out], cls, out)
+    return out
+
+
+def border_mask(shape: tuple[int, int]) -> np.ndarray:
+    m = np.zeros(shape, bool)
+    m[0], m[-1], m[:, 0], m[:, -1] = True, True, True, True
+    return m
+
+
+def scores(pred: np.ndarray, truth: np.ndarray) -> dict[str, dict[str, float]]:
+    out = {}
+    for k, name in CLASS_NAMES.items():
+        tp = int(((pred == k) & (truth == k)).sum())
+        p_n, t_n = int((pred == k).sum()), int((truth == k).sum())
+        p = tp / p_n if p_n else 0.0
+        r = tp / t_n if t_n else 0.0
+        out[name] = {"P": p, "R": r, "F": 2 * p * r / (p + r) if p + r else 0.0,
+                     "predicted": p_n, "true": t_n}
+    return out
+
+
+def evaluate_sim(scenes: int, seed: int) -> tuple[dict[str, Any], float]:
+    from cells.sim.families import make_scene
+    from cells.sim.kinect_model import KinectNoise
+    from cells.sim.render import SceneRenderer
+    preds, truths, ms = [], [], []
+    for k in range(scenes):
+        renderer = SceneRenderer(make_scene("occlusion", seed + k))
+        frame, gt = renderer.render(KinectNoise(), np.random.default_rng([seed + k, 0]))
+        ideal = renderer.ideal()
+        points = frame.to_cloud().points
+        t0 = time.perf_counter()
+        pred = classify_boundaries(points, gt.labels).classes
+        ms.append((time.perf_counter() - t0) * 1e3)
+        truth = true_classes(gt.labels, ideal["labels"], ideal["depth"])
+        keep = ~border_mask(truth.shape) & (truth > 0)
+        preds.append(pred[keep])
+        truths.append(truth[keep])
+    return scores(np.concatenate(preds), np.concatenate(truths)), float(np.median(ms))
+
+
+def evaluate_mosd(files: list[Path]) -> dict[str, float]:
+    from cells.io.pcd import read_pcd
+    tp = fp = fn = 0
+    for path in files:
+        cloud = read_pcd(path)
+        raw = cloud.labels.astype(np.int64)
+        objects = np.where(raw >= 20, raw // 10, np.where(raw > 0, 1, 0))
+        z = cloud.points[..., 2]
+        truth = np.zeros(objects.shape, bool)
+        for dy, dx in DIRECTIONS:
+            q = _shift(objects, dy, dx, -1)
+            zq = _shift(z, dy, dx, np.nan)
+            with np.errstate(invalid="ignore"):
+                truth |= (objects >= 2) & (q >= 2) & (q != objects) & (zq < z)
+        pred = classify_boundaries(cloud.points, objects).classes == OCCLUDED
+        keep = ~border_mask(objects.shape)
+        tp += int((pred & truth & keep).sum())
+        fp += int((pred & ~truth & keep).sum())
+        fn += int((~pred & truth & keep).sum())
+    p = tp / (tp + fp) if tp + fp else 0.0
+    r = tp / (tp + fn) if tp + fn else 0.0
+    return {"P": p, "R": r, "scenes": len(files), "true_occluded_pixels": tp + fn}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenes", type=int, default=30)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--mosd", nargs="*", type=Path,
+                        default=[DATA / "learn25.pcd", DATA / "learn29.pcd"])
+    parser.add_argument("--json", action="store_true")
+    opts = parser.parse_args(argv)
+    sim, ms = evaluate_sim(opts.scenes, opts.seed)
+    mosd = evaluate_mosd([p for p in opts.mosd if p.exists()])
+    print(f"{opts.scenes} simulated occlusion scenes, boundary pixels by class:")
+    for name, s in sim.items():
+        print(f"  {name:9s} P {s['P']:.3f}  R {s['R']:.3f}  F {s['F']:.3f}  "
+              f"({s['true']} true, {s['predicted']} predicted)")
+    print(f"mOSD ({mosd['scenes']} scenes) occluded: P {mosd['P']:.3f}  R {mosd['R']:.3f} "
+          f"({mosd['true_occluded_pixels']} true pixels)")
+    print(f"{ms:.1f} ms per frame for the classification (640x480)")
+    if opts.json:
+        print(json.dumps({"boundary_f": {k: v["F"] for k, v in sim.items()},
+                          "boundary": sim, "mosd_occluded": mosd, "ms_per_frame": ms,
+                          "chamfer_before": None, "chamfer_after": None,
+                          "false_fill_area": None}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
