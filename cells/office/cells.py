@@ -60,8 +60,9 @@ class RangeImagePlanes(Cell):
 
 
 class RansacPlanes(Cell):
-    """Planes one after another by RANSAC (Open3D ``segment_plane``), each split into
-    connected pieces; the same output as RangeImagePlanes, so they swap."""
+    """Planes one after another by the table-top pipeline's RANSAC (``ransac_plane``,
+    without its axis constraint), each split into pixel-connected pieces on organized
+    clouds; the same output as RangeImagePlanes, so they swap."""
 
     inputs = (Input("cloud", PointCloud, "organized or unorganized, metres"),)
     outputs = (Output("planes", PlaneSegments, "labels of the leading shape; planes "
@@ -71,34 +72,42 @@ class RansacPlanes(Cell):
         threshold: float = Field(0.02, gt=0, description="Inlier distance, metres.")
         iterations: int = Field(200, ge=1, description="RANSAC hypotheses per plane.")
         max_planes: int = Field(8, ge=1, description="Planes at most.")
-        min_pixels: int = Field(100, ge=3, description="Smallest plane, points.")
+        min_pixels: int = Field(100, ge=3, description="Smallest plane piece, points.")
         seed: int = Field(0, ge=0, description="Random seed (repeatable runs).")
 
     def process(self, cloud: PointCloud) -> dict[str, Any]:
-        from cells.o3d import open3d as o3d
+        from scipy import ndimage
+
+        from cells.segmentation.plane import ransac_plane
         p = self.params
-        o3d.utility.random.seed(p.seed)
+        rng = np.random.default_rng(p.seed)
         flat = cloud.points.reshape(-1, 3)
         left = np.flatnonzero(cloud.valid_mask().reshape(-1))
         planes: list[PlaneSegment] = []
         for _ in range(p.max_planes):
             if len(left) < p.min_pixels:
                 break
-            pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(flat[left].astype(
-                np.float64)))
-            (a, b, c, d), inl = pc.segment_plane(p.threshold, 3, p.iterations)
+            found = ransac_plane(flat[left], None, 90.0, p.threshold, p.iterations, rng)
+            if found is None:
+                break
+            normal, offset = found
+            dist = np.abs(flat[left] @ normal + offset)
+            inl = left[dist < p.threshold]
             if len(inl) < p.min_pixels:
                 break
-            normal = np.array([a, b, c])
-            norm = np.linalg.norm(normal)
-            normal, d = normal / norm, d / norm
-            if d < 0:
-                normal, d = -normal, -d
-            pix = left[np.asarray(inl)]
-            dist = np.abs(flat[pix] @ normal + d)
-            planes.append(PlaneSegment(normal, float(d), pix,
-                                       float(np.sqrt(np.mean(dist ** 2)))))
-            left = np.setdiff1d(left, pix, assume_unique=True)
+            left = np.setdiff1d(left, inl, assume_unique=True)
+            pieces = [inl]
+            if cloud.organized:
+                mask = np.zeros(len(flat), bool)
+                mask[inl] = True
+                comp, n = ndimage.label(mask.reshape(cloud.shape))
+                comp = comp.reshape(-1)[inl]
+                pieces = [inl[comp == c] for c in range(1, n + 1)]
+            for piece in pieces:
+                if len(piece) >= p.min_pixels:
+                    d = flat[piece] @ normal + offset
+                    planes.append(PlaneSegment(normal, float(offset), piece,
+                                               float(np.sqrt(np.mean(d ** 2)))))
         planes.sort(key=lambda s: -s.size)
         labels = np.zeros(cloud.shape, np.int32)
         for i, s in enumerate(planes):
