@@ -15,6 +15,7 @@ outputs:
   labels: full_labels.labels
   truth: kinect.truth
   cloud: kinect.cloud
+  plane: plane.plane
 cells:
   kinect:
     cell: KinectSource

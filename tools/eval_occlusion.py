@@ -13,7 +13,12 @@ mOSD learn scenes with occluded objects (``--mosd``, default learn25 and learn29
 The classifier sees only depth and the object masks (the true labels here, so segmentation
 errors do not mix in). ``--json`` ends with one JSON object: ``boundary_f`` per class,
 ``boundary`` (P/R/F per class), ``mosd_occluded`` (P/R), ``ms_per_frame`` and
-``chamfer_before``, ``chamfer_after``, ``false_fill_area`` (null: repair is not built).
+``chamfer_before``, ``chamfer_after`` (mean over objects at least 20 % hidden, metres)
+and ``false_fill_area`` (m² of added surface farther than 1 cm from the true one).
+
+Completion (``cells/occlusion/completion.py``) on the same scenes: each object's measured
+points (true mask), before and after adding its shape-prior completion, against samples
+of its true complete mesh: Chamfer distance and F-score at 5 mm.
 """
 
 from __future__ import annotations
@@ -118,6 +123,79 @@ def evaluate_sim(scenes: int, seed: int) -> tuple[dict[str, Any], float]:
     return scores(np.concatenate(preds), np.concatenate(truths)), float(np.median(ms))
 
 
+def chamfer(pred: np.ndarray, true: np.ndarray, at: float = 0.005) -> tuple[float, float]:
+    """(Chamfer distance m: mean of both directions' mean nearest distances, F-score at
+    ``at``) between point sets (N, 3) and (M, 3)."""
+    from scipy.spatial import cKDTree
+    d_pt, _ = cKDTree(true).query(pred)
+    d_tp, _ = cKDTree(pred).query(true)
+    p, r = float((d_pt < at).mean()), float((d_tp < at).mean())
+    return 0.5 * (float(d_pt.mean()) + float(d_tp.mean())), (2 * p * r / (p + r)
+                                                             if p + r else 0.0)
+
+
+def evaluate_completion(scenes: int, seed: int, hidden: float = 0.2) -> dict[str, Any]:
+    """Chamfer and F-score (5 mm) of each object's points before and after completion
+    against its true complete surface, on simulated occlusion scenes."""
+    from cells.features.normals import OrganizedNormals
+    from cells.occlusion.completion import complete_object
+    from cells.segmentation.cells import SupportPlane
+    from cells.sim.families import make_scene
+    from cells.sim.kinect_model import KinectNoise
+    from cells.sim.render import SceneRenderer
+    from cells.types import PointCloud
+    from scipy.spatial import cKDTree
+    rows, false_area, ms = [], 0.0, []
+    for k in range(scenes):
+        renderer = SceneRenderer(make_scene("occlusion", seed + k))
+        frame, gt = renderer.render(KinectNoise(), np.random.default_rng([seed + k, 0]))
+        cloud = frame.to_cloud()
+        plane = SupportPlane().process(OrganizedNormals().process(cloud)["cloud"],
+                                       frame)["plane"]
+        if plane is None:
+            continue
+        for obj in gt.objects:
+            mask = (gt.labels == obj.label) & cloud.valid_mask()
+            pts = cloud.points[mask].astype(np.float64)
+            if len(pts) < 50 or obj.mesh is None:
+                continue
+            true = _surface_samples(obj.mesh, obj.pose)
+            t0 = time.perf_counter()
+            done = complete_object(pts, obj.label, cloud.points, plane.normal.astype(
+                np.float64), float(plane.offset))
+            ms.append((time.perf_counter() - t0) * 1e3)
+            before = chamfer(pts, true)
+            after = chamfer(np.concatenate([pts, done.added]), true)
+            wrong = 0.0
+            if len(done.added):
+                d, _ = cKDTree(true).query(done.added)
+                wrong = float((d > 0.01).sum() * done.spacing ** 2)
+            false_area += wrong
+            rows.append({"scene": seed + k, "label": obj.label, "category": obj.category,
+                         "visible_fraction": obj.visible_fraction,
+                         "primitive": done.primitive, "chamfer_before": before[0],
+                         "chamfer_after": after[0], "f5_before": before[1],
+                         "f5_after": after[1], "added_area": done.added_area,
+                         "false_fill_area": wrong})
+    hid = [r for r in rows if r["visible_fraction"] <= 1 - hidden]
+    cb = float(np.mean([r["chamfer_before"] for r in hid])) if hid else float("nan")
+    ca = float(np.mean([r["chamfer_after"] for r in hid])) if hid else float("nan")
+    return {"objects": len(rows), "hidden_objects": len(hid), "chamfer_before": cb,
+            "chamfer_after": ca, "reduction": 1 - ca / cb if hid else float("nan"),
+            "f5_before": float(np.mean([r["f5_before"] for r in hid])) if hid else None,
+            "f5_after": float(np.mean([r["f5_after"] for r in hid])) if hid else None,
+            "false_fill_area": false_area, "ms_per_object": float(np.median(ms))
+            if ms else None, "rows": rows}
+
+
+def _surface_samples(mesh: Any, pose: np.ndarray, n: int = 20000) -> np.ndarray:
+    """(n, 3) uniform samples of a mesh (object frame) placed by ``pose``, camera frame."""
+    from cells.o3d import open3d as o3d
+    m = mesh.transformed(pose).to_open3d()
+    o3d.utility.random.seed(0)
+    return np.asarray(m.sample_points_uniformly(n).points)
+
+
 def evaluate_mosd(files: list[Path]) -> dict[str, float]:
     from cells.io.pcd import read_pcd
     tp = fp = fn = 0
@@ -152,6 +230,7 @@ def main(argv: list[str] | None = None) -> int:
     opts = parser.parse_args(argv)
     sim, ms = evaluate_sim(opts.scenes, opts.seed)
     mosd = evaluate_mosd([p for p in opts.mosd if p.exists()])
+    comp = evaluate_completion(opts.scenes, opts.seed)
     print(f"{opts.scenes} simulated occlusion scenes, boundary pixels by class:")
     for name, s in sim.items():
         print(f"  {name:9s} P {s['P']:.3f}  R {s['R']:.3f}  F {s['F']:.3f}  "
@@ -159,11 +238,19 @@ def main(argv: list[str] | None = None) -> int:
     print(f"mOSD ({mosd['scenes']} scenes) occluded: P {mosd['P']:.3f}  R {mosd['R']:.3f} "
           f"({mosd['true_occluded_pixels']} true pixels)")
     print(f"{ms:.1f} ms per frame for the classification (640x480)")
+    print(f"completion, {comp['hidden_objects']} of {comp['objects']} objects at least "
+          f"20% hidden: Chamfer {1000 * comp['chamfer_before']:.1f} → "
+          f"{1000 * comp['chamfer_after']:.1f} mm ({100 * comp['reduction']:.0f}% less), "
+          f"F@5mm {comp['f5_before']:.3f} → {comp['f5_after']:.3f}; false fill "
+          f"{1e4 * comp['false_fill_area']:.1f} cm² (farther than 1 cm from the truth)")
     if opts.json:
         print(json.dumps({"boundary_f": {k: v["F"] for k, v in sim.items()},
                           "boundary": sim, "mosd_occluded": mosd, "ms_per_frame": ms,
-                          "chamfer_before": None, "chamfer_after": None,
-                          "false_fill_area": None}))
+                          "chamfer_before": comp["chamfer_before"],
+                          "chamfer_after": comp["chamfer_after"],
+                          "false_fill_area": comp["false_fill_area"],
+                          "completion": {k: v for k, v in comp.items() if k != "rows"},
+                          "objects": comp["rows"]}))
     return 0
 
 

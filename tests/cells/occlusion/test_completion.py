@@ -1,0 +1,96 @@
+"""Completing hidden surface with an upright primitive, carved by what the sensor saw."""
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from cells.features.normals import OrganizedNormals
+from cells.occlusion.completion import (
+    CompleteObjects,
+    box_surface,
+    complete_object,
+    cylinder_surface,
+    hidden_samples,
+    pinhole,
+)
+from cells.segmentation.cells import SupportPlane
+from cells.sim import families
+from cells.sim.render import render_scene
+from cells.sim.scene import Camera, Scene, box_part, cylinder_part, look_at, translation
+
+
+def _table_scene() -> Scene:
+    """A box and a cylinder on a table, a tall box in front hiding half of the cylinder."""
+    top, legs = families._table_parts(1.2, 0.8, 0.75, pedestal=False)
+    objs = [families._obj("table", [top], np.eye(4), [0.6, 0.4, 0.3], "support"),
+            families._obj("box", [box_part(0.12, 0.08, 0.10, (0, 0, 0.05))],
+                          translation(-0.15, 0.0, 0.75), [0.2, 0.5, 0.8]),
+            families._obj("can", [cylinder_part(0.04, 0.14, (0, 0, 0.07))],
+                          translation(0.12, 0.05, 0.75), [0.8, 0.2, 0.2]),
+            families._obj("front", [box_part(0.06, 0.04, 0.2, (0, 0, 0.1))],
+                          translation(0.145, -0.10, 0.75), [0.3, 0.8, 0.3])]
+    cam = Camera(pose=look_at((0.0, -0.9, 1.3), (0.0, 0.0, 0.8)).tolist())
+    return Scene(camera=cam, objects=objs)
+
+
+@pytest.fixture(scope="module")
+def rendered():
+    frame, truth = render_scene(_table_scene(), seed=0)
+    cloud = frame.to_cloud()
+    plane = SupportPlane().process(OrganizedNormals().process(cloud)["cloud"], frame)["plane"]
+    return frame, truth, cloud, plane
+
+
+def _true_surface(obj):
+    m = obj.mesh.transformed(obj.pose)
+    return np.asarray(m.to_open3d().sample_points_uniformly(20000).points)
+
+
+@pytest.mark.parametrize("label, prior", [(3, "cylinder"), (2, "box")])
+def test_hidden_surface_is_added_on_the_true_one(rendered, label, prior):
+    _, truth, cloud, plane = rendered
+    obj = truth.object(label)
+    pts = cloud.points[(truth.labels == label) & cloud.valid_mask()].astype(np.float64)
+    done = complete_object(pts, label, cloud.points, plane.normal.astype(np.float64),
+                           float(plane.offset))
+    assert done.primitive == prior and len(done.added) > 200
+    true = _true_surface(obj)
+    d, _ = cKDTree(true).query(done.added)
+    assert np.mean(d < 0.01) > 0.85
+    # completing brings the true surface within reach: recall at 5 mm goes up
+    before = np.mean(cKDTree(pts).query(true)[0] < 0.005)
+    after = np.mean(cKDTree(np.concatenate([pts, done.added])).query(true)[0] < 0.005)
+    assert after > before + 0.2
+
+
+def test_nothing_is_added_where_the_sensor_saw_through(rendered):
+    _, _, cloud, _ = rendered
+    # a box floating in front of the table's visible middle: the table is seen behind it
+    fake = box_surface(np.array([0.0, 0.05, 0.9]), np.eye(3), np.array([0.1, 0.1, 0.1]),
+                       0.005)
+    keep = hidden_samples(fake, cloud.points, 0.01)
+    fx, fy, cx, cy = pinhole(cloud.points)
+    assert abs(fx - 580) < 1 and abs(cx - 319.5) < 1
+    front = fake[:, 2] < 0.86  # its face towards the camera: the table is seen beyond
+    assert not keep[front].any()
+
+
+def test_primitive_samples_are_on_their_surfaces():
+    box = box_surface(np.zeros(3), np.eye(3), np.array([0.2, 0.1, 0.3]), 0.01)
+    assert np.allclose(np.abs(box).max(axis=0), [0.1, 0.05, 0.15])
+    cyl = cylinder_surface(np.zeros(3), np.array([0, 0, 1.0]), 0.05, 0.2, 0.01)
+    r = np.hypot(cyl[:, 0], cyl[:, 1])
+    assert r.max() <= 0.05 + 1e-9 and np.abs(cyl[:, 2]).max() <= 0.1 + 1e-9
+
+
+def test_the_cell_reports_per_object_and_warns_without_a_plane(rendered):
+    _, truth, cloud, plane = rendered
+    cell = CompleteObjects()
+    out = cell.process(cloud, truth.labels, plane, [{"label": 3, "occluded": 10,
+                                                     "contour": 5, "missing": 1}])
+    report = {r["label"]: r for r in out["report"]}
+    assert set(report) == {2, 3, 4} and report[3]["boundary_pixels"]["occluded"] == 10
+    assert report[3]["added_area_m2"] > 0.005
+    warned = []
+    cell.warn = warned.append
+    assert cell.process(cloud, truth.labels, None, None)["completions"] == [] and warned
