@@ -6,9 +6,11 @@ doc: >
   a nearer surface, or missing data (missing regions grown across to what lies beyond);
   each object completed with an upright primitive (box, cylinder, sphere) standing on the
   support plane, kept only where the depth image does not contradict it (nothing is added
-  where the sensor saw through). Writes per frame one PLY per object (its points, the
-  added ones red) and a JSON report (prior, area added, boundary pixels per class), and
-  boundaries.jsonl. Not built yet: MLS smoothing, meshing and hole filling.
+  where the sensor saw through); each object's points and completion meshed (Poisson;
+  --set mesh.method=ball_pivoting or marching_cubes on the MLS surface), holes found as
+  boundary loops, those up to 100 edges filled and faired. Writes per frame per object a
+  PLY of its points (the added ones red) and of its mesh, a JSON report (prior, area
+  added, boundary pixels per class, holes), and boundaries.jsonl.
 outputs:
   boundaries: classify.boundaries
   completions: complete.completions
@@ -21,6 +23,8 @@ cells:
     discard: [boundaries]
   complete:
     cell: CompleteObjects
+  mesh:
+    cell: MeshObjects
   write:
     cell: CompletionWriter
   log:
@@ -31,5 +35,8 @@ connections:
   - tabletop.labels -> [classify.labels, complete.labels, write.labels]
   - tabletop.plane -> complete.plane
   - classify.summary -> [complete.boundaries, log.value]
-  - complete.completions -> write.completions
+  - complete.completions -> [write.completions, mesh.completions]
+  - tabletop.cloud -> mesh.cloud
+  - tabletop.labels -> mesh.labels
+  - mesh.meshes -> write.meshes
   - complete.report -> write.report

@@ -196,6 +196,33 @@ def _surface_samples(mesh: Any, pose: np.ndarray, n: int = 20000) -> np.ndarray:
     return np.asarray(m.sample_points_uniformly(n).points)
 
 
+def hole_fill_timing(sizes: tuple[int, ...] = (24, 48, 100), repeats: int = 5
+                     ) -> dict[int, float]:
+    """Median ms to close and fair one hole of each size (boundary edges), cut out of a
+    sphere mesh; MeshLab's one-off start-up is paid before timing."""
+    from cells.o3d import open3d as o3d
+    from cells.occlusion.meshing import boundary_loops, fill_holes
+    from cells.types import Mesh
+    out = {}
+    for n in sizes:
+        m = o3d.geometry.TriangleMesh.create_sphere(0.05, resolution=n // 2)
+        v, f = np.asarray(m.vertices), np.asarray(m.triangles)
+        ring = np.sort(np.unique(np.round(v[:, 2], 9)))[-2]  # the first ring below the pole
+        cap = v[f][:, :, 2].min(axis=1) >= ring - 1e-9  # the cap's fan: that ring opens
+        mesh = Mesh(v, f[~cap])
+        edges = [len(loop) for loop in boundary_loops(mesh.triangles)]
+        assert edges == [n], (n, edges)
+        fill_holes(mesh, n)
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            closed = fill_holes(mesh, n)
+            times.append((time.perf_counter() - t0) * 1e3)
+        assert not boundary_loops(closed.triangles)
+        out[n] = float(np.median(times))
+    return out
+
+
 def evaluate_mosd(files: list[Path]) -> dict[str, float]:
     from cells.io.pcd import read_pcd
     tp = fp = fn = 0
@@ -231,6 +258,7 @@ def main(argv: list[str] | None = None) -> int:
     sim, ms = evaluate_sim(opts.scenes, opts.seed)
     mosd = evaluate_mosd([p for p in opts.mosd if p.exists()])
     comp = evaluate_completion(opts.scenes, opts.seed)
+    holes = hole_fill_timing()
     print(f"{opts.scenes} simulated occlusion scenes, boundary pixels by class:")
     for name, s in sim.items():
         print(f"  {name:9s} P {s['P']:.3f}  R {s['R']:.3f}  F {s['F']:.3f}  "
@@ -243,8 +271,11 @@ def main(argv: list[str] | None = None) -> int:
           f"{1000 * comp['chamfer_after']:.1f} mm ({100 * comp['reduction']:.0f}% less), "
           f"F@5mm {comp['f5_before']:.3f} → {comp['f5_after']:.3f}; false fill "
           f"{1e4 * comp['false_fill_area']:.1f} cm² (farther than 1 cm from the truth)")
+    print("hole filling and fairing, median ms by hole size (edges): " + ", ".join(
+        f"{n}: {ms_:.1f}" for n, ms_ in holes.items()))
     if opts.json:
-        print(json.dumps({"boundary_f": {k: v["F"] for k, v in sim.items()},
+        print(json.dumps({"hole_fill_ms": holes,
+                          "boundary_f": {k: v["F"] for k, v in sim.items()},
                           "boundary": sim, "mosd_occluded": mosd, "ms_per_frame": ms,
                           "chamfer_before": comp["chamfer_before"],
                           "chamfer_after": comp["chamfer_after"],

@@ -294,12 +294,16 @@ class CompleteObjects(Cell):
 
 class CompletionWriter(FrameFileSink):
     """Write ``<prefix>NNNNNN_<label>.ply`` per object (its points and the added ones,
-    the added coloured red) and ``<prefix>NNNNNN.json`` with the report."""
+    the added coloured red), its repaired mesh when meshes are connected, and
+    ``<prefix>NNNNNN.json`` with the report."""
 
     inputs = (Input("cloud", PointCloud, "organized, camera frame, metres"),
               Input("labels", np.ndarray, "(H, W) object labels"),
               Input("completions", list, "Completion per object"),
-              Input("report", list, "per object report"))
+              Input("report", list, "per object report"),
+              Input("meshes", list, "ObjectMesh per object: written as "
+                    "<prefix>NNNNNN_<label>_mesh.ply, holes in the report",
+                    default=None))
 
     class Params(Params):
         prefix: str = Field("repaired/frame_", description="File name prefix in the run "
@@ -308,7 +312,7 @@ class CompletionWriter(FrameFileSink):
         _prefix = field_validator("prefix")(classmethod(lambda cls, v: check_prefix(v)))
 
     def process(self, cloud: PointCloud, labels: np.ndarray, completions: list,
-                report: list) -> None:
+                report: list, meshes: list | None) -> None:
         import json
 
         from cells.o3d import open3d as o3d
@@ -325,5 +329,13 @@ class CompletionWriter(FrameFileSink):
             path = base.with_name(f"{base.name}_{c.label}.ply")
             path.parent.mkdir(parents=True, exist_ok=True)
             o3d.io.write_point_cloud(str(path), pc)
+        report = [dict(r) for r in report]
+        for m in meshes or []:
+            path = base.with_name(f"{base.name}_{m.label}_mesh.ply")
+            path.parent.mkdir(parents=True, exist_ok=True)
+            o3d.io.write_triangle_mesh(str(path), m.mesh.to_open3d())
+            for r in report:
+                if r["label"] == m.label:
+                    r["mesh"] = m.as_dict()
         atomic_write_text(base.with_name(base.name + ".json"), json.dumps(report, indent=1))
         self.advance()
