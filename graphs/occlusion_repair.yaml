@@ -6,8 +6,8 @@ doc: >
   a nearer surface, or missing data (missing regions grown across to what lies beyond);
   each object completed with an upright primitive (box, cylinder, sphere) standing on the
   support plane, kept only where the depth image does not contradict it (nothing is added
-  where the sensor saw through); each object's points and completion meshed (Poisson;
-  --set mesh.method=ball_pivoting or marching_cubes on the MLS surface), holes found as
+  where the sensor saw through); each object's points and completion meshed (marching
+  cubes on the MLS surface; --set mesh.method=poisson or ball_pivoting), holes found as
   boundary loops, those up to 100 edges filled and faired. Writes per frame per object a
   PLY of its points (the added ones red) and of its mesh, a JSON report (prior, area
   added, boundary pixels per class, holes), and boundaries.jsonl.

@@ -1,10 +1,10 @@
 """Meshing an object's points, finding its holes as boundary loops, and filling them.
 
-Meshing methods (the ``method`` param, so they swap): ``poisson`` (screened Poisson,
-Kazhdan & Hoppe 2013, Open3D; low-density vertices trimmed), ``ball_pivoting``
-(Bernardini et al. 1999, Open3D), and ``marching_cubes`` on the algebraic point set
-surface — a moving-least-squares surface of the points (Guennebaud & Gross 2007) — with
-MeshLab (``pymeshlab``), the grid method. Holes are loops of edges used by one triangle
+Meshing methods (the ``method`` param, so they swap): ``marching_cubes`` on the algebraic
+point set surface — a moving-least-squares surface of the points (Guennebaud & Gross
+2007) — with MeshLab (``pymeshlab``), the grid method and the default; ``poisson``
+(screened Poisson, Kazhdan & Hoppe 2013, Open3D; low-density vertices trimmed; about
+0.4 s an object) and ``ball_pivoting`` (Bernardini et al. 1999, Open3D). Holes are loops of edges used by one triangle
 only; those up to ``max_hole_edges`` edges are closed with MeshLab's hole filling
 (triangulation of the loop in the manner of Liepa 2003) and the patch is faired by
 Laplacian smoothing of its new vertices.
@@ -79,7 +79,12 @@ def reconstruct(points: np.ndarray, method: Method, spacing: float) -> Mesh:
         m = ms.current_mesh()
         return Mesh(m.vertex_matrix(), m.face_matrix())
     pc.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(4 * spacing, 30))
-    pc.orient_normals_consistent_tangent_plane(10)
+    # Outwards from the centre: table-top objects are near star-shaped, and Open3D's
+    # tangent-plane propagation can run for many minutes on ragged completions.
+    pts, nrm = np.asarray(pc.points), np.asarray(pc.normals)
+    flip = np.einsum("ij,ij->i", nrm, pts - pts.mean(axis=0)) < 0
+    nrm[flip] *= -1
+    pc.normals = o3d.utility.Vector3dVector(nrm)
     if method == "ball_pivoting":
         radii = o3d.utility.DoubleVector([1.5 * spacing, 3 * spacing, 6 * spacing])
         mesh = o3d.geometry.TriangleMesh.create_from_point_cloud_ball_pivoting(pc, radii)
@@ -96,6 +101,8 @@ def fill_holes(mesh: Mesh, max_edges: int, fair_steps: int = 3) -> Mesh:
     import pymeshlab
     ms = pymeshlab.MeshSet()
     ms.add_mesh(pymeshlab.Mesh(mesh.vertices, mesh.triangles))
+    ms.meshing_remove_duplicate_faces()
+    ms.meshing_repair_non_manifold_edges()  # hole filling needs a manifold border
     ms.meshing_close_holes(maxholesize=max_edges + 1, newfaceselected=True)  # exclusive
     if fair_steps:
         ms.apply_coord_laplacian_smoothing(stepsmoothnum=fair_steps, selected=True)
@@ -114,7 +121,7 @@ class MeshObjects(Cell):
     outputs = (Output("meshes", list, "ObjectMesh per object"),)
 
     class Params(Params):
-        method: Method = Field("poisson", description="poisson | ball_pivoting | "
+        method: Method = Field("marching_cubes", description="poisson | ball_pivoting | "
                                "marching_cubes (on the MLS surface).")
         spacing: float = Field(0.005, gt=0, description="Point spacing meshed, metres.")
         fill: bool = Field(True, description="Close holes up to max_hole_edges.")
@@ -147,8 +154,12 @@ class MeshObjects(Cell):
             holes = [len(loop) for loop in boundary_loops(mesh.triangles)]
             left, ms = holes, 0.0
             if p.fill and holes:
+                import pymeshlab
                 t0 = time.perf_counter()
-                mesh = fill_holes(mesh, p.max_hole_edges)
+                try:
+                    mesh = fill_holes(mesh, p.max_hole_edges)
+                except pymeshlab.PyMeshLabException as err:
+                    self.warn(f"object {int(label)}: holes left open ({err})")
                 ms = (time.perf_counter() - t0) * 1e3
                 left = [len(loop) for loop in boundary_loops(mesh.triangles)]
             out.append(ObjectMesh(int(label), mesh, holes, left, ms))
