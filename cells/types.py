@@ -47,6 +47,26 @@ class Intrinsics:
         s = width / 640.0
         return cls(width, height, 580.0 * s, 580.0 * s, (width - 1) / 2.0, (height - 1) / 2.0)
 
+    @classmethod
+    def from_cloud(cls, points: np.ndarray) -> Intrinsics:
+        """The camera of an organized cloud (H, W, 3), fitted from u = fx·x/z + cx and
+        v = fy·y/z + cy on every 4th pixel; the Kinect v1's when too few are finite."""
+        h, w = points.shape[:2]
+        s = points[::4, ::4]
+        vv, uu = np.mgrid[0:h:4, 0:w:4]
+        with np.errstate(invalid="ignore"):
+            ok = np.isfinite(s).all(axis=-1) & (s[..., 2] > 0)
+        if ok.sum() < 10:
+            return cls.kinect_v1(w, h)
+        fit = []
+        for coord, pix in ((0, uu), (1, vv)):
+            a = np.column_stack([(s[..., coord] / s[..., 2])[ok], np.ones(int(ok.sum()))])
+            fit.append(np.linalg.lstsq(a, pix[ok].astype(np.float64), rcond=None)[0])
+        (fx, cx), (fy, cy) = fit
+        if fx <= 0 or fy <= 0:
+            return cls.kinect_v1(w, h)
+        return cls(w, h, float(fx), float(fy), float(cx), float(cy))
+
     @property
     def matrix(self) -> np.ndarray:
         """(3, 3) float64 camera matrix K."""

@@ -72,7 +72,7 @@ def evaluate(seed: int, frames: int, tolerance: float, sets: list[str]) -> dict[
             "odometry_drift_m": odo[-1], "odometry_max_error_m": max(odo),
             "occupied_precision": float(np.isfinite(d_occ).mean()),
             "occupied_recall": float(np.isfinite(d_true).mean()),
-            "occupied_cells": int(len(occupied)), "surface_cells": int(len(cells)),
+            "occupied_cells": len(occupied), "surface_cells": len(cells),
             "resolution": res, "ms_per_frame": {k: stats[k].total_ns * 1e-6 / len(poses)
                                                for k in ("register", "octomap")},
             "seconds": wall}

@@ -39,9 +39,9 @@ from cells.occlusion.boundaries import (
     MISSING,
     NONE,
     OCCLUDED,
-    _PRIORITY,
-    _shift,
+    PRIORITY,
     classify_boundaries,
+    shift,
 )
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -63,14 +63,14 @@ def true_classes(labels: np.ndarray, ideal_labels: np.ndarray, ideal_depth: np.n
     lab = labels.astype(np.int64)
     ideal = ideal_labels.astype(np.int64)
     for dy, dx in DIRECTIONS:
-        q_lab = _shift(lab, dy, dx, -1)
+        q_lab = shift(lab, dy, dx, -1)
         edge = inside & (q_lab != lab) & (q_lab >= 0)
         run = np.ones((h, w), bool)  # the object still there at q, q + d, …
         after = np.full((h, w), -1, np.int64)
         after_depth = np.full((h, w), np.nan, np.float32)
         for k in range(1, continues + 1):
-            ik = _shift(ideal, k * dy, k * dx, -1)
-            dk = _shift(ideal_depth, k * dy, k * dx, np.nan)
+            ik = shift(ideal, k * dy, k * dx, -1)
+            dk = shift(ideal_depth, k * dy, k * dx, np.nan)
             ends = run & (ik != lab)
             after = np.where(ends, ik, after)
             after_depth = np.where(ends, dk, after_depth)
@@ -81,7 +81,7 @@ def true_classes(labels: np.ndarray, ideal_labels: np.ndarray, ideal_depth: np.n
             cls[~run & (after >= 2) & (after != lab) & (after_depth < ideal_depth)] = \
                 OCCLUDED
         cls[~edge] = NONE
-        out = np.where(_PRIORITY[cls] > _PRIORITY[out], cls, out)
+        out = np.where(PRIORITY[cls] > PRIORITY[out], cls, out)
     return out
 
 
@@ -137,14 +137,14 @@ def chamfer(pred: np.ndarray, true: np.ndarray, at: float = 0.005) -> tuple[floa
 def evaluate_completion(scenes: int, seed: int, hidden: float = 0.2) -> dict[str, Any]:
     """Chamfer and F-score (5 mm) of each object's points before and after completion
     against its true complete surface, on simulated occlusion scenes."""
+    from scipy.spatial import cKDTree
+
     from cells.features.normals import OrganizedNormals
     from cells.occlusion.completion import complete_object
     from cells.segmentation.cells import SupportPlane
     from cells.sim.families import make_scene
     from cells.sim.kinect_model import KinectNoise
     from cells.sim.render import SceneRenderer
-    from cells.types import PointCloud
-    from scipy.spatial import cKDTree
     rows, false_area, ms = [], 0.0, []
     for k in range(scenes):
         renderer = SceneRenderer(make_scene("occlusion", seed + k))
@@ -233,8 +233,8 @@ def evaluate_mosd(files: list[Path]) -> dict[str, float]:
         z = cloud.points[..., 2]
         truth = np.zeros(objects.shape, bool)
         for dy, dx in DIRECTIONS:
-            q = _shift(objects, dy, dx, -1)
-            zq = _shift(z, dy, dx, np.nan)
+            q = shift(objects, dy, dx, -1)
+            zq = shift(z, dy, dx, np.nan)
             with np.errstate(invalid="ignore"):
                 truth |= (objects >= 2) & (q >= 2) & (q != objects) & (zq < z)
         pred = classify_boundaries(cloud.points, objects).classes == OCCLUDED

@@ -27,7 +27,6 @@ import numpy as np
 
 from cells.sim.families import make_scene
 from cells.sim.render import SceneRenderer
-from cells.sim.kinect_model import KinectNoise
 from graphkit import RunContext, load_graph
 from graphkit.build import Override
 from graphkit.schedulers import ABSENT, SequentialScheduler
@@ -36,11 +35,6 @@ ROOT = Path(__file__).resolve().parents[1]
 STAGES = ["half", "smooth", "planes", "structure", "parts", "recognize"]
 
 
-def visible(scene: Any) -> dict[str, tuple[int, float]]:
-    """Object name → (visible pixels, visible fraction), from a noise-free render."""
-    objs = SceneRenderer(scene).objects()  # cached per renderer; cheap beside the run
-    names = [o.name for o in scene.objects if o.role == "object"]
-    return {n: (o.pixels, o.visible_fraction) for n, o in zip(names, objs)}
 
 
 def select(seed: int, min_pixels: int, tables: int, empty: int, chairs: int
@@ -51,14 +45,12 @@ def select(seed: int, min_pixels: int, tables: int, empty: int, chairs: int
     while (len(out["table"]) < tables or len(out["empty"]) < empty
            or len(out["chair"]) < chairs):
         scene = make_scene("office", s)
-        vis = visible(scene)
-        cat = {o.name: o.category for o in scene.objects}
-        table_px = [vis[n][0] for n in vis if cat[n] == "table"]
+        truths = SceneRenderer(scene).objects()  # noise-free: pixels, visible fraction
+        table_px = [o.pixels for o in truths if o.category == "table"]
         if max(table_px, default=0) >= min_pixels and len(out["table"]) < tables:
             out["table"].append(s)
         elif max(table_px, default=0) == 0 and len(out["empty"]) < empty:
             out["empty"].append(s)
-        truths = SceneRenderer(scene).objects()
         camera = scene.camera.model_dump()
         if (any(required_chair(o, camera, min_pixels) for o in truths)
                 and len(out["chair"]) < chairs):

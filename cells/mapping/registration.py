@@ -23,7 +23,6 @@ from pydantic import Field
 from cells.types import PointCloud, RGBDFrame
 from graphkit import Cell, Input, Output, Params
 
-
 MIN_POINTS = 10  # fewer usable points in a frame: no registration, no fusion
 
 

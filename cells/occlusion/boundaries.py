@@ -31,12 +31,12 @@ import numpy as np
 from pydantic import Field
 from scipy import ndimage
 
-from cells.types import PointCloud
+from cells.types import Intrinsics, PointCloud
 from graphkit import Cell, Input, Output, Params
 
 NONE, CONTOUR, OCCLUDED, MISSING = 0, 1, 2, 3
 CLASS_NAMES = {CONTOUR: "contour", OCCLUDED: "occluded", MISSING: "missing"}
-_PRIORITY = np.array([0, 1, 3, 2])  # NONE < CONTOUR < MISSING < OCCLUDED
+PRIORITY = np.array([0, 1, 3, 2])  # NONE < CONTOUR < MISSING < OCCLUDED
 DIRECTIONS = ((0, 1), (0, -1), (1, 0), (-1, 0))
 
 
@@ -66,7 +66,7 @@ class Boundaries:
                 **image_preview(self.classes.astype(np.uint32), "labels")}
 
 
-def _shift(a: np.ndarray, dy: int, dx: int, fill: Any) -> np.ndarray:
+def shift(a: np.ndarray, dy: int, dx: int, fill: Any) -> np.ndarray:
     """b[y, x] = a[y + dy, x + dx] (``fill`` outside the image)."""
     out = np.full_like(a, fill)
     h, w = a.shape
@@ -79,17 +79,9 @@ def _shift(a: np.ndarray, dy: int, dx: int, fill: Any) -> np.ndarray:
 
 
 def focal_length(points: np.ndarray) -> float:
-    """The horizontal focal length (pixels) of an organized cloud, from u = f·x/z + c
-    fitted on a sample of its pixels (580 for 640 px wide when it cannot be fitted)."""
-    h, w = points.shape[:2]
-    sample = points[::8, ::8]
-    u = np.broadcast_to(np.arange(0, w, 8, dtype=np.float64), sample.shape[:2])
-    ok = np.isfinite(sample).all(axis=-1) & (sample[..., 2] > 0)
-    if ok.sum() < 10:
-        return 580.0 * w / 640.0
-    a = np.column_stack([(sample[..., 0] / sample[..., 2])[ok], np.ones(int(ok.sum()))])
-    f, _ = np.linalg.lstsq(a, u[ok], rcond=None)[0]
-    return float(f) if f > 0 else 580.0 * w / 640.0
+    """The horizontal focal length (pixels) of an organized cloud
+    (``Intrinsics.from_cloud``)."""
+    return Intrinsics.from_cloud(points).fx
 
 
 def classify_boundaries(points: np.ndarray, objects: np.ndarray, jump: float = 0.01,
@@ -114,8 +106,8 @@ def classify_boundaries(points: np.ndarray, objects: np.ndarray, jump: float = 0
     inside = (obj >= 2) & valid
     missing_regions, _ = ndimage.label(~valid)
     for dy, dx in DIRECTIONS:
-        q_obj = _shift(obj, dy, dx, -1)
-        q_valid = _shift(valid, dy, dx, False)
+        q_obj = shift(obj, dy, dx, -1)
+        q_valid = shift(valid, dy, dx, False)
         on_edge = inside & (q_obj != obj)
         ys, xs = np.nonzero(on_edge)
         if not len(ys):
@@ -184,7 +176,7 @@ def classify_boundaries(points: np.ndarray, objects: np.ndarray, jump: float = 0
                             for r, o in zip(regions, lab[idx])]
         cls[todo] = result
         current = classes[ys, xs]
-        classes[ys, xs] = np.where(_PRIORITY[cls] > _PRIORITY[current], cls, current)
+        classes[ys, xs] = np.where(PRIORITY[cls] > PRIORITY[current], cls, current)
     return Boundaries(classes, np.where(classes > 0, obj, 0))
 
 

@@ -27,7 +27,7 @@ from cells.recognition.describe import describe
 from cells.segmentation.plane import Plane
 from cells.sinks.base import FrameFileSink
 from cells.sinks.paths import check_prefix
-from cells.types import PointCloud
+from cells.types import Intrinsics, PointCloud
 from graphkit import Cell, Input, Output, Params
 
 
@@ -50,21 +50,9 @@ class Completion:
 
 
 def pinhole(points: np.ndarray) -> tuple[float, float, float, float]:
-    """(fx, fy, cx, cy) of an organized cloud (H, W, 3), fitted from u = fx·x/z + cx and
-    v = fy·y/z + cy on a sample of its pixels."""
-    h, w = points.shape[:2]
-    s = points[::4, ::4]
-    vv, uu = np.mgrid[0:h:4, 0:w:4]
-    ok = np.isfinite(s).all(axis=-1) & (s[..., 2] > 0)
-    if ok.sum() < 10:
-        f = 580.0 * w / 640.0
-        return f, f, (w - 1) / 2, (h - 1) / 2
-    out = []
-    for coord, pix in ((0, uu), (1, vv)):
-        a = np.column_stack([(s[..., coord] / s[..., 2])[ok], np.ones(int(ok.sum()))])
-        out.append(np.linalg.lstsq(a, pix[ok].astype(np.float64), rcond=None)[0])
-    (fx, cx), (fy, cy) = out
-    return float(fx), float(fy), float(cx), float(cy)
+    """(fx, fy, cx, cy) of an organized cloud (H, W, 3) (``Intrinsics.from_cloud``)."""
+    k = Intrinsics.from_cloud(points)
+    return k.fx, k.fy, k.cx, k.cy
 
 
 def _grid(a: np.ndarray, b: np.ndarray, spacing: float) -> np.ndarray:
@@ -158,7 +146,7 @@ def complete_object(obj_points: np.ndarray, label: int, cloud_points: np.ndarray
     it was seen in; ``up``·p + ``plane_offset`` = 0 is the support plane. Points apart
     from the object's main body (mixed pixels between it and the background) are left
     out of the fit: the largest cluster of points closer than ``link`` is kept."""
-    from cells.office.parts import euclidean_clusters
+    from cells.segmentation.clusters import euclidean_clusters
     clusters = euclidean_clusters(obj_points, link, 1)
     if clusters:
         obj_points = obj_points[clusters[0]]
@@ -247,7 +235,7 @@ def _as_dict(c: Completion, boundary: dict[str, int] | None) -> dict[str, Any]:
     return {"label": c.label, "primitive": c.primitive,
             "params": {k: np.round(np.asarray(v, np.float64), 5).tolist()
                        for k, v in c.params.items()},
-            "added_points": int(len(c.added)), "added_area_m2": round(c.added_area, 6),
+            "added_points": len(c.added), "added_area_m2": round(c.added_area, 6),
             "boundary_pixels": boundary or {}}
 
 

@@ -60,8 +60,8 @@ class ObjectMesh:
     fill_ms: float = 0.0
 
     def as_dict(self) -> dict[str, Any]:
-        return {"label": self.label, "vertices": int(len(self.mesh.vertices)),
-                "triangles": int(len(self.mesh.triangles)), "holes": self.holes,
+        return {"label": self.label, "vertices": len(self.mesh.vertices),
+                "triangles": len(self.mesh.triangles), "holes": self.holes,
                 "left_open": self.left_open, "fill_ms": round(self.fill_ms, 2)}
 
 

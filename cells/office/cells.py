@@ -210,7 +210,7 @@ class FurnitureObject:
                 "camera_center": np.round(self.camera_center, 4).tolist()}
 
 
-def upright_box(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+def footprint_box(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     """Centre, size (length, width, height) and yaw (radians) of world points (N, 3)."""
     xy = points[:, :2]
     c = xy.mean(axis=0)
@@ -261,13 +261,13 @@ class RecognizeFurniture(Cell):
         out: list[FurnitureObject] = []
         for m in sorted(matches, key=lambda m: -m.score):
             pts = np.concatenate([by_id[i].points for i in m.roles])
-            centre, size, yaw = upright_box(pts)
+            centre, size, yaw = footprint_box(pts)
             same = next((o for o in out if o.cls == m.name and np.linalg.norm(
                 o.center[:2] - centre[:2]) < self.params.merge_distance), None)
             if same is not None:
                 same.parts.update(m.roles)
                 pts = np.concatenate([by_id[i].points for i in same.parts])
-                same.center, same.size, same.yaw = upright_box(pts)
+                same.center, same.size, same.yaw = footprint_box(pts)
                 same.camera_center = cam[:3, :3] @ same.center + cam[:3, 3]
                 continue
             out.append(FurnitureObject(m.name, m.score, dict(m.roles), centre, size, yaw,

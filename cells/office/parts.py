@@ -16,10 +16,10 @@ from typing import Any
 
 import numpy as np
 from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from cells.office.structure import Structure
+from cells.segmentation.clusters import euclidean_clusters
 from cells.segmentation.range_planes import PlaneSegments
 
 KINDS = ("vertical_plane", "horizontal_plane", "vertical_stick", "horizontal_strip", "blob")
@@ -157,21 +157,6 @@ def merge_sticks(parts: list[FurniturePart], gap: float, reach: float, narrow: f
     for i in sticks:
         out.setdefault(root(i), []).append(i)
     return list(out.values())
-
-
-def euclidean_clusters(points: np.ndarray, tolerance: float, min_size: int
-                       ) -> list[np.ndarray]:
-    """Index arrays of the clusters (points closer than ``tolerance`` linked), largest
-    first, at least ``min_size`` points."""
-    if len(points) < min_size:
-        return []
-    pairs = cKDTree(points).query_pairs(tolerance, output_type="ndarray")
-    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])),
-                       shape=(len(points), len(points)))
-    _, comp = connected_components(graph, directed=False)
-    sizes = np.bincount(comp)
-    order = np.argsort(-sizes)
-    return [np.flatnonzero(comp == c) for c in order if sizes[c] >= min_size]
 
 
 def describe_part(pid: int, kind: str, pixels: np.ndarray, world: np.ndarray,

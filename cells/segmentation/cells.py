@@ -188,19 +188,14 @@ class EuclideanClustering(Cell):
 
     def process(self, cloud: PointCloud, mask: np.ndarray, plane: Plane | None
                 ) -> dict[str, Any]:
-        from scipy.sparse import coo_matrix
-        from scipy.sparse.csgraph import connected_components
-        from scipy.spatial import cKDTree
+        from cells.segmentation.clusters import euclidean_components
         p = self.params
         idx = np.flatnonzero(mask.reshape(-1) & cloud.valid_mask().reshape(-1))
         objects = np.zeros(len(cloud), np.int64)
         if len(idx):
             pts = cloud.points.reshape(-1, 3)[idx]
             radius = p.tolerance * (float(np.median(pts[:, 2])) if p.range_scaled else 1.0)
-            pairs = cKDTree(pts).query_pairs(radius, output_type="ndarray")
-            graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])),
-                               shape=(len(idx), len(idx)))
-            _, comp = connected_components(graph, directed=False)
+            comp = euclidean_components(pts, radius)
             sizes = np.bincount(comp)
             order = np.argsort(-sizes)
             rank = np.zeros(len(sizes), np.int64)
