@@ -206,8 +206,13 @@ class EuclideanClustering(Cell):
 
 
 class UpsampleLabels(Cell):
-    """Labels computed on a down-sampled organized cloud, spread back to full resolution
-    (each full-resolution pixel takes its coarse pixel's label; NaN pixels get 0)."""
+    """Labels computed on a down-sampled organized cloud, spread back to full resolution.
+
+    The coarse pixel (i, j) is the full-resolution pixel (s·i, s·j) (OrganizedDownsample).
+    Every full-resolution pixel takes the label of whichever of its (up to four)
+    surrounding coarse samples is nearest in depth — a depth-guided (joint bilateral)
+    upsampling, so object borders follow the full-resolution depth edges instead of
+    s × s blocks. NaN pixels get 0."""
 
     inputs = (Input("labels", np.ndarray, "coarse (h, w) labels"),
               Input("cloud", PointCloud, "the full-resolution organized cloud"))
@@ -220,13 +225,32 @@ class UpsampleLabels(Cell):
             self.warn(f"labels of shape {labels.shape} do not fit a cloud of shape "
                       f"{cloud.shape}: all 0")
             return {"labels": np.zeros(cloud.shape, np.uint32)}
-        h, w = cloud.shape
-        sy, sx = -(-h // labels.shape[0]), -(-w // labels.shape[1])
-        rows = np.minimum(np.arange(h) // sy, labels.shape[0] - 1)
-        cols = np.minimum(np.arange(w) // sx, labels.shape[1] - 1)
-        full = labels.astype(np.uint32, copy=False)[rows[:, None], cols[None, :]]
-        full[~cloud.valid_mask()] = 0
-        return {"labels": full}
+        return {"labels": depth_guided_upsample(labels.astype(np.uint32, copy=False),
+                                                cloud.points[..., 2])}
+
+
+def depth_guided_upsample(labels: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """(H, W) labels from coarse (h, w) ``labels`` sampled at every s-th pixel of the
+    full-resolution depth ``z`` (metres, NaN invalid): each pixel takes the label of the
+    surrounding coarse sample nearest in depth; 0 where z is NaN."""
+    h, w = z.shape
+    sy, sx = -(-h // labels.shape[0]), -(-w // labels.shape[1])
+    rows0 = np.minimum(np.arange(h) // sy, labels.shape[0] - 1)
+    cols0 = np.minimum(np.arange(w) // sx, labels.shape[1] - 1)
+    rows1 = np.minimum(rows0 + (np.arange(h) % sy > 0), labels.shape[0] - 1)
+    cols1 = np.minimum(cols0 + (np.arange(w) % sx > 0), labels.shape[1] - 1)
+    zc = z[:labels.shape[0] * sy:sy, :labels.shape[1] * sx:sx]
+    zc = np.where(np.isfinite(zc), zc, np.float32(np.inf)).astype(np.float32)
+    zf = np.where(np.isfinite(z), z, np.float32(0)).astype(np.float32)
+    best = labels[rows0[:, None], cols0[None, :]]
+    best_d = np.abs(zc[rows0[:, None], cols0[None, :]] - zf)
+    for rr, cc in ((rows0, cols1), (rows1, cols0), (rows1, cols1)):
+        d = np.abs(zc[rr[:, None], cc[None, :]] - zf)
+        closer = d < best_d
+        best = np.where(closer, labels[rr[:, None], cc[None, :]], best)
+        best_d = np.minimum(d, best_d)
+    best[~np.isfinite(z)] = 0
+    return best
 
 
 class AttachLabels(Cell):

@@ -6,8 +6,11 @@ inwards. A part B joins a neighbouring part A (touching in the image within ``ga
 pixels) when B lies within A's height range above the support plane (± ``tolerance``)
 and either most of B's footprint on the plane falls inside A's footprint (an inside, a
 lid, a bowl's inner wall; a round A's footprint is its fitted circle) or B is small next
-to A's object (a handle, under ``small_share`` of its points). Stacked objects are not merged: the upper one lies above the lower one's
-height range. Parts merge into the largest first, transitively.
+to A's object (a handle, under ``small_share`` of its points) — and in both cases B touches A
+in space: at least ``min_contact`` of B's points lie within ``contact`` of A's (a handle
+grows out of its mug; a small object beside a big one only meets it in the image).
+Stacked objects are not merged: the upper one lies above the lower one's height range.
+Parts merge into the largest first, transitively.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from typing import Any
 import numpy as np
 from pydantic import Field
 from scipy import ndimage
+from scipy.spatial import cKDTree
 
 from cells.recognition.describe import fit_circle
 from cells.segmentation.plane import Plane, _plane_basis, inside_hull, plane_hull
@@ -50,6 +54,15 @@ def _inside_footprint(a: np.ndarray, b: np.ndarray, plane: Plane, tol: float) ->
     return float(inside_hull(b, plane.normal, hull).mean()) if len(hull) >= 3 else 0.0
 
 
+def _touching(part: dict[str, Any], points: np.ndarray, contact: float) -> int:
+    """How many of ``points`` (N, 3) lie within ``contact`` metres of ``part``'s points
+    (its KD-tree is built once and kept in the part's record)."""
+    if "tree" not in part:
+        part["tree"] = cKDTree(part["all"])
+    d, _ = part["tree"].query(points, distance_upper_bound=contact)
+    return int(np.isfinite(d).sum())
+
+
 class MergeParts(Cell):
     """Merge surface parts into objects (labels stay 0 none, 1 plane, 2.. objects)."""
 
@@ -66,6 +79,10 @@ class MergeParts(Cell):
         small_share: float = Field(0.2, gt=0, le=1, description="A part this small "
                                    "next to a bigger object (share of its points) joins "
                                    "it.")
+        contact: float = Field(0.01, gt=0, description="Points of two parts this close "
+                               "(metres) touch.")
+        min_contact: int = Field(30, ge=1, description="Touching points a part needs "
+                                 "to join its neighbour.")
 
     def process(self, cloud: PointCloud, labels: np.ndarray, plane: Plane | None
                 ) -> dict[str, Any]:
@@ -88,7 +105,7 @@ class MergeParts(Cell):
                 continue
             h = heights[idx]
             info[k] = {"size": len(idx), "lo": float(h.min()), "hi": float(h.max()),
-                       "pts": pts[idx][:: max(1, len(idx) // 400)]}
+                       "pts": pts[idx][:: max(1, len(idx) // 400)], "all": pts[idx]}
         parent = list(range(n + 1))
 
         def root(k: int) -> int:
@@ -113,7 +130,8 @@ class MergeParts(Cell):
             _, lo, hi = group[root(big)]
             if B["lo"] < lo - p.tolerance or B["hi"] > hi + p.tolerance:
                 continue
-            joins = group[root(small)][0] < p.small_share * group[root(big)][0]
+            joins = (group[root(small)][0] < p.small_share * group[root(big)][0]
+                     and _touching(A, B["all"], p.contact) >= p.min_contact)
             if not joins:
                 joins = _inside_footprint(A["pts"], B["pts"], plane,
                                           p.tolerance) >= p.inside_share

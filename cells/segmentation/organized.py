@@ -18,6 +18,10 @@ import numpy as np
 from scipy import ndimage
 
 
+FRINGE_CONTACT = 0.6
+"""A fringe joins its segment when at least this × √(its size) of its pixels touch it."""
+
+
 def depth_breaks(points: np.ndarray, jump: float, slope_ratio: float = 0.0) -> np.ndarray:
     """bool (H, W): pixels beside a depth step larger than ``jump``·z.
 
@@ -89,11 +93,16 @@ def label_segments(mask: np.ndarray, cut: np.ndarray, points: np.ndarray, min_si
     rest, m = ndimage.label(mask & (labels == 0))
     if m:
         rest_sizes = np.bincount(rest.ravel(), minlength=m + 1)
-        big_rest = rest_sizes >= min_size
-        # a fringe of an existing segment (touching it at a similar depth) is not an
-        # object; a region that meets a segment only across a depth jump is one (an
-        # object partly hidden behind another keeps its own label)
-        big_rest[_fringes(rest, labels, points[..., 2], jump)] = False
+        # A fringe of a segment (touching it at a similar depth along a border: the steep
+        # face of a box whose every pixel was cut) joins that segment; one that hangs on
+        # by a few pixels is clutter and dropped; a region that meets segments only
+        # across depth jumps is an object of its own (one partly hidden behind another
+        # keeps its own label), when it is big enough.
+        owner, contact = _fringe_owner(rest, m, labels, points[..., 2], jump)
+        attached = contact >= FRINGE_CONTACT * np.sqrt(rest_sizes)
+        joined = np.where(attached, owner, 0)[rest]
+        labels = np.where(joined > 0, joined, labels)
+        big_rest = (rest_sizes >= min_size) & (contact == 0)
         big_rest[0] = False
         if big_rest.any():
             ids = np.zeros(m + 1, labels.dtype)
@@ -110,12 +119,14 @@ def label_segments(mask: np.ndarray, cut: np.ndarray, points: np.ndarray, min_si
     return rank[labels]
 
 
-def _fringes(rest: np.ndarray, labels: np.ndarray, z: np.ndarray, jump: float
-             ) -> np.ndarray:
-    """Ids of ``rest`` regions touching a labelled pixel (4-neighbours, or diagonal) at a
-    depth within ``jump`` × depth."""
+def _fringe_owner(rest: np.ndarray, m: int, labels: np.ndarray, z: np.ndarray, jump: float
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """For each ``rest`` region (ids 1..m): the segment it touches most often (4- or
+    diagonal neighbours at a depth within ``jump`` × depth; 0 where it touches none), and
+    how many of its pixels share an edge with one. Both (m + 1,) int."""
     zf = np.where(np.isfinite(z), z, np.float32(np.inf))
-    fringe = np.zeros(rest.shape, bool)
+    pairs_r, pairs_l = [], []
+    touching = np.zeros(rest.shape, bool)
     h, w = rest.shape
     for dy, dx in ((0, 1), (0, -1), (1, 0), (-1, 0), (1, 1), (1, -1), (-1, 1), (-1, -1)):
         dst = (slice(max(0, -dy), h - max(0, dy)), slice(max(0, -dx), w - max(0, dx)))
@@ -123,8 +134,20 @@ def _fringes(rest: np.ndarray, labels: np.ndarray, z: np.ndarray, jump: float
         with np.errstate(invalid="ignore"):
             ok = ((rest[dst] > 0) & (labels[src] > 0)
                   & (np.abs(zf[src] - zf[dst]) <= jump * zf[dst]))
-        fringe[dst] |= ok
-    return np.unique(rest[fringe])
+        pairs_r.append(rest[dst][ok])
+        pairs_l.append(labels[src][ok])
+        if dy == 0 or dx == 0:
+            touching[dst] |= ok
+    owner = np.zeros(m + 1, np.int64)
+    r = np.concatenate(pairs_r).astype(np.int64)
+    if len(r):
+        base = int(labels.max()) + 1
+        key, counts = np.unique(r * base + np.concatenate(pairs_l), return_counts=True)
+        kr, kl = key // base, key % base
+        order = np.lexsort((counts, kr))  # by region, most contacts last
+        owner[kr[order]] = kl[order]
+    contact = np.bincount(rest[touching], minlength=m + 1)
+    return owner.astype(labels.dtype), contact
 
 
 def _regrow(labels: np.ndarray, mask: np.ndarray, z: np.ndarray, steps: int,
