@@ -12,7 +12,6 @@ Estimation from Organized Point Cloud Data Using Integral Images", IROS 2012.
 from __future__ import annotations
 
 import numpy as np
-from scipy.ndimage import uniform_filter
 
 
 def finite_points(points: np.ndarray) -> np.ndarray:
@@ -34,34 +33,43 @@ def organized_normals(points: np.ndarray, step: int = 2, smooth: int = 2,
     out = np.full((h, w, 3), np.nan, np.float32)
     if h <= 2 * s or w <= 2 * s:
         return out
-    inner = (slice(s, h - s), slice(s, w - s))
-    dx = p[s:h - s, 2 * s:] - p[s:h - s, :-2 * s]  # (h-2s, w-2s, 3)
-    dy = p[2 * s:, s:w - s] - p[:-2 * s, s:w - s]
-    z = p[inner][..., 2]
-    limit = np.float32(max_depth_change * 2 * s) * z
-    with np.errstate(invalid="ignore"):
-        bad = (np.abs(dx[..., 2]) > limit) | (np.abs(dy[..., 2]) > limit)
-    ax, ay, az = dx[..., 0], dx[..., 1], dx[..., 2]
-    bx, by, bz = dy[..., 0], dy[..., 1], dy[..., 2]
+    # coordinate planes: every pass below runs over contiguous (H, W) memory
+    x, y, z = (np.ascontiguousarray(p[..., i]) for i in range(3))
+    rows, cols = slice(s, h - s), slice(s, w - s)
+    ax, ay, az = (a[rows, 2 * s:] - a[rows, :-2 * s] for a in (x, y, z))  # along rows
+    bx, by, bz = (a[2 * s:, cols] - a[:-2 * s, cols] for a in (x, y, z))  # along columns
+    zc = z[rows, cols]
+    limit = np.float32(max_depth_change * 2 * s) * zc
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        bad = (np.abs(az) > limit) | (np.abs(bz) > limit)
         nx = by * az - bz * ay  # n = dy × dx
         ny = bz * ax - bx * az
         nz = bx * ay - by * ax
         norm = np.sqrt(nx * nx + ny * ny + nz * nz)
         norm[bad] = np.nan
-        pc = p[inner]
-        sign = np.where(nx * pc[..., 0] + ny * pc[..., 1] + nz * pc[..., 2] > 0,
-                        np.float32(-1), np.float32(1))  # face the camera at the origin
-        scale = sign / norm
-    comps = [nx * scale, ny * scale, nz * scale]
-    if smooth > 0:  # the direction of a window's summed unit normals is their mean's
-        size = 2 * smooth + 1
-        comps = [uniform_filter(np.nan_to_num(c, nan=0.0), size, mode="constant")
-                 for c in comps]
-        with np.errstate(invalid="ignore", divide="ignore"):
+        facing = nx * x[rows, cols] + ny * y[rows, cols] + nz * zc
+        scale = np.where(facing > 0, np.float32(-1), np.float32(1)) / norm
+        comps = [nx * scale, ny * scale, nz * scale]
+        if smooth > 0:  # the direction of a window's summed unit normals is their mean's
+            comps = [box_sum(np.nan_to_num(c, nan=0.0, copy=False), smooth) for c in comps]
             inv = 1.0 / np.sqrt(comps[0] ** 2 + comps[1] ** 2 + comps[2] ** 2)
-            comps = [c * inv for c in comps]
-    for i, c in enumerate(comps):
-        out[inner + (i,)] = c
-    out[~finite_points(p)] = np.nan
+        else:
+            inv = np.ones_like(zc)
+        inv[~np.isfinite(x[rows, cols] + y[rows, cols] + zc)] = np.nan  # no point
+        for i, c in enumerate(comps):
+            np.multiply(c, inv, out=out[rows, cols, i])
+    return out
+
+
+def box_sum(a: np.ndarray, radius: int) -> np.ndarray:
+    """Sum of a float (H, W) array over (2·radius + 1)² windows, zero outside; same
+    shape. Shifted adds, separable (faster than scipy's uniform_filter at small radii)."""
+    rows = a.copy()
+    for k in range(1, radius + 1):
+        rows[k:] += a[:-k]
+        rows[:-k] += a[k:]
+    out = rows.copy()
+    for k in range(1, radius + 1):
+        out[:, k:] += rows[:, :-k]
+        out[:, :-k] += rows[:, k:]
     return out

@@ -11,7 +11,8 @@ from typing import Any
 import numpy as np
 from pydantic import Field
 
-from cells.segmentation.organized import concave_creases, depth_breaks, label_segments
+from cells.segmentation.organized import (concave_creases, depth_breaks, label_segments,
+                                          regrow_labels)
 from cells.segmentation.plane import Plane, inside_hull, plane_hull, ransac_plane
 from cells.sim.kinect_model import dilate
 from cells.types import PointCloud, RGBDFrame
@@ -88,8 +89,9 @@ class SupportPlane(Cell):
             self.warn(f"no support plane found (best has {int(inliers.sum())} inliers, "
                       f"fewer than {p.min_inliers})")
             return {"plane": None}
-        hull = plane_hull(cloud.points[inliers], normal, offset, max_points=3000,
-                          rng=np.random.default_rng(p.seed))
+        idx = np.flatnonzero(inliers)  # an even thinning to ~3000 points keeps the outline
+        hull = plane_hull(cloud.points.reshape(-1, 3)[idx[::max(1, len(idx) // 3000)]],
+                          normal, offset)
         return {"plane": Plane(normal, offset, inliers, hull)}
 
 
@@ -151,6 +153,9 @@ class OrganizedObjectSegmentation(Cell):
                                    "changes depth evenly, an occluding edge once).")
         cut_dilation: int = Field(1, ge=0, description="Widen cuts by this many pixels "
                                   "(closes one-pixel leaks between objects).")
+        foot: float = Field(0.012, ge=0, description="Objects grow down into the band "
+                            "this far above the plane (metres) that the prism leaves out, "
+                            "over pixels whose normal is not the plane's (0: off).")
 
     def process(self, cloud: PointCloud, mask: np.ndarray, plane: Plane | None
                 ) -> dict[str, Any]:
@@ -159,14 +164,49 @@ class OrganizedObjectSegmentation(Cell):
                       "no objects")
             return {"labels": _compose(plane, np.zeros(cloud.shape, np.int32), cloud.shape)}
         p = self.params
+        objects = np.zeros(cloud.shape, np.int32)
+        rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+        if len(rows):
+            # Work on the candidates' bounding box: every stencil (breaks, creases,
+            # dilation, regrowing, feet) reaches at most ``margin`` pixels, so the labels
+            # are those of the whole image, at a fraction of the cost.
+            margin = 2 * p.crease_step + p.cut_dilation + p.regrow + FOOT_STEPS + 4
+            box = (slice(max(rows[0] - margin, 0), rows[-1] + margin + 1),
+                   slice(max(cols[0] - margin, 0), cols[-1] + margin + 1))
+            crop = PointCloud(cloud.points[box], None, cloud.normals[box])
+            objects[box] = self._segment(crop, mask[box], plane)
+        if plane is not None and not objects.any():
+            self.warn("no objects on the support plane")
+        return {"labels": _compose(plane, objects, cloud.shape)}
+
+    def _segment(self, cloud: PointCloud, mask: np.ndarray, plane: Plane | None
+                 ) -> np.ndarray:
+        p = self.params
         cut = depth_breaks(cloud.points, p.depth_jump, p.slope_ratio) | concave_creases(
             cloud.points, cloud.normals, p.crease_step, p.curvature)
         if p.cut_dilation:
             cut = dilate(cut, p.cut_dilation)
         objects = label_segments(mask, cut, cloud.points, p.min_size, p.regrow, p.depth_jump)
-        if plane is not None and not objects.any():
-            self.warn("no objects on the support plane")
-        return {"labels": _compose(plane, objects, cloud.shape)}
+        if plane is not None and p.foot > 0:
+            objects = grow_feet(objects, cloud, plane, p.foot, p.depth_jump)
+        return objects
+
+
+FOOT_STEPS = 4
+"""Pixels an object grows down into the band beside the plane (grow_feet)."""
+
+
+def grow_feet(objects: np.ndarray, cloud: PointCloud, plane: Plane, foot: float,
+              jump: float, steps: int = FOOT_STEPS) -> np.ndarray:
+    """Give each object the bottom band of its sides that lies too close to the plane for
+    the prism (under ``foot`` metres high): pixels there whose normal is tilted away from
+    the plane's (|n·up| < 0.7, not table) join a 4-neighbouring object at a depth within
+    ``jump`` × depth, ``steps`` times. Returns new (H, W) object labels."""
+    with np.errstate(invalid="ignore"):
+        h = plane.height(cloud.points)
+        tilt = np.abs(cloud.normals @ plane.normal.astype(np.float32))
+        band = (h > -foot) & (h < foot) & (tilt < 0.7)
+    return regrow_labels(objects, band | (objects > 0), cloud.points[..., 2], steps, jump)
 
 
 class EuclideanClustering(Cell):
@@ -232,25 +272,45 @@ class UpsampleLabels(Cell):
 def depth_guided_upsample(labels: np.ndarray, z: np.ndarray) -> np.ndarray:
     """(H, W) labels from coarse (h, w) ``labels`` sampled at every s-th pixel of the
     full-resolution depth ``z`` (metres, NaN invalid): each pixel takes the label of the
-    surrounding coarse sample nearest in depth; 0 where z is NaN."""
+    surrounding coarse sample nearest in depth; 0 where z is NaN. Only pixels whose
+    surrounding samples disagree need the depth test (object borders)."""
     h, w = z.shape
-    sy, sx = -(-h // labels.shape[0]), -(-w // labels.shape[1])
-    rows0 = np.minimum(np.arange(h) // sy, labels.shape[0] - 1)
-    cols0 = np.minimum(np.arange(w) // sx, labels.shape[1] - 1)
-    rows1 = np.minimum(rows0 + (np.arange(h) % sy > 0), labels.shape[0] - 1)
-    cols1 = np.minimum(cols0 + (np.arange(w) % sx > 0), labels.shape[1] - 1)
-    zc = z[:labels.shape[0] * sy:sy, :labels.shape[1] * sx:sx]
-    zc = np.where(np.isfinite(zc), zc, np.float32(np.inf)).astype(np.float32)
-    zf = np.where(np.isfinite(z), z, np.float32(0)).astype(np.float32)
-    best = labels[rows0[:, None], cols0[None, :]]
-    best_d = np.abs(zc[rows0[:, None], cols0[None, :]] - zf)
-    for rr, cc in ((rows0, cols1), (rows1, cols0), (rows1, cols1)):
-        d = np.abs(zc[rr[:, None], cc[None, :]] - zf)
-        closer = d < best_d
-        best = np.where(closer, labels[rr[:, None], cc[None, :]], best)
-        best_d = np.minimum(d, best_d)
-    best[~np.isfinite(z)] = 0
-    return best
+    ch, cw = labels.shape
+    sy, sx = -(-h // ch), -(-w // cw)
+    full = np.broadcast_to(labels[:, None, :, None], (ch, sy, cw, sx)).reshape(
+        ch * sy, cw * sx)[:h, :w]
+    full = np.ascontiguousarray(full)
+    # coarse cells whose right, lower or diagonal neighbour has another label
+    right = np.zeros((ch, cw), bool)
+    right[:, :-1] = labels[:, :-1] != labels[:, 1:]
+    down = np.zeros((ch, cw), bool)
+    down[:-1] = labels[:-1] != labels[1:]
+    diag = np.zeros((ch, cw), bool)
+    diag[:-1, :-1] = labels[:-1, :-1] != labels[1:, 1:]
+    ci, cj = np.nonzero(right | down | diag)
+    if len(ci):
+        zc = z[:ch * sy:sy, :cw * sx:sx]
+        zc = np.where(np.isfinite(zc), zc, np.inf)
+        # full-resolution pixels of those cells, off the sample itself
+        dy, dx = np.meshgrid(np.arange(sy), np.arange(sx), indexing="ij")
+        rr = (ci[:, None] * sy + dy.ravel()[None, :]).ravel()
+        cc = (cj[:, None] * sx + dx.ravel()[None, :]).ravel()
+        keep = (rr < h) & (cc < w)
+        rr, cc = rr[keep], cc[keep]
+        zp = z[rr, cc]
+        r0, c0 = rr // sy, cc // sx
+        r1 = np.minimum(r0 + (rr % sy > 0), ch - 1)
+        c1 = np.minimum(c0 + (cc % sx > 0), cw - 1)
+        best = labels[r0, c0]
+        best_d = np.abs(zc[r0, c0] - zp)
+        for ri, cj2 in ((r0, c1), (r1, c0), (r1, c1)):
+            d = np.abs(zc[ri, cj2] - zp)
+            closer = d < best_d
+            best = np.where(closer, labels[ri, cj2], best)
+            best_d = np.where(closer, d, best_d)
+        full[rr, cc] = best
+    full[~np.isfinite(z)] = 0
+    return full
 
 
 class AttachLabels(Cell):

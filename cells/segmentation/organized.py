@@ -87,7 +87,7 @@ def label_segments(mask: np.ndarray, cut: np.ndarray, points: np.ndarray, min_si
     keep[0] = False
     labels[~keep[labels]] = 0
     if regrow > 0:
-        labels = _regrow(labels, mask, points[..., 2], regrow, jump)
+        labels = regrow_labels(labels, mask, points[..., 2], regrow, jump)
     # Small objects can be cut away entirely (their border is all edge): what is left of
     # the candidates, away from every segment, forms segments of its own.
     rest, m = ndimage.label(mask & (labels == 0))
@@ -150,7 +150,7 @@ def _fringe_owner(rest: np.ndarray, m: int, labels: np.ndarray, z: np.ndarray, j
     return owner.astype(labels.dtype), contact
 
 
-def _regrow(labels: np.ndarray, mask: np.ndarray, z: np.ndarray, steps: int,
+def regrow_labels(labels: np.ndarray, mask: np.ndarray, z: np.ndarray, steps: int,
             jump: float) -> np.ndarray:
     """Give unlabelled ``mask`` pixels the label of a labelled 4-neighbour at a similar
     depth, ``steps`` times (a constrained dilation)."""

@@ -82,7 +82,8 @@ def ransac_plane(points: np.ndarray, up: np.ndarray | None, max_angle_deg: float
     n = len(points)
     if n < 3:
         return None
-    score_pts = points[rng.choice(n, size=min(sample, n), replace=False)].astype(np.float64)
+    score_pts = np.asarray(points[rng.choice(n, size=min(sample, n), replace=False)],
+                           np.float32)
     if point_normals is not None and up is not None:
         # One point and its normal make a hypothesis: draw them among the points whose
         # normal already satisfies the axis constraint (a table seen at a grazing angle
@@ -113,8 +114,9 @@ def ransac_plane(points: np.ndarray, up: np.ndarray | None, max_angle_deg: float
         normals, offsets = normals[keep], offsets[keep]
     if not len(normals):
         return None
-    dist = np.abs(score_pts @ normals.T + offsets)
-    best = int(np.argmax((dist < threshold).sum(axis=0)))
+    # scored in float32: millimetres at metres need no more, and it runs 5× faster
+    dist = np.abs(score_pts @ normals.T.astype(np.float32) + offsets.astype(np.float32))
+    best = int(np.argmax(np.count_nonzero(dist < threshold, axis=0)))
     normal, offset = normals[best], float(offsets[best])
     refine = points if n <= refine_sample else points[rng.choice(n, refine_sample,
                                                                   replace=False)]
