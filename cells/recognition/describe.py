@@ -18,7 +18,8 @@ import numpy as np
 @dataclass(eq=False)
 class ObjectDescription:
     """One object: its label, point count, centroid (m), upright box (centre, (3, 3) axes as
-    rows — height axis first — and extents, m), best primitive and all fit qualities."""
+    rows — height axis first — and extents, m), best primitive, and every primitive's fit
+    quality and parameters (recognition compares a model with its own primitive's fit)."""
 
     label: int
     points: int
@@ -30,6 +31,7 @@ class ObjectDescription:
     primitive_params: dict[str, Any]
     quality: float
     qualities: dict[str, float] = field(default_factory=dict)
+    fits: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     def __graphkit_box__(self) -> dict[str, Any]:
         """The upright box for viewers: centre, half sizes along its axes, rotation."""
@@ -48,7 +50,7 @@ class ObjectDescription:
                 "box": {"center": self.box_center.tolist(), "axes": self.box_axes.tolist(),
                         "extents": self.box_extents.tolist()},
                 "primitive": self.primitive, "primitive_params": self.primitive_params,
-                "quality": self.quality, "qualities": self.qualities}
+                "quality": self.quality, "qualities": self.qualities, "fits": self.fits}
 
 
 def upright_box(pts: np.ndarray, up: np.ndarray, base_offset: float | None
@@ -162,4 +164,5 @@ def describe(pts: np.ndarray, label: int, up: np.ndarray, plane_offset: float | 
     best_q = max(qualities.values())
     best = next(k for k in PRIMITIVES if qualities[k] >= best_q - 0.05)
     return ObjectDescription(label, len(pts), centroid, centre, axes, extents, best,
-                             fits[best][0], qualities[best], qualities)
+                             fits[best][0], qualities[best], qualities,
+                             {k: v[0] for k, v in fits.items()})

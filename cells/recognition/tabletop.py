@@ -88,9 +88,10 @@ def _observed_dims(obj: ObjectDescription, primitive: str) -> np.ndarray:
     if primitive == "box":
         e = obj.box_extents
         return np.array([e[0], max(e[1], e[2]), min(e[1], e[2])])
+    fit = obj.fits.get(primitive, obj.primitive_params if obj.primitive == primitive else {})
     if primitive == "cylinder":
-        return np.array([obj.box_extents[0], obj.primitive_params.get("radius", 0.0)])
-    return np.array([obj.primitive_params.get("radius", 0.0)])
+        return np.array([obj.box_extents[0], fit.get("radius", 0.0)])
+    return np.array([fit.get("radius", 0.0)])
 
 
 def upright_pose(obj: ObjectDescription) -> np.ndarray:
