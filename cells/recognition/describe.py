@@ -14,6 +14,8 @@ from typing import Any
 
 import numpy as np
 
+from cells.segmentation.plane import cross3
+
 
 @dataclass(eq=False)
 class ObjectDescription:
@@ -65,7 +67,7 @@ def upright_box(pts: np.ndarray, up: np.ndarray, base_offset: float | None
     seed_axis = seed_axis - (seed_axis @ up) * up
     seed_axis /= np.linalg.norm(seed_axis)
     major = _min_area_axis(flat, up, seed_axis)
-    minor = np.cross(up, major)
+    minor = cross3(up, major)
     axes = np.stack([up, major, minor])
     coords = pts @ axes.T
     lo, hi = coords.min(axis=0), coords.max(axis=0)
@@ -80,7 +82,7 @@ def _min_area_axis(flat: np.ndarray, up: np.ndarray, seed_axis: np.ndarray) -> n
     """Long side of the minimum-area rectangle around the footprint (rotating calipers
     over its convex hull: Freeman & Shapira 1975); the PCA axis if the hull fails."""
     from scipy.spatial import ConvexHull, QhullError
-    other = np.cross(up, seed_axis)
+    other = cross3(up, seed_axis)
     uv = np.column_stack([flat @ seed_axis, flat @ other])
     try:
         ring = uv[ConvexHull(uv).vertices]

@@ -15,7 +15,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from cells.recognition.describe import ObjectDescription, describe
-from cells.segmentation.plane import Plane
+from cells.segmentation.plane import Plane, cross3
 from cells.types import Detection, PointCloud
 from graphkit import Cell, Input, Output, Params
 
@@ -100,7 +100,7 @@ def upright_pose(obj: ObjectDescription) -> np.ndarray:
     pose = np.eye(4)
     up, major, _ = obj.box_axes
     pose[:3, 0], pose[:3, 2] = major, up
-    pose[:3, 1] = np.cross(up, major)
+    pose[:3, 1] = cross3(up, major)
     pose[:3, 3] = obj.box_center
     return pose
 

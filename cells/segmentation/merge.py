@@ -29,6 +29,12 @@ from graphkit import Cell, Input, Output, Params
 
 
 def _adjacent_pairs(objects: np.ndarray, gap: int) -> set[tuple[int, int]]:
+    """Pairs (a < b) of object ids within ``gap`` pixels of each other in the image."""
+    rows, cols = np.flatnonzero(objects.any(axis=1)), np.flatnonzero(objects.any(axis=0))
+    if not len(rows):
+        return set()
+    objects = objects[max(rows[0] - gap, 0):rows[-1] + gap + 1,
+                      max(cols[0] - gap, 0):cols[-1] + gap + 1]  # the objects' box
     size = 2 * gap + 1  # a square max filter, as two 1-D passes
     grown = ndimage.maximum_filter1d(ndimage.maximum_filter1d(objects, size, axis=0),
                                      size, axis=1)
@@ -93,17 +99,18 @@ class MergeParts(Cell):
         n = int(objects.max())
         flat_obj = objects.reshape(-1)
         pts = cloud.points.reshape(-1, 3)
-        heights = plane.height(pts)
         info: dict[int, dict[str, Any]] = {}
         members = np.flatnonzero(flat_obj > 0)
         members = members[np.argsort(flat_obj[members], kind="stable")]
+        heights = plane.height(pts[members])  # of the object pixels only
         bounds = np.searchsorted(flat_obj[members], np.arange(1, n + 2))
         for k in range(1, n + 1):
-            idx = members[bounds[k - 1]:bounds[k]]
-            idx = idx[np.isfinite(heights[idx])]
+            part = slice(bounds[k - 1], bounds[k])
+            finite = np.isfinite(heights[part])
+            idx = members[part][finite]
             if len(idx) < 3:
                 continue
-            h = heights[idx]
+            h = heights[part][finite]
             info[k] = {"size": len(idx), "lo": float(h.min()), "hi": float(h.max()),
                        "pts": pts[idx][:: max(1, len(idx) // 400)], "all": pts[idx]}
         parent = list(range(n + 1))

@@ -68,7 +68,7 @@ def _refit(points: np.ndarray) -> tuple[np.ndarray, float]:
 
 def ransac_plane(points: np.ndarray, up: np.ndarray | None, max_angle_deg: float,
                  threshold: float, iterations: int, rng: np.random.Generator,
-                 sample: int = 2000, refine_sample: int = 8000,
+                 sample: int = 2000, refine_sample: int = 4000,
                  offset_range: tuple[float, float] | None = None,
                  point_normals: np.ndarray | None = None
                  ) -> tuple[np.ndarray, float] | None:
@@ -118,13 +118,13 @@ def ransac_plane(points: np.ndarray, up: np.ndarray | None, max_angle_deg: float
     dist = np.abs(score_pts @ normals.T.astype(np.float32) + offsets.astype(np.float32))
     best = int(np.argmax(np.count_nonzero(dist < threshold, axis=0)))
     normal, offset = normals[best], float(offsets[best])
-    refine = points if n <= refine_sample else points[rng.choice(n, refine_sample,
-                                                                  replace=False)]
+    refine = np.asarray(points if n <= refine_sample else
+                        points[rng.choice(n, refine_sample, replace=False)], np.float64)
     for _ in range(2):  # least-squares refinement on the inliers
         inl = np.abs(refine @ normal + offset) < threshold
-        if inl.sum() < 3:
+        if np.count_nonzero(inl) < 3:
             break
-        normal, offset = _refit(refine[inl].astype(np.float64))
+        normal, offset = _refit(refine[inl])
         if offset < 0:
             normal, offset = -normal, -offset
     return normal, offset
@@ -151,10 +151,17 @@ def plane_hull(points_on_plane: np.ndarray, normal: np.ndarray, offset: float,
 
 def _plane_basis(normal: np.ndarray) -> np.ndarray:
     """(2, 3) orthonormal in-plane axes."""
-    a = np.array([1.0, 0, 0]) if abs(normal[0]) < 0.9 else np.array([0, 1.0, 0])
-    u = np.cross(normal, a)
+    n = np.asarray(normal, np.float64)
+    a = (1.0, 0.0, 0.0) if abs(n[0]) < 0.9 else (0.0, 1.0, 0.0)
+    u = cross3(n, a)
     u /= np.linalg.norm(u)
-    return np.stack([u, np.cross(normal, u)])
+    return np.array([u, cross3(n, u)])
+
+
+def cross3(a: np.ndarray, b: np.ndarray | tuple[float, float, float]) -> np.ndarray:
+    """Cross product of two 3-vectors (np.cross costs 20× more for one pair)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
 
 
 def inside_hull(points: np.ndarray, normal: np.ndarray, hull: np.ndarray) -> np.ndarray:
