@@ -4,17 +4,21 @@ For every object pixel p with a 4-neighbour q outside the object (direction d = 
 
 * q measured: the surface beyond is compared with the object's own depth just inside the
   boundary (the median of p, p − d, p − 2d). Nearer by more than ``jump``·z: the object
-  continues behind it — **occluded**. Otherwise (farther, or the support it stands on):
-  the object ends — **true contour**.
+  continues behind it — **occluded**. Otherwise, when the object itself comes back within
+  ``reappear`` pixels after q, q is a wrong reading in its own data (edge speckle) —
+  **missing**; else (farther, or the support it stands on) the object ends — **true
+  contour**.
 * q missing (NaN): the missing region is grown from q along d until a measured pixel r is
-  reached (at most ``max_gap`` pixels). r on the object itself: a hole in its data —
-  **missing**. r nearer, and the object on the shadow side of it (projector shadows fall
-  on the far surface beside a near surface's edge on the side away from the projector:
-  the left in a Kinect's image): the region is that surface's shadow falling on the
-  object, which goes on under it — **missing**. r nearer on any other side: the gap is the
-  nearer surface's lost edge pixels — **occluded**. r farther or level: the object's own
-  shadow or lost silhouette on what lies behind it — **true contour**. Nothing reached: the missing region's cluster
-  decides — mostly surrounded by the object, or at the image border: **missing**.
+  reached (at most ``max_gap`` pixels). r on the object itself and the object going on
+  for ``continues`` pixels from q: a hole in its data — **missing** (a pixel or two of it
+  and then its end: its lost silhouette — **contour**). r nearer, and the object on the
+  shadow side of it (projector shadows fall on the far surface beside a near surface's
+  edge on the side away from the projector: the left in a Kinect's image): the region is
+  that surface's shadow falling on the object, which goes on under it — **missing**. r
+  nearer on any other side: the gap is the nearer surface's lost edge pixels —
+  **occluded**. r farther or level: the object's own shadow, lost silhouette or a dropout
+  on what lies behind it — **true contour**. Nothing reached: the missing region's
+  cluster decides — mostly surrounded by the object, or at the image border: **missing**.
 
 A pixel with several outside neighbours takes the strongest class: occluded over missing
 over contour (the object goes on behind at least one of them). This is the study's
@@ -87,17 +91,20 @@ def focal_length(points: np.ndarray) -> float:
 def classify_boundaries(points: np.ndarray, objects: np.ndarray, jump: float = 0.01,
                         max_gap: int = 30, enclosed_share: float = 0.6,
                         shadow_side: str = "left", look: int = 6, min_missing: int = 3,
-                        baseline: float = 0.075) -> Boundaries:
+                        continues: int = 3, reappear: int = 2
+                        ) -> Boundaries:
     """Boundary classes of the objects (labels ≥ 2) of an organized cloud (H, W, 3).
 
     min_missing : a missing gap at least this wide can hide part of the object (narrower:
-    lost edge pixels). baseline : projector-camera distance, metres.
+    lost edge pixels). continues : pixels
+    the object must go on beyond a boundary to hide surface there. reappear : pixels after
+    a foreign measured pixel within which the object coming back makes that pixel a wrong
+    reading of it.
     jump : relative depth step that makes a surface nearer. look : pixels beyond the
     boundary over which another object's nearest depth counts. max_gap : longest walk across
     missing data, pixels. shadow_side : where projector shadows fall beside a near edge in
     the image ("left" for a Kinect, whose projector is to the right of the camera)."""
     toward_shadow_edge = 1 if shadow_side == "left" else -1  # walking +x from the shadow
-    focal = focal_length(points)
     z = points[..., 2].astype(np.float32)
     valid = np.isfinite(z)
     obj = np.asarray(objects).astype(np.int64)
@@ -136,7 +143,17 @@ def classify_boundaries(points: np.ndarray, objects: np.ndarray, jump: float = 0
                 same_surface = ok & valid[yy, xx]
             z_out = np.where(same_surface, np.fmin(z_out, z[yy, xx]), z_out)
         with np.errstate(invalid="ignore"):
-            cls[qv & (z_out < z_in * (1 - jump))] = OCCLUDED
+            occluded = qv & (z_out < z_in * (1 - jump))
+        cls[occluded] = OCCLUDED
+        # a measured pixel that is not the object, with the object going on right after
+        # it: the object's own data is wrong there (edge speckle) — **missing**
+        back = np.zeros(len(ys), bool)
+        for k in range(2, reappear + 2):
+            yy, xx = ys + k * dy, xs + k * dx
+            ok = (yy >= 0) & (yy < h) & (xx >= 0) & (xx < w)
+            yy, xx = np.clip(yy, 0, h - 1), np.clip(xx, 0, w - 1)
+            back |= ok & (obj[yy, xx] == lab) & valid[yy, xx]
+        cls[qv & ~occluded & back] = MISSING
         # across missing data: grow the NaN region along d to the first measured pixel
         todo = np.flatnonzero(~qv & (qy >= 0) & (qy < h) & (qx >= 0) & (qx < w))
         result = np.full(len(todo), -1, np.int8)  # -1 unresolved
@@ -152,22 +169,25 @@ def classify_boundaries(points: np.ndarray, objects: np.ndarray, jump: float = 0
             if hit.any():
                 zr = z[ryc[hit], rxc[hit]]
                 same = obj[ryc[hit], rxc[hit]] == lab[todo[hit]]
+                # the object beyond the gap must go on far enough to be hidden surface:
+                # a pixel or two of it and then its end is its lost silhouette
+                run = np.zeros(len(zr), np.int64)
+                going = same.copy()
+                for m in range(1, continues):
+                    ty, tx = ry[hit] + m * dy, rx[hit] + m * dx
+                    inside_img = (ty >= 0) & (ty < h) & (tx >= 0) & (tx < w)
+                    ty, tx = np.clip(ty, 0, h - 1), np.clip(tx, 0, w - 1)
+                    going &= inside_img & (obj[ty, tx] == lab[todo[hit]])
+                    run += going
+                same_hidden = same & (k + run >= continues)  # gap (k − 1), r, run
                 ref = z_in[todo[hit]]
                 nearer = zr < ref * (1 - jump)
                 gap = k - 1
                 wide = np.full(len(zr), gap >= min_missing)
-                # the projector shadow a depth step casts, in pixels: f·b·(1/z_near − 1/z_far)
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    cast = focal * baseline * np.abs(1.0 / zr - 1.0 / ref)
-                explained = gap <= cast + 2
                 # a nearer surface's shadow falls on the object (it goes on under it)
                 under_shadow = nearer & wide & (dy == 0) & (dx == toward_shadow_edge)
-                # the object's own shadow on what lies behind it: it ends here
-                own_shadow = ~nearer & wide & (dy == 0) & (dx == -toward_shadow_edge) & \
-                    explained
-                result[hit] = np.select(
-                    [same, under_shadow, nearer, ~wide | own_shadow],
-                    [MISSING, MISSING, OCCLUDED, CONTOUR], MISSING)
+                result[hit] = np.select([same_hidden, same, under_shadow, nearer],
+                                        [MISSING, CONTOUR, MISSING, OCCLUDED], CONTOUR)
         left = result < 0
         if left.any():  # the missing region's cluster decides
             idx = todo[left]
@@ -212,7 +232,6 @@ class ClassifyBoundaries(Cell):
         shadow_side: Literal["left", "right"] = Field(
             "left", description="Image side of a near edge where projector shadows fall "
             "(left for a Kinect).")
-        baseline: float = Field(0.075, gt=0, description="Projector-camera distance, m.")
 
     def process(self, cloud: PointCloud, labels: np.ndarray) -> dict[str, Any]:
         if not cloud.organized or labels.shape != cloud.shape:
@@ -224,5 +243,5 @@ class ClassifyBoundaries(Cell):
         p = self.params
         b = classify_boundaries(cloud.points, labels, p.jump, p.max_gap,
                                 shadow_side=p.shadow_side, look=p.look,
-                                min_missing=p.min_missing, baseline=p.baseline)
+                                min_missing=p.min_missing)
         return {"boundaries": b, "summary": b.summary()}

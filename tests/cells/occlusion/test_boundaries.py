@@ -62,7 +62,11 @@ def test_a_shadow_on_the_object_is_missing_and_its_own_shadow_a_contour():
     assert (right[40:80, 83] == OCCLUDED).all()  # on the other side it is no shadow
     z[20:100, 30:37], labels[20:100, 30:37] = np.nan, 0  # 10 px: more than a shadow
     classes = classify_boundaries(_cloud(z), labels).classes
-    assert (classes[40:80, 40] == MISSING).all()  # so the object may go on there
+    # what lies beyond the gap is farther: the object ends (a dropout on the background)
+    assert (classes[40:80, 40] == CONTOUR).all()
+    z[20:100, 34:37], labels[20:100, 34:37] = 1.5, 2  # object 2 again beyond the gap
+    classes = classify_boundaries(_cloud(z), labels).classes
+    assert (classes[40:80, 40] == MISSING).all()  # a hole in its data
 
 
 def test_focal_length_is_read_off_the_cloud():
