@@ -4,7 +4,9 @@ For every object pixel p with a 4-neighbour q outside the object (direction d = 
 
 * q measured: the surface beyond is compared with the object's own depth just inside the
   boundary (the median of p, p − d, p − 2d). Nearer by more than ``jump``·z: the object
-  continues behind it — **occluded**. Otherwise, when the object itself comes back within
+  continues behind it — **occluded**; so also when q is another object whose depth just
+  beyond (the median of 3 pixels) is nearer at all (``touch``: touching objects differ by
+  millimetres). Otherwise, when the object itself comes back within
   ``reappear`` pixels after q, q is a wrong reading in its own data (edge speckle) —
   **missing**; else (farther, or the support it stands on) the object ends — **true
   contour**.
@@ -28,6 +30,7 @@ a mesh a true edge and an occlusion edge look the same.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -91,7 +94,7 @@ def focal_length(points: np.ndarray) -> float:
 def classify_boundaries(points: np.ndarray, objects: np.ndarray, jump: float = 0.01,
                         max_gap: int = 30, enclosed_share: float = 0.6,
                         shadow_side: str = "left", look: int = 6, min_missing: int = 3,
-                        continues: int = 3, reappear: int = 2
+                        continues: int = 3, reappear: int = 2, touch: float = 0.002
                         ) -> Boundaries:
     """Boundary classes of the objects (labels ≥ 2) of an organized cloud (H, W, 3).
 
@@ -99,7 +102,8 @@ def classify_boundaries(points: np.ndarray, objects: np.ndarray, jump: float = 0
     lost edge pixels). continues : pixels
     the object must go on beyond a boundary to hide surface there. reappear : pixels after
     a foreign measured pixel within which the object coming back makes that pixel a wrong
-    reading of it.
+    reading of it. touch : relative depth margin by which another object right beyond the
+    boundary (medians of 3 pixels each side) must be nearer to occlude.
     jump : relative depth step that makes a surface nearer. look : pixels beyond the
     boundary over which another object's nearest depth counts. max_gap : longest walk across
     missing data, pixels. shadow_side : where projector shadows fall beside a near edge in
@@ -126,7 +130,7 @@ def classify_boundaries(points: np.ndarray, objects: np.ndarray, jump: float = 0
             yy, xx = np.clip(ys - k * dy, 0, h - 1), np.clip(xs - k * dx, 0, w - 1)
             zk = z[yy, xx]
             stack.append(np.where((obj[yy, xx] == lab) & valid[yy, xx], zk, np.nan))
-        z_in = np.nanmedian(np.stack(stack), axis=0)
+        z_in = _nanmedian(np.stack(stack))
         cls = np.full(len(ys), CONTOUR, np.uint8)
         qv = q_valid[ys, xs]
         qy, qx = ys + dy, xs + dx
@@ -142,8 +146,17 @@ def classify_boundaries(points: np.ndarray, objects: np.ndarray, jump: float = 0
             if k == 1:
                 same_surface = ok & valid[yy, xx]
             z_out = np.where(same_surface, np.fmin(z_out, z[yy, xx]), z_out)
+        # another object right beyond: which of the two is in front decides, by the
+        # medians of a few pixels on either side (touching objects differ by millimetres)
+        other = np.full((3, len(ys)), np.nan, np.float32)
+        for k in range(1, 4):
+            yy, xx = np.clip(ys + k * dy, 0, h - 1), np.clip(xs + k * dx, 0, w - 1)
+            on_other = (obj[yy, xx] == q_lab) & valid[yy, xx]
+            other[k - 1] = np.where(on_other, z[yy, xx], np.nan)
+        z_other = _nanmedian(other)
         with np.errstate(invalid="ignore"):
-            occluded = qv & (z_out < z_in * (1 - jump))
+            occluded = qv & ((z_out < z_in * (1 - jump)) |
+                             ((q_lab >= 2) & (z_other < z_in * (1 - touch))))
         cls[occluded] = OCCLUDED
         # a measured pixel that is not the object, with the object going on right after
         # it: the object's own data is wrong there (edge speckle) — **missing**
@@ -198,6 +211,13 @@ def classify_boundaries(points: np.ndarray, objects: np.ndarray, jump: float = 0
         current = classes[ys, xs]
         classes[ys, xs] = np.where(PRIORITY[cls] > PRIORITY[current], cls, current)
     return Boundaries(classes, np.where(classes > 0, obj, 0))
+
+
+def _nanmedian(stack: np.ndarray) -> np.ndarray:
+    """Median over axis 0 ignoring NaN; NaN where a column has no value (quietly)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.nanmedian(stack, axis=0)
 
 
 def _region_class(regions: np.ndarray, region: int, obj: np.ndarray, label: int,

@@ -69,6 +69,16 @@ def test_a_shadow_on_the_object_is_missing_and_its_own_shadow_a_contour():
     assert (classes[40:80, 40] == MISSING).all()  # a hole in its data
 
 
+def test_of_two_touching_objects_the_farther_one_is_occluded():
+    z = np.full((120, 160), 2.0, np.float32)
+    labels = np.ones((120, 160), np.int64)
+    z[10:50, 10:40], labels[10:50, 10:40] = 1.004, 2  # 4 mm behind its neighbour
+    z[10:50, 40:70], labels[10:50, 40:70] = 1.000, 3
+    classes = classify_boundaries(_cloud(z), labels).classes
+    assert (classes[15:45, 39] == OCCLUDED).all()
+    assert (classes[15:45, 40] == CONTOUR).all()
+
+
 def test_focal_length_is_read_off_the_cloud():
     z, _ = _scene()
     assert abs(focal_length(_cloud(z)) - 145.0) < 0.5
