@@ -6,7 +6,8 @@ doc: >
   a nearer surface, or missing data (missing regions grown across to what lies beyond);
   each object completed with an upright primitive (box, cylinder, sphere) standing on the
   support plane, kept only where the depth image does not contradict it (nothing is added
-  where the sensor saw through); each object's points and completion meshed (marching
+  where the sensor saw through) and only behind the object's occluded and missing
+  boundaries and its own far side (nothing behind a true contour); each object's points and completion meshed (marching
   cubes on the MLS surface; --set mesh.method=poisson or ball_pivoting), holes found as
   boundary loops, those up to 100 edges filled and faired. Writes per frame per object a
   PLY of its points (the added ones red) and of its mesh, a JSON report (prior, area
@@ -20,7 +21,6 @@ cells:
     args: {family: occlusion}
   classify:
     cell: ClassifyBoundaries
-    discard: [boundaries]
   complete:
     cell: CompleteObjects
   mesh:
@@ -35,6 +35,7 @@ connections:
   - tabletop.labels -> [classify.labels, complete.labels, write.labels]
   - tabletop.plane -> complete.plane
   - classify.summary -> [complete.boundaries, log.value]
+  - classify.boundaries -> complete.classes
   - complete.completions -> [write.completions, mesh.completions]
   - tabletop.cloud -> mesh.cloud
   - tabletop.labels -> mesh.labels

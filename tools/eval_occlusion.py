@@ -13,8 +13,11 @@ mOSD learn scenes with occluded objects (``--mosd``, default learn25 and learn29
 The classifier sees only depth and the object masks (the true labels here, so segmentation
 errors do not mix in). ``--json`` ends with one JSON object: ``boundary_f`` per class,
 ``boundary`` (P/R/F per class), ``mosd_occluded`` (P/R), ``ms_per_frame`` and
-``chamfer_before``, ``chamfer_after`` (mean over objects at least 20 % hidden, metres)
-and ``false_fill_area`` (m² of added surface farther than 1 cm from the true one).
+``chamfer_before``, ``chamfer_after`` (mean over objects at least 20 % hidden, metres),
+``false_fill_area`` (m² of added surface farther than 1 cm from the true one) and
+``behind_contours_area`` (m² of added surface that projects, in the image, beyond the
+object's own pixels and the regions behind its truly occluded or missing boundaries: fill
+behind true contours). ``--unrestricted`` completes behind every boundary, to compare.
 
 Completion (``cells/occlusion/completion.py``) on the same scenes: each object's measured
 points (true mask), before and after adding its shape-prior completion, against samples
@@ -134,18 +137,20 @@ def chamfer(pred: np.ndarray, true: np.ndarray, at: float = 0.005) -> tuple[floa
                                                              if p + r else 0.0)
 
 
-def evaluate_completion(scenes: int, seed: int, hidden: float = 0.2) -> dict[str, Any]:
+def evaluate_completion(scenes: int, seed: int, hidden: float = 0.2,
+                        restrict: bool = True) -> dict[str, Any]:
     """Chamfer and F-score (5 mm) of each object's points before and after completion
-    against its true complete surface, on simulated occlusion scenes."""
+    against its true complete surface, on simulated occlusion scenes. ``restrict``: as
+    the graph, complete only behind the boundaries classified occluded or missing."""
     from scipy.spatial import cKDTree
 
     from cells.features.normals import OrganizedNormals
-    from cells.occlusion.completion import complete_object
+    from cells.occlusion.completion import _observe, complete_object, hidden_region
     from cells.segmentation.cells import SupportPlane
     from cells.sim.families import make_scene
     from cells.sim.kinect_model import KinectNoise
     from cells.sim.render import SceneRenderer
-    rows, false_area, ms = [], 0.0, []
+    rows, false_area, behind_area, ms = [], 0.0, 0.0, []
     for k in range(scenes):
         renderer = SceneRenderer(make_scene("occlusion", seed + k))
         frame, gt = renderer.render(KinectNoise(), np.random.default_rng([seed + k, 0]))
@@ -154,6 +159,9 @@ def evaluate_completion(scenes: int, seed: int, hidden: float = 0.2) -> dict[str
                                        frame)["plane"]
         if plane is None:
             continue
+        classes = classify_boundaries(cloud.points, gt.labels).classes if restrict else None
+        ideal = renderer.ideal()
+        truth = true_classes(gt.labels, ideal["labels"], ideal["depth"])
         for obj in gt.objects:
             mask = (gt.labels == obj.label) & cloud.valid_mask()
             pts = cloud.points[mask].astype(np.float64)
@@ -161,8 +169,10 @@ def evaluate_completion(scenes: int, seed: int, hidden: float = 0.2) -> dict[str
                 continue
             true = _surface_samples(obj.mesh, obj.pose)
             t0 = time.perf_counter()
+            allowed = None if classes is None else hidden_region(
+                gt.labels, classes, obj.label, cloud.valid_mask())
             done = complete_object(pts, obj.label, cloud.points, plane.normal.astype(
-                np.float64), float(plane.offset))
+                np.float64), float(plane.offset), allowed=allowed)
             ms.append((time.perf_counter() - t0) * 1e3)
             before = chamfer(pts, true)
             after = chamfer(np.concatenate([pts, done.added]), true)
@@ -171,12 +181,21 @@ def evaluate_completion(scenes: int, seed: int, hidden: float = 0.2) -> dict[str
                 d, _ = cKDTree(true).query(done.added)
                 wrong = float((d > 0.01).sum() * done.spacing ** 2)
             false_area += wrong
+            # fill behind a true contour: added surface seen (in the image) where the
+            # truth allows none — beyond the object's own pixels and the regions behind
+            # its truly occluded or missing boundaries
+            behind = 0.0
+            if len(done.added):
+                may = hidden_region(gt.labels, truth, obj.label, cloud.valid_mask())
+                _, _, pixel, inside = _observe(done.added, cloud.points, 0.01)
+                behind = float((inside & ~may.reshape(-1)[pixel]).sum() * done.spacing ** 2)
+            behind_area += behind
             rows.append({"scene": seed + k, "label": obj.label, "category": obj.category,
                          "visible_fraction": obj.visible_fraction,
                          "primitive": done.primitive, "chamfer_before": before[0],
                          "chamfer_after": after[0], "f5_before": before[1],
                          "f5_after": after[1], "added_area": done.added_area,
-                         "false_fill_area": wrong})
+                         "false_fill_area": wrong, "behind_contours_area": behind})
     hid = [r for r in rows if r["visible_fraction"] <= 1 - hidden]
     cb = float(np.mean([r["chamfer_before"] for r in hid])) if hid else float("nan")
     ca = float(np.mean([r["chamfer_after"] for r in hid])) if hid else float("nan")
@@ -184,7 +203,8 @@ def evaluate_completion(scenes: int, seed: int, hidden: float = 0.2) -> dict[str
             "chamfer_after": ca, "reduction": 1 - ca / cb if hid else float("nan"),
             "f5_before": float(np.mean([r["f5_before"] for r in hid])) if hid else None,
             "f5_after": float(np.mean([r["f5_after"] for r in hid])) if hid else None,
-            "false_fill_area": false_area, "ms_per_object": float(np.median(ms))
+            "false_fill_area": false_area, "behind_contours_area": behind_area,
+            "ms_per_object": float(np.median(ms))
             if ms else None, "rows": rows}
 
 
@@ -253,11 +273,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--mosd", nargs="*", type=Path,
                         default=[DATA / "learn25.pcd", DATA / "learn29.pcd"])
+    parser.add_argument("--unrestricted", action="store_true",
+                        help="complete behind every boundary (not only occluded and "
+                        "missing ones), for comparison")
     parser.add_argument("--json", action="store_true")
     opts = parser.parse_args(argv)
     sim, ms = evaluate_sim(opts.scenes, opts.seed)
     mosd = evaluate_mosd([p for p in opts.mosd if p.exists()])
-    comp = evaluate_completion(opts.scenes, opts.seed)
+    comp = evaluate_completion(opts.scenes, opts.seed, restrict=not opts.unrestricted)
     holes = hole_fill_timing()
     print(f"{opts.scenes} simulated occlusion scenes, boundary pixels by class:")
     for name, s in sim.items():
@@ -270,7 +293,8 @@ def main(argv: list[str] | None = None) -> int:
           f"20% hidden: Chamfer {1000 * comp['chamfer_before']:.1f} → "
           f"{1000 * comp['chamfer_after']:.1f} mm ({100 * comp['reduction']:.0f}% less), "
           f"F@5mm {comp['f5_before']:.3f} → {comp['f5_after']:.3f}; false fill "
-          f"{1e4 * comp['false_fill_area']:.1f} cm² (farther than 1 cm from the truth)")
+          f"{1e4 * comp['false_fill_area']:.1f} cm² (farther than 1 cm from the truth), "
+          f"{1e4 * comp['behind_contours_area']:.1f} cm² of it seen behind true contours")
     print("hole filling and fairing, median ms by hole size (edges): " + ", ".join(
         f"{n}: {ms_:.1f}" for n, ms_ in holes.items()))
     if opts.json:
@@ -280,6 +304,7 @@ def main(argv: list[str] | None = None) -> int:
                           "chamfer_before": comp["chamfer_before"],
                           "chamfer_after": comp["chamfer_after"],
                           "false_fill_area": comp["false_fill_area"],
+                          "behind_contours_area": comp["behind_contours_area"],
                           "completion": {k: v for k, v in comp.items() if k != "rows"},
                           "objects": comp["rows"]}))
     return 0

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 from pydantic import Field, field_validator
 
+from cells.occlusion.boundaries import MISSING, OCCLUDED, Boundaries
 from cells.recognition.describe import describe
 from cells.segmentation.plane import Plane
 from cells.sinks.base import FrameFileSink
@@ -141,11 +142,14 @@ def hidden_samples(samples: np.ndarray, points: np.ndarray, tolerance: float
 def complete_object(obj_points: np.ndarray, label: int, cloud_points: np.ndarray,
                     up: np.ndarray, plane_offset: float | None, spacing: float = 0.005,
                     tolerance: float = 0.01, link: float = 0.01,
-                    max_contradiction: float = 0.3) -> Completion:
+                    max_contradiction: float = 0.3, allowed: np.ndarray | None = None
+                    ) -> Completion:
     """The completion of one object from its finite points (N, 3) and the organized cloud
     it was seen in; ``up``·p + ``plane_offset`` = 0 is the support plane. Points apart
     from the object's main body (mixed pixels between it and the background) are left
-    out of the fit: the largest cluster of points closer than ``link`` is kept."""
+    out of the fit: the largest cluster of points closer than ``link`` is kept. With
+    ``allowed`` (bool (H, W), ``hidden_region``), hidden samples are kept only where they
+    project onto an allowed pixel or out of the image."""
     from cells.segmentation.clusters import euclidean_clusters
     clusters = euclidean_clusters(obj_points, link, 1)
     if clusters:
@@ -172,13 +176,16 @@ def complete_object(obj_points: np.ndarray, label: int, cloud_points: np.ndarray
     candidates.sort(key=lambda c: -d.qualities.get(c[0], 0.0))
     best, best_ratio, best_keep = None, np.inf, None
     for cand in candidates:
-        seen, through = observed(cand[2], cloud_points, tolerance)
+        seen, through, pixel, inside = _observe(cand[2], cloud_points, tolerance)
         ratio = through.sum() / max(1, int(seen.sum() + through.sum()))
+        keep = ~(seen | through)
+        if allowed is not None:
+            keep &= ~inside | allowed.reshape(-1)[pixel]
         if ratio <= max_contradiction:
-            best, best_keep = cand, ~(seen | through)
+            best, best_keep = cand, keep
             break
         if ratio < best_ratio:
-            best, best_ratio, best_keep = cand, ratio, ~(seen | through)
+            best, best_ratio, best_keep = cand, ratio, keep
     primitive, params, samples = best
     return Completion(label, samples[best_keep], primitive, params, spacing)
 
@@ -217,6 +224,15 @@ def _sphere(pts: np.ndarray, spacing: float) -> tuple[str, dict[str, Any], np.nd
 def observed(samples: np.ndarray, points: np.ndarray, tolerance: float
              ) -> tuple[np.ndarray, np.ndarray]:
     """(seen, seen_through) bool per sample (N, 3) against the organized cloud."""
+    seen, through, _, _ = _observe(samples, points, tolerance)
+    return seen, through
+
+
+def _observe(samples: np.ndarray, points: np.ndarray, tolerance: float
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(seen, seen_through, pixel, inside): per sample (N, 3), whether the depth image
+    agrees with it or saw beyond it, its flat pixel index and whether it projects into
+    the image."""
     h, w = points.shape[:2]
     fx, fy, cx, cy = pinhole(points)
     z = samples[:, 2]
@@ -224,11 +240,30 @@ def observed(samples: np.ndarray, points: np.ndarray, tolerance: float
         u = np.round(fx * samples[:, 0] / z + cx).astype(np.int64)
         v = np.round(fy * samples[:, 1] / z + cy).astype(np.int64)
     inside = (z > 0) & (u >= 0) & (u < w) & (v >= 0) & (v < h)
+    pixel = np.where(inside, v * w + u, 0)
     measured = np.full(len(samples), np.nan, np.float32)
     measured[inside] = points[v[inside], u[inside], 2]
     with np.errstate(invalid="ignore"):
-        return np.abs(measured - z) <= tolerance, measured > z + tolerance
+        return (np.abs(measured - z) <= tolerance, measured > z + tolerance, pixel, inside)
 
+
+def hidden_region(labels: np.ndarray, classes: np.ndarray, label: int,
+                  valid: np.ndarray) -> np.ndarray:
+    """bool (H, W): where object ``label`` may be completed — its own pixels (its far side
+    lies behind them) and the other objects and missing-data regions it goes on behind,
+    as its boundary says: the connected regions of other-object or missing pixels beyond
+    its **occluded** and **missing** boundary pixels. What lies beyond a true contour
+    (the background, the table, an object it stands in front of) is not."""
+    from scipy import ndimage
+    own = labels == label
+    behind = ~own & (~valid | (labels >= 2))
+    edge = own & ((classes == OCCLUDED) | (classes == MISSING))
+    seeds = ndimage.binary_dilation(edge) & behind
+    regions, n = ndimage.label(behind)
+    reached = np.zeros(n + 1, bool)
+    reached[np.unique(regions[seeds])] = True
+    reached[0] = False
+    return own | reached[regions]
 
 
 def _as_dict(c: Completion, boundary: dict[str, int] | None) -> dict[str, Any]:
@@ -247,7 +282,10 @@ class CompleteObjects(Cell):
               Input("labels", np.ndarray, "(H, W) 0 none, 1 support, 2.. objects"),
               Input("plane", Plane | None, "the support plane"),
               Input("boundaries", list, "ClassifyBoundaries.summary, for the report",
-                    default=None))
+                    default=None),
+              Input("classes", Boundaries | None, "ClassifyBoundaries.boundaries: when "
+                    "given, an object is completed only behind its occluded and missing "
+                    "boundaries (and its own far side)", default=None))
     outputs = (Output("completions", list, "Completion per object (added points)"),
                Output("report", list, "per object: prior, added area, boundary pixels"))
 
@@ -259,7 +297,8 @@ class CompleteObjects(Cell):
                                 "left alone.")
 
     def process(self, cloud: PointCloud, labels: np.ndarray, plane: Plane | None,
-                boundaries: list | None) -> dict[str, Any]:
+                boundaries: list | None, classes: Boundaries | None = None
+                ) -> dict[str, Any]:
         if plane is None or not cloud.organized or labels.shape != cloud.shape:
             self.warn("needs an organized cloud, its labels and a support plane: "
                       "nothing completed")
@@ -273,8 +312,11 @@ class CompleteObjects(Cell):
             pts = cloud.points[(labels == label) & valid].astype(np.float64)
             if len(pts) < p.min_points:
                 continue
+            allowed = None if classes is None else hidden_region(
+                labels, classes.classes, int(label), valid)
             c = complete_object(pts, int(label), cloud.points, plane.normal.astype(
-                np.float64), float(plane.offset), p.spacing, p.tolerance)
+                np.float64), float(plane.offset), p.spacing, p.tolerance,
+                allowed=allowed)
             out.append(c)
             report.append(_as_dict(c, by_label.get(int(label))))
         return {"completions": out, "report": report}

@@ -5,11 +5,13 @@ import pytest
 from scipy.spatial import cKDTree
 
 from cells.features.normals import OrganizedNormals
+from cells.occlusion.boundaries import classify_boundaries
 from cells.occlusion.completion import (
     CompleteObjects,
     box_surface,
     complete_object,
     cylinder_surface,
+    hidden_region,
     hidden_samples,
     pinhole,
 )
@@ -94,3 +96,19 @@ def test_the_cell_reports_per_object_and_warns_without_a_plane(rendered):
     warned = []
     cell.warn = warned.append
     assert cell.process(cloud, truth.labels, None, None)["completions"] == [] and warned
+
+
+def test_completion_stays_behind_occluded_and_missing_boundaries(rendered):
+    _, truth, cloud, plane = rendered
+    b = classify_boundaries(cloud.points, truth.labels)
+    may = hidden_region(truth.labels, b.classes, 3, cloud.valid_mask())
+    # the can (3) goes on behind the box in front of it (4), not behind the table or
+    # the background beyond its true contours
+    assert (may[truth.labels == 3]).all() and may[truth.labels == 4].mean() > 0.5
+    assert not may[truth.labels == 1].any() and not may[truth.labels == 2].any()
+    both = CompleteObjects().process(cloud, truth.labels, plane, None, b)
+    free = CompleteObjects().process(cloud, truth.labels, plane, None)
+    added = {c.label: len(c.added) for c in both["completions"]}
+    assert added[3] > 200  # the hidden half of the can is still added
+    for c_free in free["completions"]:
+        assert added[c_free.label] <= len(c_free.added)
