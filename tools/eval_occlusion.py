@@ -138,14 +138,22 @@ def chamfer(pred: np.ndarray, true: np.ndarray, at: float = 0.005) -> tuple[floa
 
 
 def evaluate_completion(scenes: int, seed: int, hidden: float = 0.2,
-                        restrict: bool = True) -> dict[str, Any]:
+                        restrict: bool = True, repair: str = "prior") -> dict[str, Any]:
     """Chamfer and F-score (5 mm) of each object's points before and after completion
     against its true complete surface, on simulated occlusion scenes. ``restrict``: as
-    the graph, complete only behind the boundaries classified occluded or missing."""
+    the graph, complete only behind the boundaries classified occluded or missing.
+    ``repair``: ``prior`` (CompleteObjects), or the study's baselines ``convex_hull``
+    (ConvexHullCompletion) and ``none`` (NoCompletion: the measured points alone)."""
+    from cells.occlusion.baselines import convex_hull_completion
     from scipy.spatial import cKDTree
 
     from cells.features.normals import OrganizedNormals
-    from cells.occlusion.completion import _observe, complete_object, hidden_region
+    from cells.occlusion.completion import (
+        Completion,
+        _observe,
+        complete_object,
+        hidden_region,
+    )
     from cells.segmentation.cells import SupportPlane
     from cells.sim.families import make_scene
     from cells.sim.kinect_model import KinectNoise
@@ -171,8 +179,13 @@ def evaluate_completion(scenes: int, seed: int, hidden: float = 0.2,
             t0 = time.perf_counter()
             allowed = None if classes is None else hidden_region(
                 gt.labels, classes, obj.label, cloud.valid_mask())
-            done = complete_object(pts, obj.label, cloud.points, plane.normal.astype(
-                np.float64), float(plane.offset), allowed=allowed)
+            if repair == "convex_hull":
+                done = convex_hull_completion(pts, obj.label)
+            elif repair == "none":
+                done = Completion(obj.label, np.empty((0, 3)), "none", {}, 0.005)
+            else:
+                done = complete_object(pts, obj.label, cloud.points, plane.normal.astype(
+                    np.float64), float(plane.offset), allowed=allowed)
             ms.append((time.perf_counter() - t0) * 1e3)
             before = chamfer(pts, true)
             after = chamfer(np.concatenate([pts, done.added]), true)
@@ -276,11 +289,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--unrestricted", action="store_true",
                         help="complete behind every boundary (not only occluded and "
                         "missing ones), for comparison")
+    parser.add_argument("--repair", choices=["prior", "convex_hull", "none"],
+                        default="prior", help="the completion evaluated: the shape prior "
+                        "(CompleteObjects) or a baseline (ConvexHullCompletion, "
+                        "NoCompletion)")
     parser.add_argument("--json", action="store_true")
     opts = parser.parse_args(argv)
     sim, ms = evaluate_sim(opts.scenes, opts.seed)
     mosd = evaluate_mosd([p for p in opts.mosd if p.exists()])
-    comp = evaluate_completion(opts.scenes, opts.seed, restrict=not opts.unrestricted)
+    comp = evaluate_completion(opts.scenes, opts.seed, restrict=not opts.unrestricted,
+                               repair=opts.repair)
     holes = hole_fill_timing()
     print(f"{opts.scenes} simulated occlusion scenes, boundary pixels by class:")
     for name, s in sim.items():
@@ -289,7 +307,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"mOSD ({mosd['scenes']} scenes) occluded: P {mosd['P']:.3f}  R {mosd['R']:.3f} "
           f"({mosd['true_occluded_pixels']} true pixels)")
     print(f"{ms:.1f} ms per frame for the classification (640x480)")
-    print(f"completion, {comp['hidden_objects']} of {comp['objects']} objects at least "
+    print(f"completion ({opts.repair}), {comp['hidden_objects']} of {comp['objects']} objects at least "
           f"20% hidden: Chamfer {1000 * comp['chamfer_before']:.1f} → "
           f"{1000 * comp['chamfer_after']:.1f} mm ({100 * comp['reduction']:.0f}% less), "
           f"F@5mm {comp['f5_before']:.3f} → {comp['f5_after']:.3f}; false fill "

@@ -126,6 +126,9 @@ class MeshObjects(Cell):
         spacing: float = Field(0.005, gt=0, description="Point spacing meshed, metres.")
         fill: bool = Field(True, description="Close holes up to max_hole_edges.")
         max_hole_edges: int = Field(100, ge=3, description="Largest hole closed, edges.")
+        fair_steps: int = Field(3, ge=0, le=50, description="Laplacian fairing steps on "
+                                "the patches' new vertices (0: plain hole filling, the "
+                                "study's baseline).")
         min_points: int = Field(50, ge=4, description="Objects with fewer points are "
                                 "left alone.")
 
@@ -157,7 +160,7 @@ class MeshObjects(Cell):
                 import pymeshlab
                 t0 = time.perf_counter()
                 try:
-                    mesh = fill_holes(mesh, p.max_hole_edges)
+                    mesh = fill_holes(mesh, p.max_hole_edges, p.fair_steps)
                 except pymeshlab.PyMeshLabException as err:
                     self.warn(f"object {int(label)}: holes left open ({err})")
                 ms = (time.perf_counter() - t0) * 1e3

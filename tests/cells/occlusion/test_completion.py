@@ -5,6 +5,7 @@ import pytest
 from scipy.spatial import cKDTree
 
 from cells.features.normals import OrganizedNormals
+from cells.occlusion.baselines import ConvexHullCompletion, NoCompletion, hull_samples
 from cells.occlusion.boundaries import classify_boundaries
 from cells.occlusion.completion import (
     CompleteObjects,
@@ -112,3 +113,31 @@ def test_completion_stays_behind_occluded_and_missing_boundaries(rendered):
     assert added[3] > 200  # the hidden half of the can is still added
     for c_free in free["completions"]:
         assert added[c_free.label] <= len(c_free.added)
+
+
+def test_the_study_baselines_swap_in_with_the_same_ports(rendered):
+    _, truth, cloud, plane = rendered
+    hull = ConvexHullCompletion().process(cloud, truth.labels, plane, None)
+    none = NoCompletion().process(cloud, truth.labels, plane, None)
+    prior = CompleteObjects().process(cloud, truth.labels, plane, None)
+    assert [c.label for c in hull["completions"]] == [c.label for c in prior["completions"]]
+    assert all(len(c.added) == 0 for c in none["completions"])
+    can = next(c for c in hull["completions"] if c.label == 3)
+    assert can.primitive == "convex_hull" and len(can.added) > 50
+    # the hull closes the can's visible arc with a flat chord: the prior does better
+    true = _true_surface(truth.object(3))
+    near_hull = np.mean(cKDTree(true).query(can.added)[0] < 0.01)
+    near_prior = np.mean(cKDTree(true).query(
+        next(c for c in prior["completions"] if c.label == 3).added)[0] < 0.01)
+    assert near_prior > near_hull
+
+
+def test_hull_samples_cover_a_cube_evenly():
+    cube = np.array([[x, y, z] for x in (0, 0.1) for y in (0, 0.1) for z in (0, 0.1)],
+                    float)
+    s = hull_samples(cube, 0.005)
+    assert abs(len(s) - 0.06 / 0.005 ** 2) < 5  # area 6 × 0.01 m²
+    assert np.all((s >= -1e-9) & (s <= 0.1 + 1e-9))
+    on_face = np.isclose(s, 0, atol=1e-9) | np.isclose(s, 0.1, atol=1e-9)
+    assert on_face.any(axis=1).all()
+    assert len(hull_samples(np.zeros((5, 3)), 0.005)) == 0  # flat: no hull
