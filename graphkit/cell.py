@@ -165,6 +165,12 @@ class Cell:
     #: frames, in order, on one instance. Schedulers that split frames refuse it.
     sequential: ClassVar[bool] = False
 
+    @classmethod
+    def keeps_state(cls, params: pydantic.BaseModel) -> bool:
+        """Whether a cell with these params carries state across frames (``sequential``;
+        a cell whose state is optional says so per params)."""
+        return cls.sequential
+
     context: RunContext | None = None
     node_id: str = ""  # the cell's id in the running graph, set by the scheduler
 

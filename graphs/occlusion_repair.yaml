@@ -12,13 +12,15 @@ doc: >
   boundary loops, those up to 100 edges filled and faired. Writes per frame per object a
   PLY of its points (the added ones red) and of its mesh, a JSON report (prior, area
   added, boundary pixels per class, holes), and boundaries.jsonl.
+args:
+  frames: {default: 1, doc: "frames of each view fused before segmenting (AccumulateFrames; set kinect.frames_per_scene on the simulator)"}
 outputs:
   boundaries: classify.boundaries
   completions: complete.completions
 cells:
   tabletop:
     graph: tabletop.yaml
-    args: {family: occlusion}
+    args: {family: occlusion, frames: "${frames}"}
   classify:
     cell: ClassifyBoundaries
   complete:

@@ -8,9 +8,12 @@ doc: >
   best primitive) and recognizes it against upright models. Works on a half-resolution
   image (stride 2) and writes full-resolution labels. Writes per frame an organized PCD
   with a label field (0 nothing, 1 plane, 2.. objects) and a JSON list of objects.
+  With frames > 1 (--arg frames=N, and kinect.frames_per_scene=N on the simulator),
+  'capture' fuses the last N frames of a view, registered by ICP, into the current one.
   Included by tabletop_eval.yaml, which scores the labels against the truth.
 args:
   family: tabletop
+  frames: 1
 outputs:
   labels: full_labels.labels
   truth: kinect.truth
@@ -21,6 +24,10 @@ cells:
     cell: KinectSource
     params: {family: "${family}"}
     discard: [truth]
+  capture:
+    cell: AccumulateFrames
+    params: {frames: "${frames}"}
+    discard: [frames]
   half:
     cell: OrganizedDownsample
     params: {stride: 2}
@@ -52,7 +59,8 @@ cells:
     cell: ObjectsJsonWriter
     params: {prefix: "objects/frame_"}
 connections:
-  - kinect.cloud -> [half.cloud, full_labels.cloud, labelled.cloud]
+  - kinect.cloud -> capture.cloud
+  - capture.cloud -> [half.cloud, full_labels.cloud, labelled.cloud]
   - kinect.frame -> plane.frame
   - half.cloud -> normals.cloud
   - normals.cloud -> [plane.cloud, prism.cloud, segment.cloud, objects.cloud, describe.cloud]

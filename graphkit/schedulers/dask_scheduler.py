@@ -176,7 +176,7 @@ class DaskScheduler:
             **_: Any) -> RunResult:
         from distributed import Client, LocalCluster
         stateful = [graph.nodes[nid].label for nid in graph.order
-                    if graph.nodes[nid].cls.sequential]
+                    if graph.nodes[nid].cls.keeps_state(graph.nodes[nid].params)]
         if stateful:
             raise UsageError(f"{', '.join(stateful)} keep(s) state across frames and "
                                  "need every frame in order; the dask scheduler splits "
