@@ -62,7 +62,10 @@ def convex_hull_completion(obj_points: np.ndarray, label: int, spacing: float = 
     return Completion(label, samples, "convex_hull", {"snap": snap}, spacing)
 
 
-class _RepairBaseline(Cell):
+class RepairBaseline(Cell):
+    """A baseline repair cell: CompleteObjects' ports, one ``complete`` per object."""
+
+    abstract = True
     inputs = (Input("cloud", PointCloud, "organized (H, W, 3), camera frame, metres"),
               Input("labels", np.ndarray, "(H, W) 0 none, 1 support, 2.. objects"),
               Input("plane", Plane | None, "the support plane (unused by the baseline)"),
@@ -100,11 +103,11 @@ class _RepairBaseline(Cell):
         return {"completions": out, "report": report}
 
 
-class ConvexHullCompletion(_RepairBaseline):
+class ConvexHullCompletion(RepairBaseline):
     """Baseline repair: each object's convex hull, shrink-wrapped onto its points (see the
     module doc)."""
 
-    class Params(_RepairBaseline.Params):
+    class Params(RepairBaseline.Params):
         snap: float = Field(0.01, gt=0, description="Hull samples this close to a point "
                             "are covered by the data, metres.")
 
@@ -112,7 +115,7 @@ class ConvexHullCompletion(_RepairBaseline):
         return convex_hull_completion(pts, label, self.params.spacing, self.params.snap)
 
 
-class NoCompletion(_RepairBaseline):
+class NoCompletion(RepairBaseline):
     """Baseline repair: nothing added (with mesh.fair_steps=0: plain hole filling)."""
 
     def complete(self, pts: np.ndarray, label: int) -> Completion:
