@@ -144,10 +144,10 @@ def evaluate_completion(scenes: int, seed: int, hidden: float = 0.2,
     the graph, complete only behind the boundaries classified occluded or missing.
     ``repair``: ``prior`` (CompleteObjects), or the study's baselines ``convex_hull``
     (ConvexHullCompletion) and ``none`` (NoCompletion: the measured points alone)."""
-    from cells.occlusion.baselines import convex_hull_completion
     from scipy.spatial import cKDTree
 
     from cells.features.normals import OrganizedNormals
+    from cells.occlusion.baselines import convex_hull_completion
     from cells.occlusion.completion import (
         Completion,
         _observe,

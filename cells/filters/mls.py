@@ -25,7 +25,6 @@ from scipy.spatial import cKDTree
 from cells.types import PointCloud
 from graphkit import Cell, Input, Output, Params
 
-
 MIN_QUADRIC = 12
 """Fewer neighbours than this: a plane (a quadric through a few noisy points overfits)."""
 

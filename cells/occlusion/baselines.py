@@ -35,7 +35,7 @@ def hull_samples(points: np.ndarray, spacing: float,
     tri = points[hull.simplices]  # (T, 3, 3)
     area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]),
                                 axis=1)
-    n = max(1, int(round(area.sum() / spacing ** 2)))
+    n = max(1, round(float(area.sum()) / spacing ** 2))
     rng = rng or np.random.default_rng(0)
     which = rng.choice(len(tri), n, p=area / area.sum())
     a, b = rng.random(n), rng.random(n)

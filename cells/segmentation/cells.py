@@ -11,8 +11,12 @@ from typing import Any
 import numpy as np
 from pydantic import Field
 
-from cells.segmentation.organized import (concave_creases, depth_breaks, label_segments,
-                                          regrow_labels)
+from cells.segmentation.organized import (
+    concave_creases,
+    depth_breaks,
+    label_segments,
+    regrow_labels,
+)
 from cells.segmentation.plane import Plane, inside_hull, plane_hull, ransac_plane
 from cells.sim.kinect_model import dilate
 from cells.types import PointCloud, RGBDFrame

@@ -17,7 +17,6 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-
 FRINGE_CONTACT = 0.6
 """A fringe joins its segment when at least this × √(its size) of its pixels touch it."""
 

@@ -10,7 +10,6 @@ one with most inliers on a sample of the cloud wins; it is then refitted by leas
 from __future__ import annotations
 
 from dataclasses import dataclass
-
 from typing import Any
 
 import numpy as np

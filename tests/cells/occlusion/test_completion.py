@@ -24,7 +24,7 @@ from cells.sim.scene import Camera, Scene, box_part, cylinder_part, look_at, tra
 
 def _table_scene() -> Scene:
     """A box and a cylinder on a table, a tall box in front hiding half of the cylinder."""
-    top, legs = families._table_parts(1.2, 0.8, 0.75, pedestal=False)
+    top, _legs = families._table_parts(1.2, 0.8, 0.75, pedestal=False)
     objs = [families._obj("table", [top], np.eye(4), [0.6, 0.4, 0.3], "support"),
             families._obj("box", [box_part(0.12, 0.08, 0.10, (0, 0, 0.05))],
                           translation(-0.15, 0.0, 0.75), [0.2, 0.5, 0.8]),
@@ -72,7 +72,7 @@ def test_nothing_is_added_where_the_sensor_saw_through(rendered):
     fake = box_surface(np.array([0.0, 0.05, 0.9]), np.eye(3), np.array([0.1, 0.1, 0.1]),
                        0.005)
     keep = hidden_samples(fake, cloud.points, 0.01)
-    fx, fy, cx, cy = pinhole(cloud.points)
+    fx, _fy, cx, _cy = pinhole(cloud.points)
     assert abs(fx - 580) < 1 and abs(cx - 319.5) < 1
     front = fake[:, 2] < 0.86  # its face towards the camera: the table is seen beyond
     assert not keep[front].any()
