@@ -83,7 +83,9 @@ class OrganizedDownsample(Cell):
 
         def sub(a: np.ndarray | None) -> np.ndarray | None:
             return None if a is None else np.ascontiguousarray(a[pick])
-        return {"cloud": PointCloud(sub(cloud.points), sub(cloud.colors), sub(cloud.normals),
+        # colours stay a strided view of the input (nothing downstream computes on them)
+        colors = None if cloud.colors is None else cloud.colors[pick]
+        return {"cloud": PointCloud(sub(cloud.points), colors, sub(cloud.normals),
                                     sub(cloud.labels))}
 
 

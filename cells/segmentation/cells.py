@@ -277,20 +277,23 @@ def depth_guided_upsample(labels: np.ndarray, z: np.ndarray) -> np.ndarray:
     """(H, W) labels from coarse (h, w) ``labels`` sampled at every s-th pixel of the
     full-resolution depth ``z`` (metres, NaN invalid): each pixel takes the label of the
     surrounding coarse sample nearest in depth; 0 where z is NaN. Only pixels whose
-    surrounding samples disagree need the depth test (object borders)."""
+    surrounding samples disagree, one of them an object, need the depth test (object
+    borders)."""
     h, w = z.shape
     ch, cw = labels.shape
     sy, sx = -(-h // ch), -(-w // cw)
     full = np.broadcast_to(labels[:, None, :, None], (ch, sy, cw, sx)).reshape(
         ch * sy, cw * sx)[:h, :w]
     full = np.ascontiguousarray(full)
-    # coarse cells whose right, lower or diagonal neighbour has another label
+    # coarse cells whose right, lower or diagonal neighbour has another label, one of
+    # them an object's (the plane's ragged inlier border is left as sampled)
+    obj = labels >= 2
     right = np.zeros((ch, cw), bool)
-    right[:, :-1] = labels[:, :-1] != labels[:, 1:]
+    right[:, :-1] = (labels[:, :-1] != labels[:, 1:]) & (obj[:, :-1] | obj[:, 1:])
     down = np.zeros((ch, cw), bool)
-    down[:-1] = labels[:-1] != labels[1:]
+    down[:-1] = (labels[:-1] != labels[1:]) & (obj[:-1] | obj[1:])
     diag = np.zeros((ch, cw), bool)
-    diag[:-1, :-1] = labels[:-1, :-1] != labels[1:, 1:]
+    diag[:-1, :-1] = (labels[:-1, :-1] != labels[1:, 1:]) & (obj[:-1, :-1] | obj[1:, 1:])
     ci, cj = np.nonzero(right | down | diag)
     if len(ci):
         zc = z[:ch * sy:sy, :cw * sx:sx]
