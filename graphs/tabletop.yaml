@@ -40,7 +40,8 @@ cells:
     cell: PrismExtraction
   segment:
     cell: OrganizedObjectSegmentation
-    params: {curvature: 40.0, crease_step: 1, depth_jump: 0.01, slope_ratio: 3.0, min_size: 60, regrow: 4,
+    params: {curvature: 40.0, crease_step: 1, depth_jump: 0.01, jump_depth: 0.75, slope_ratio: 3.0,
+             min_size: 60, regrow: 4,
              cut_dilation: 1}
   objects:
     cell: MergeParts

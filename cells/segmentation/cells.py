@@ -14,6 +14,7 @@ from pydantic import Field
 from cells.segmentation.organized import (
     concave_creases,
     depth_breaks,
+    depth_jump_map,
     label_segments,
     regrow_labels,
 )
@@ -146,6 +147,10 @@ class OrganizedObjectSegmentation(Cell):
                                  "separates two surfaces.")
         crease_step: int = Field(2, ge=1, description="Pixel distance of the curvature "
                                  "test.")
+        jump_depth: float = Field(0.0, ge=0, description="Depth (m) at which depth_jump "
+                                  "holds; beyond it the step grows with depth², as the "
+                                  "Kinect's depth noise does (0: depth_jump·z "
+                                  "everywhere).")
         depth_jump: float = Field(0.02, gt=0, description="Relative depth step that "
                                   "separates surfaces.")
         min_size: int = Field(60, ge=1, description="Smallest object, pixels.")
@@ -186,13 +191,14 @@ class OrganizedObjectSegmentation(Cell):
     def _segment(self, cloud: PointCloud, mask: np.ndarray, plane: Plane | None
                  ) -> np.ndarray:
         p = self.params
-        cut = depth_breaks(cloud.points, p.depth_jump, p.slope_ratio) | concave_creases(
+        jump = depth_jump_map(cloud.points[..., 2], p.depth_jump, p.jump_depth)
+        cut = depth_breaks(cloud.points, jump, p.slope_ratio) | concave_creases(
             cloud.points, cloud.normals, p.crease_step, p.curvature)
         if p.cut_dilation:
             cut = dilate(cut, p.cut_dilation)
-        objects = label_segments(mask, cut, cloud.points, p.min_size, p.regrow, p.depth_jump)
+        objects = label_segments(mask, cut, cloud.points, p.min_size, p.regrow, jump)
         if plane is not None and p.foot > 0:
-            objects = grow_feet(objects, cloud, plane, p.foot, p.depth_jump)
+            objects = grow_feet(objects, cloud, plane, p.foot, jump)
         return objects
 
 
@@ -201,7 +207,7 @@ FOOT_STEPS = 4
 
 
 def grow_feet(objects: np.ndarray, cloud: PointCloud, plane: Plane, foot: float,
-              jump: float, steps: int = FOOT_STEPS) -> np.ndarray:
+              jump: float | np.ndarray, steps: int = FOOT_STEPS) -> np.ndarray:
     """Give each object the bottom band of its sides that lies too close to the plane for
     the prism (under ``foot`` metres high): pixels there whose normal is tilted away from
     the plane's (|n·up| < 0.7, not table) join a 4-neighbouring object at a depth within

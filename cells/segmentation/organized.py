@@ -21,8 +21,10 @@ FRINGE_CONTACT = 0.6
 """A fringe joins its segment when at least this × √(its size) of its pixels touch it."""
 
 
-def depth_breaks(points: np.ndarray, jump: float, slope_ratio: float = 0.0) -> np.ndarray:
-    """bool (H, W): pixels beside a depth step larger than ``jump``·z.
+def depth_breaks(points: np.ndarray, jump: float | np.ndarray, slope_ratio: float = 0.0
+                 ) -> np.ndarray:
+    """bool (H, W): pixels beside a depth step larger than ``jump``·z (``jump`` relative,
+    one number or per pixel (H, W), see ``depth_jump_map``).
 
     With ``slope_ratio`` > 0, a step is a break only when it is also that many times the
     smaller of the steps just before and after it along the same row or column: a
@@ -31,11 +33,12 @@ def depth_breaks(points: np.ndarray, jump: float, slope_ratio: float = 0.0) -> n
     candidates anyway)."""
     z = points[..., 2]
     zf = np.where(np.isfinite(z), z, np.nan)
+    reach = zf * jump  # the largest step on one surface, metres, per pixel
     out = np.zeros(z.shape, bool)
-    for zz, o in ((zf, out), (zf.T, out.T)):  # along rows, then along columns (views)
+    for zz, rr, o in ((zf, reach, out), (zf.T, reach.T, out.T)):  # rows, then columns
         d = np.abs(zz[:, 1:] - zz[:, :-1])
         with np.errstate(invalid="ignore"):
-            step = d > jump * np.fmin(zz[:, 1:], zz[:, :-1])
+            step = d > np.fmin(rr[:, 1:], rr[:, :-1])
             if slope_ratio > 0:
                 calm = np.full(d.shape, np.nan, d.dtype)
                 calm[:, 1:] = d[:, :-1]  # the step before
@@ -72,8 +75,19 @@ def concave_creases(points: np.ndarray, normals: np.ndarray, step: int,
     return out
 
 
+def depth_jump_map(z: np.ndarray, jump: float, at_depth: float) -> float | np.ndarray:
+    """The relative depth step that separates surfaces, per pixel: ``jump`` at
+    ``at_depth`` metres, growing in proportion to depth beyond (a step ∝ z², as the
+    Kinect's depth noise and quantization grow: Khoshelham & Elberink, Sensors 2012);
+    ``at_depth`` 0: ``jump`` everywhere."""
+    if at_depth <= 0:
+        return jump
+    with np.errstate(invalid="ignore"):
+        return (jump / at_depth) * np.where(np.isfinite(z), z, at_depth).astype(np.float32)
+
+
 def label_segments(mask: np.ndarray, cut: np.ndarray, points: np.ndarray, min_size: int,
-                   regrow: int, jump: float) -> np.ndarray:
+                   regrow: int, jump: float | np.ndarray) -> np.ndarray:
     """Connected components of ``mask & ~cut``; cut pixels of ``mask`` join the nearest
     segment within ``regrow`` px when their depth agrees; segments under ``min_size``
     pixels are dropped. Returns (H, W) int32 labels 1..K, largest first."""
@@ -118,12 +132,13 @@ def label_segments(mask: np.ndarray, cut: np.ndarray, points: np.ndarray, min_si
     return rank[labels]
 
 
-def _fringe_owner(rest: np.ndarray, m: int, labels: np.ndarray, z: np.ndarray, jump: float
-                  ) -> tuple[np.ndarray, np.ndarray]:
+def _fringe_owner(rest: np.ndarray, m: int, labels: np.ndarray, z: np.ndarray,
+                  jump: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """For each ``rest`` region (ids 1..m): the segment it touches most often (4- or
     diagonal neighbours at a depth within ``jump`` × depth; 0 where it touches none), and
     how many of its pixels share an edge with one. Both (m + 1,) int."""
     zf = np.where(np.isfinite(z), z, np.float32(np.inf))
+    reach = zf * jump
     pairs_r, pairs_l = [], []
     touching = np.zeros(rest.shape, bool)
     h, w = rest.shape
@@ -132,7 +147,7 @@ def _fringe_owner(rest: np.ndarray, m: int, labels: np.ndarray, z: np.ndarray, j
         src = (slice(max(0, dy), h - max(0, -dy)), slice(max(0, dx), w - max(0, -dx)))
         with np.errstate(invalid="ignore"):
             ok = ((rest[dst] > 0) & (labels[src] > 0)
-                  & (np.abs(zf[src] - zf[dst]) <= jump * zf[dst]))
+                  & (np.abs(zf[src] - zf[dst]) <= reach[dst]))
         pairs_r.append(rest[dst][ok])
         pairs_l.append(labels[src][ok])
         if dy == 0 or dx == 0:
@@ -150,11 +165,13 @@ def _fringe_owner(rest: np.ndarray, m: int, labels: np.ndarray, z: np.ndarray, j
 
 
 def regrow_labels(labels: np.ndarray, mask: np.ndarray, z: np.ndarray, steps: int,
-            jump: float) -> np.ndarray:
+                  jump: float | np.ndarray) -> np.ndarray:
     """Give unlabelled ``mask`` pixels the label of a labelled 4-neighbour at a similar
-    depth, ``steps`` times (a constrained dilation)."""
+    depth (within ``jump`` × depth), ``steps`` times (a constrained dilation)."""
     labels = labels.copy()
     zf = np.where(np.isfinite(z), z, np.float32(np.inf))
+    with np.errstate(invalid="ignore"):
+        reach = zf * jump
     for _ in range(steps):
         todo = mask & (labels == 0)
         if not todo.any():
@@ -166,7 +183,7 @@ def regrow_labels(labels: np.ndarray, mask: np.ndarray, z: np.ndarray, steps: in
                          ((slice(None, -1), slice(None)), (slice(1, None), slice(None)))):
             with np.errstate(invalid="ignore"):
                 ok = (todo[dst] & (labels[src] > 0) & (grown[dst] == 0)
-                      & (np.abs(zf[src] - zf[dst]) <= jump * zf[dst]))
+                      & (np.abs(zf[src] - zf[dst]) <= reach[dst]))
             grown[dst][ok] = labels[src][ok]
         labels = grown
     return labels

@@ -1,0 +1,50 @@
+"""The organized segmentation's pieces: depth breaks with a depth-dependent step, fringes
+rejoining their segment, depth-guided label upsampling, parts merged only when touching."""
+
+import numpy as np
+
+from cells.segmentation.cells import depth_guided_upsample
+from cells.segmentation.organized import depth_breaks, depth_jump_map, label_segments
+
+
+def _points(z: np.ndarray, f: float = 290.0) -> np.ndarray:
+    h, w = z.shape
+    u, v = np.meshgrid(np.arange(w) - w / 2, np.arange(h) - h / 2)
+    return np.stack([u * z / f, v * z / f, z], axis=-1).astype(np.float32)
+
+
+def test_the_separating_step_grows_with_depth_squared():
+    z = np.array([[0.5, 1.0, np.nan, 2.0]], np.float32)
+    jump = depth_jump_map(z, 0.01, 1.0)
+    assert np.allclose(jump, [[0.005, 0.01, 0.01, 0.02]])  # NaN: as at the reference
+    assert depth_jump_map(z, 0.01, 0.0) == 0.01
+    # a 1.5 cm step at 1.2 m: a break for 1 % of the depth, not for the Kinect-like map
+    z = np.full((6, 8), 1.2, np.float32)
+    z[:, 4:] += 0.015
+    assert depth_breaks(_points(z), 0.01)[:, 3:5].all()
+    assert not depth_breaks(_points(z), depth_jump_map(z, 0.01, 0.75)).any()
+
+
+def test_a_cut_away_face_attached_along_its_border_rejoins_its_segment():
+    z = np.full((30, 40), 1.0, np.float32)
+    mask = np.zeros((30, 40), bool)
+    mask[5:25, 5:35] = True
+    cut = np.zeros_like(mask)
+    cut[5:25, 20:35] = True  # a steep face, every pixel of it cut
+    labels = label_segments(mask, cut, _points(z), min_size=20, regrow=0, jump=0.01)
+    assert set(np.unique(labels[mask])) == {1}  # one object, the face included
+    mask[5:25, 19] = False  # hanging on by a one-pixel neck: clutter, not attached
+    mask[14, 19] = True
+    labels = label_segments(mask, cut, _points(z), min_size=20, regrow=0, jump=0.01)
+    assert (labels[5:25, 20:35] == 0).all() and (labels[5:25, 5:19] == 1).all()
+
+
+def test_upsampled_labels_follow_the_full_resolution_depth_edge():
+    z = np.full((8, 8), 2.0, np.float32)
+    z[:, :5] = 1.0  # the object ends after column 4, between two coarse samples
+    coarse = np.zeros((4, 4), np.uint32)
+    coarse[:, :3] = 2  # coarse samples at columns 0, 2, 4 are the object
+    full = depth_guided_upsample(coarse, z)
+    assert (full[:, :5] == 2).all() and (full[:, 5:] == 0).all()
+    z[0, 0] = np.nan
+    assert depth_guided_upsample(coarse, z)[0, 0] == 0
