@@ -42,7 +42,7 @@ class PlaneSegment:
 
     @property
     def size(self) -> int:
-        return int(len(self.pixels))
+        return len(self.pixels)
 
 
 @dataclass(eq=False)
