@@ -199,7 +199,8 @@ def evaluate_completion(scenes: int, seed: int, hidden: float = 0.2,
             # its truly occluded or missing boundaries
             behind = 0.0
             if len(done.added):
-                may = hidden_region(gt.labels, truth, obj.label, cloud.valid_mask())
+                may = hidden_region(gt.labels, truth, obj.label, cloud.valid_mask(),
+                                    min_run=1)  # the truth: every pixel counts
                 _, _, pixel, inside = _observe(done.added, cloud.points, 0.01)
                 behind = float((inside & ~may.reshape(-1)[pixel]).sum() * done.spacing ** 2)
             behind_area += behind

@@ -248,16 +248,20 @@ def _observe(samples: np.ndarray, points: np.ndarray, tolerance: float
 
 
 def hidden_region(labels: np.ndarray, classes: np.ndarray, label: int,
-                  valid: np.ndarray) -> np.ndarray:
+                  valid: np.ndarray, min_run: int = 5) -> np.ndarray:
     """bool (H, W): where object ``label`` may be completed — its own pixels (its far side
     lies behind them) and the other objects and missing-data regions it goes on behind,
     as its boundary says: the connected regions of other-object or missing pixels beyond
-    its **occluded** and **missing** boundary pixels. What lies beyond a true contour
-    (the background, the table, an object it stands in front of) is not."""
+    its **occluded** and **missing** boundary pixels (runs of at least ``min_run``
+    connected ones). What lies beyond a true contour (the background, the table, an
+    object it stands in front of) is not."""
     from scipy import ndimage
     own = labels == label
     behind = ~own & (~valid | (labels >= 2))
     edge = own & ((classes == OCCLUDED) | (classes == MISSING))
+    runs, n_runs = ndimage.label(edge, structure=np.ones((3, 3), bool))
+    if n_runs:  # a stray pixel or two of such a class is no evidence of hidden surface
+        edge &= (np.bincount(runs.ravel(), minlength=n_runs + 1) >= min_run)[runs]
     seeds = ndimage.binary_dilation(edge) & behind
     regions, n = ndimage.label(behind)
     reached = np.zeros(n + 1, bool)
