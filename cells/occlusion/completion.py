@@ -247,22 +247,31 @@ def _observe(samples: np.ndarray, points: np.ndarray, tolerance: float
         return (np.abs(measured - z) <= tolerance, measured > z + tolerance, pixel, inside)
 
 
+def completing_edges(labels: np.ndarray, classes: np.ndarray, label: int,
+                     min_run: int = 5) -> np.ndarray:
+    """bool (H, W): the boundary pixels of object ``label`` that open completion — its
+    **occluded** and **missing** ones, in runs of at least ``min_run`` connected pixels (a
+    stray pixel or two of such a class is no evidence of hidden surface)."""
+    from scipy import ndimage
+    edge = (labels == label) & ((classes == OCCLUDED) | (classes == MISSING))
+    runs, n_runs = ndimage.label(edge, structure=np.ones((3, 3), bool))
+    if n_runs:
+        edge &= (np.bincount(runs.ravel(), minlength=n_runs + 1) >= min_run)[runs]
+    return edge
+
+
 def hidden_region(labels: np.ndarray, classes: np.ndarray, label: int,
                   valid: np.ndarray, min_run: int = 5) -> np.ndarray:
     """bool (H, W): where object ``label`` may be completed — its own pixels (its far side
     lies behind them) and the other objects and missing-data regions it goes on behind,
     as its boundary says: the connected regions of other-object or missing pixels beyond
-    its **occluded** and **missing** boundary pixels (runs of at least ``min_run``
-    connected ones). What lies beyond a true contour (the background, the table, an
-    object it stands in front of) is not."""
+    its ``completing_edges``. What lies beyond a true contour (the background, the table,
+    an object it stands in front of) is not."""
     from scipy import ndimage
     own = labels == label
     behind = ~own & (~valid | (labels >= 2))
-    edge = own & ((classes == OCCLUDED) | (classes == MISSING))
-    runs, n_runs = ndimage.label(edge, structure=np.ones((3, 3), bool))
-    if n_runs:  # a stray pixel or two of such a class is no evidence of hidden surface
-        edge &= (np.bincount(runs.ravel(), minlength=n_runs + 1) >= min_run)[runs]
-    seeds = ndimage.binary_dilation(edge) & behind
+    seeds = ndimage.binary_dilation(completing_edges(labels, classes, label, min_run)) & \
+        behind
     regions, n = ndimage.label(behind)
     reached = np.zeros(n + 1, bool)
     reached[np.unique(regions[seeds])] = True
@@ -270,12 +279,16 @@ def hidden_region(labels: np.ndarray, classes: np.ndarray, label: int,
     return own | reached[regions]
 
 
-def _as_dict(c: Completion, boundary: dict[str, int] | None) -> dict[str, Any]:
-    return {"label": c.label, "primitive": c.primitive,
-            "params": {k: np.round(np.asarray(v, np.float64), 5).tolist()
-                       for k, v in c.params.items()},
-            "added_points": len(c.added), "added_area_m2": round(c.added_area, 6),
-            "boundary_pixels": boundary or {}}
+def _as_dict(c: Completion, boundary: dict[str, int] | None,
+             completed: dict[str, int] | None = None) -> dict[str, Any]:
+    out = {"label": c.label, "primitive": c.primitive,
+           "params": {k: np.round(np.asarray(v, np.float64), 5).tolist()
+                      for k, v in c.params.items()},
+           "added_points": len(c.added), "added_area_m2": round(c.added_area, 6),
+           "boundary_pixels": boundary or {}}
+    if completed is not None:
+        out["completed_behind"] = completed
+    return out
 
 
 class CompleteObjects(Cell):
@@ -291,7 +304,9 @@ class CompleteObjects(Cell):
                     "given, an object is completed only behind its occluded and missing "
                     "boundaries (and its own far side)", default=None))
     outputs = (Output("completions", list, "Completion per object (added points)"),
-               Output("report", list, "per object: prior, added area, boundary pixels"))
+               Output("report", list, "per object: prior, added area, boundary pixels per "
+                      "class and, with classes, the occluded and missing boundary pixels "
+                      "completed behind (completed_behind)"))
 
     class Params(Params):
         spacing: float = Field(0.005, gt=0, description="Sample spacing on the prior, m.")
@@ -316,13 +331,17 @@ class CompleteObjects(Cell):
             pts = cloud.points[(labels == label) & valid].astype(np.float64)
             if len(pts) < p.min_points:
                 continue
-            allowed = None if classes is None else hidden_region(
-                labels, classes.classes, int(label), valid)
+            allowed, completed = None, None
+            if classes is not None:
+                allowed = hidden_region(labels, classes.classes, int(label), valid)
+                edges = completing_edges(labels, classes.classes, int(label))
+                completed = {"occluded": int((edges & (classes.classes == OCCLUDED)).sum()),
+                             "missing": int((edges & (classes.classes == MISSING)).sum())}
             c = complete_object(pts, int(label), cloud.points, plane.normal.astype(
                 np.float64), float(plane.offset), p.spacing, p.tolerance,
                 allowed=allowed)
             out.append(c)
-            report.append(_as_dict(c, by_label.get(int(label))))
+            report.append(_as_dict(c, by_label.get(int(label)), completed))
         return {"completions": out, "report": report}
 
 

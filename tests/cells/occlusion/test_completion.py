@@ -11,6 +11,7 @@ from cells.occlusion.completion import (
     CompleteObjects,
     box_surface,
     complete_object,
+    completing_edges,
     cylinder_surface,
     hidden_region,
     hidden_samples,
@@ -141,3 +142,15 @@ def test_hull_samples_cover_a_cube_evenly():
     on_face = np.isclose(s, 0, atol=1e-9) | np.isclose(s, 0.1, atol=1e-9)
     assert on_face.any(axis=1).all()
     assert len(hull_samples(np.zeros((5, 3)), 0.005)) == 0  # flat: no hull
+
+
+def test_the_report_says_which_boundary_parts_were_completed(rendered):
+    _, truth, cloud, plane = rendered
+    b = classify_boundaries(cloud.points, truth.labels)
+    out = CompleteObjects().process(cloud, truth.labels, plane, b.summary(), b)
+    report = {r["label"]: r for r in out["report"]}
+    can = report[3]["completed_behind"]
+    assert can["occluded"] >= 5  # the box in front of it
+    assert can["occluded"] <= report[3]["boundary_pixels"]["occluded"]
+    edges = completing_edges(truth.labels, b.classes, 3)
+    assert edges.sum() == can["occluded"] + can["missing"]
