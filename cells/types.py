@@ -82,6 +82,18 @@ class Intrinsics:
         rays[..., 2] = 1.0
         return rays
 
+    def pixel_index(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(flat pixel index v·W + u, inside) per camera-frame point (N, 3), metres: the
+        pixel each projects to (nearest centre) and whether it lands in the image in front
+        of the camera (index 0 where not)."""
+        z = points[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = np.round(self.fx * points[:, 0] / z + self.cx)
+            v = np.round(self.fy * points[:, 1] / z + self.cy)
+            inside = (z > 0) & (u >= 0) & (u < self.width) & (v >= 0) & (v < self.height)
+        flat = np.where(inside, v * self.width + u, 0).astype(np.int64)
+        return flat, inside
+
     def as_dict(self) -> dict[str, float]:
         return {"width": self.width, "height": self.height, "fx": self.fx, "fy": self.fy,
                 "cx": self.cx, "cy": self.cy}

@@ -150,14 +150,15 @@ def evaluate_completion(scenes: int, seed: int, hidden: float = 0.2,
     from cells.occlusion.baselines import convex_hull_completion
     from cells.occlusion.completion import (
         Completion,
-        _observe,
         complete_object,
         hidden_region,
+        observe_samples,
     )
     from cells.segmentation.cells import SupportPlane
     from cells.sim.families import make_scene
     from cells.sim.kinect_model import KinectNoise
     from cells.sim.render import SceneRenderer
+    from cells.types import Intrinsics
     rows, false_area, behind_area, ms = [], 0.0, 0.0, []
     for k in range(scenes):
         renderer = SceneRenderer(make_scene("occlusion", seed + k))
@@ -170,6 +171,7 @@ def evaluate_completion(scenes: int, seed: int, hidden: float = 0.2,
         classes = classify_boundaries(cloud.points, gt.labels).classes if restrict else None
         ideal = renderer.ideal()
         truth = true_classes(gt.labels, ideal["labels"], ideal["depth"])
+        camera = Intrinsics.from_cloud(cloud.points)
         for obj in gt.objects:
             mask = (gt.labels == obj.label) & cloud.valid_mask()
             pts = cloud.points[mask].astype(np.float64)
@@ -185,7 +187,7 @@ def evaluate_completion(scenes: int, seed: int, hidden: float = 0.2,
                 done = Completion(obj.label, np.empty((0, 3)), "none", {}, 0.005)
             else:
                 done = complete_object(pts, obj.label, cloud.points, plane.normal.astype(
-                    np.float64), float(plane.offset), allowed=allowed)
+                    np.float64), float(plane.offset), allowed=allowed, camera=camera)
             ms.append((time.perf_counter() - t0) * 1e3)
             before = chamfer(pts, true)
             after = chamfer(np.concatenate([pts, done.added]), true)
@@ -201,7 +203,8 @@ def evaluate_completion(scenes: int, seed: int, hidden: float = 0.2,
             if len(done.added):
                 may = hidden_region(gt.labels, truth, obj.label, cloud.valid_mask(),
                                     min_run=1)  # the truth: every pixel counts
-                _, _, pixel, inside = _observe(done.added, cloud.points, 0.01)
+                _, _, pixel, inside = observe_samples(done.added, cloud.points, 0.01,
+                                                      camera)
                 behind = float((inside & ~may.reshape(-1)[pixel]).sum() * done.spacing ** 2)
             behind_area += behind
             rows.append({"scene": seed + k, "label": obj.label, "category": obj.category,

@@ -43,18 +43,11 @@ def fuse_depth(reference: np.ndarray, others: list[np.ndarray], tolerance: float
 def project_depth(points: np.ndarray, camera: Intrinsics) -> np.ndarray:
     """(H, W) depth image of points (N, 3) in the camera frame: the nearest point per
     pixel (a z-buffer), NaN where none lands."""
-    h, w = camera.height, camera.width
-    z = points[:, 2]
-    ok = np.isfinite(z) & (z > 0)
-    pts, z = points[ok], z[ok]
-    u = np.round(camera.fx * pts[:, 0] / z + camera.cx).astype(np.int64)
-    v = np.round(camera.fy * pts[:, 1] / z + camera.cy).astype(np.int64)
-    inside = (u >= 0) & (u < w) & (v >= 0) & (v < h)
-    flat = v[inside] * w + u[inside]
-    depth = np.full(h * w, np.inf, np.float32)
-    np.minimum.at(depth, flat, z[inside].astype(np.float32))
+    flat, inside = camera.pixel_index(points)
+    depth = np.full(camera.height * camera.width, np.inf, np.float32)
+    np.minimum.at(depth, flat[inside], points[inside, 2].astype(np.float32))
     depth[~np.isfinite(depth)] = np.nan
-    return depth.reshape(h, w)
+    return depth.reshape(camera.height, camera.width)
 
 
 class AccumulateFrames(Cell):
@@ -62,11 +55,6 @@ class AccumulateFrames(Cell):
     view, registered by ICP, fused into it (see the module doc)."""
 
     sequential: ClassVar[bool] = True
-
-    @classmethod
-    def keeps_state(cls, params: Any) -> bool:
-        """Only when fusing: one frame passes through and any scheduler may run it."""
-        return params.frames > 1
     inputs = (Input("cloud", PointCloud, "organized (H, W, 3), camera frame, metres"),)
     outputs = (Output("cloud", PointCloud, "organized (H, W, 3): the current view, "
                       "depth fused over the buffered frames"),
@@ -81,6 +69,11 @@ class AccumulateFrames(Cell):
         min_fitness: float = Field(0.6, gt=0, le=1, description="Registered share below "
                                    "which the buffer starts again.")
         stride: int = Field(4, ge=1, description="Pixel step of the points ICP uses.")
+
+    @classmethod
+    def keeps_state(cls, params: Any) -> bool:
+        """Only when fusing: one frame passes through and any scheduler may run it."""
+        return params.frames > 1
 
     def __init__(self, params: Any = None, **kwargs: Any):
         super().__init__(params, **kwargs)

@@ -18,7 +18,12 @@ from pydantic import Field
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 from cells.occlusion.boundaries import Boundaries
-from cells.occlusion.completion import Completion, _as_dict
+from cells.occlusion.completion import (
+    Completion,
+    _as_dict,
+    object_points,
+    summaries_by_label,
+)
 from cells.segmentation.plane import Plane
 from cells.types import PointCloud
 from graphkit import Cell, Input, Output, Params
@@ -89,17 +94,12 @@ class RepairBaseline(Cell):
         if not cloud.organized or labels.shape != cloud.shape:
             self.warn("needs an organized cloud and its labels: nothing completed")
             return {"completions": [], "report": []}
-        by_label = {b["label"]: {k: v for k, v in b.items() if k != "label"}
-                    for b in boundaries or []}
+        by_label = summaries_by_label(boundaries)
         out, report = [], []
-        valid = cloud.valid_mask()
-        for label in np.unique(labels[labels >= 2]):
-            pts = cloud.points[(labels == label) & valid].astype(np.float64)
-            if len(pts) < self.params.min_points:
-                continue
-            c = self.complete(pts, int(label))
+        for label, pts in object_points(cloud, labels, self.params.min_points):
+            c = self.complete(pts, label)
             out.append(c)
-            report.append(_as_dict(c, by_label.get(int(label))))
+            report.append(_as_dict(c, by_label.get(label)))
         return {"completions": out, "report": report}
 
 

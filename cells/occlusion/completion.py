@@ -17,6 +17,7 @@ is added where the data says empty space.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -142,14 +143,16 @@ def hidden_samples(samples: np.ndarray, points: np.ndarray, tolerance: float
 def complete_object(obj_points: np.ndarray, label: int, cloud_points: np.ndarray,
                     up: np.ndarray, plane_offset: float | None, spacing: float = 0.005,
                     tolerance: float = 0.01, link: float = 0.01,
-                    max_contradiction: float = 0.3, allowed: np.ndarray | None = None
-                    ) -> Completion:
+                    max_contradiction: float = 0.3, allowed: np.ndarray | None = None,
+                    camera: Intrinsics | None = None) -> Completion:
     """The completion of one object from its finite points (N, 3) and the organized cloud
     it was seen in; ``up``·p + ``plane_offset`` = 0 is the support plane. Points apart
     from the object's main body (mixed pixels between it and the background) are left
     out of the fit: the largest cluster of points closer than ``link`` is kept. With
     ``allowed`` (bool (H, W), ``hidden_region``), hidden samples are kept only where they
-    project onto an allowed pixel or out of the image."""
+    project onto an allowed pixel or out of the image. ``camera``: the cloud's intrinsics
+    (fitted once per frame by the caller; fitted here when not given)."""
+    camera = camera or Intrinsics.from_cloud(cloud_points)
     from cells.segmentation.clusters import euclidean_clusters
     clusters = euclidean_clusters(obj_points, link, 1)
     if clusters:
@@ -176,7 +179,8 @@ def complete_object(obj_points: np.ndarray, label: int, cloud_points: np.ndarray
     candidates.sort(key=lambda c: -d.qualities.get(c[0], 0.0))
     best, best_ratio, best_keep = None, np.inf, None
     for cand in candidates:
-        seen, through, pixel, inside = _observe(cand[2], cloud_points, tolerance)
+        seen, through, pixel, inside = observe_samples(cand[2], cloud_points, tolerance,
+                                                       camera)
         ratio = through.sum() / max(1, int(seen.sum() + through.sum()))
         keep = ~(seen | through)
         if allowed is not None:
@@ -224,25 +228,21 @@ def _sphere(pts: np.ndarray, spacing: float) -> tuple[str, dict[str, Any], np.nd
 def observed(samples: np.ndarray, points: np.ndarray, tolerance: float
              ) -> tuple[np.ndarray, np.ndarray]:
     """(seen, seen_through) bool per sample (N, 3) against the organized cloud."""
-    seen, through, _, _ = _observe(samples, points, tolerance)
+    seen, through, _, _ = observe_samples(samples, points, tolerance)
     return seen, through
 
 
-def _observe(samples: np.ndarray, points: np.ndarray, tolerance: float
-             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def observe_samples(samples: np.ndarray, points: np.ndarray, tolerance: float,
+                    camera: Intrinsics | None = None
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(seen, seen_through, pixel, inside): per sample (N, 3), whether the depth image
     agrees with it or saw beyond it, its flat pixel index and whether it projects into
-    the image."""
-    h, w = points.shape[:2]
-    fx, fy, cx, cy = pinhole(points)
+    the image. ``camera``: the cloud's (fitted from it when not given)."""
+    camera = camera or Intrinsics.from_cloud(points)
+    pixel, inside = camera.pixel_index(samples)
     z = samples[:, 2]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        u = np.round(fx * samples[:, 0] / z + cx).astype(np.int64)
-        v = np.round(fy * samples[:, 1] / z + cy).astype(np.int64)
-    inside = (z > 0) & (u >= 0) & (u < w) & (v >= 0) & (v < h)
-    pixel = np.where(inside, v * w + u, 0)
     measured = np.full(len(samples), np.nan, np.float32)
-    measured[inside] = points[v[inside], u[inside], 2]
+    measured[inside] = points[..., 2].reshape(-1)[pixel[inside]]
     with np.errstate(invalid="ignore"):
         return (np.abs(measured - z) <= tolerance, measured > z + tolerance, pixel, inside)
 
@@ -261,22 +261,41 @@ def completing_edges(labels: np.ndarray, classes: np.ndarray, label: int,
 
 
 def hidden_region(labels: np.ndarray, classes: np.ndarray, label: int,
-                  valid: np.ndarray, min_run: int = 5) -> np.ndarray:
+                  valid: np.ndarray, min_run: int = 5,
+                  edges: np.ndarray | None = None) -> np.ndarray:
     """bool (H, W): where object ``label`` may be completed — its own pixels (its far side
     lies behind them) and the other objects and missing-data regions it goes on behind,
     as its boundary says: the connected regions of other-object or missing pixels beyond
-    its ``completing_edges``. What lies beyond a true contour (the background, the table,
-    an object it stands in front of) is not."""
+    its ``completing_edges`` (``edges`` when already computed). What lies beyond a true
+    contour (the background, the table, an object it stands in front of) is not."""
     from scipy import ndimage
+    if edges is None:
+        edges = completing_edges(labels, classes, label, min_run)
     own = labels == label
     behind = ~own & (~valid | (labels >= 2))
-    seeds = ndimage.binary_dilation(completing_edges(labels, classes, label, min_run)) & \
-        behind
+    seeds = ndimage.binary_dilation(edges) & behind
     regions, n = ndimage.label(behind)
     reached = np.zeros(n + 1, bool)
     reached[np.unique(regions[seeds])] = True
     reached[0] = False
     return own | reached[regions]
+
+
+def object_points(cloud: PointCloud, labels: np.ndarray, min_points: int
+                  ) -> Iterator[tuple[int, np.ndarray]]:
+    """(label, finite points (N, 3) float64) of every object (labels ≥ 2) with at least
+    ``min_points`` points, in label order."""
+    valid = cloud.valid_mask()
+    for label in np.unique(labels[labels >= 2]):
+        pts = cloud.points[(labels == label) & valid].astype(np.float64)
+        if len(pts) >= min_points:
+            yield int(label), pts
+
+
+def summaries_by_label(boundaries: list | None) -> dict[int, dict[str, int]]:
+    """ClassifyBoundaries.summary keyed by object label (the label itself left out)."""
+    return {b["label"]: {k: v for k, v in b.items() if k != "label"}
+            for b in boundaries or []}
 
 
 def _as_dict(c: Completion, boundary: dict[str, int] | None,
@@ -323,25 +342,22 @@ class CompleteObjects(Cell):
                       "nothing completed")
             return {"completions": [], "report": []}
         p = self.params
-        by_label = {b["label"]: {k: v for k, v in b.items() if k != "label"}
-                    for b in boundaries or []}
+        by_label = summaries_by_label(boundaries)
         out, report = [], []
         valid = cloud.valid_mask()
-        for label in np.unique(labels[labels >= 2]):
-            pts = cloud.points[(labels == label) & valid].astype(np.float64)
-            if len(pts) < p.min_points:
-                continue
+        camera = Intrinsics.from_cloud(cloud.points)  # once per frame, not per prior
+        for label, pts in object_points(cloud, labels, p.min_points):
             allowed, completed = None, None
             if classes is not None:
-                allowed = hidden_region(labels, classes.classes, int(label), valid)
-                edges = completing_edges(labels, classes.classes, int(label))
+                edges = completing_edges(labels, classes.classes, label)
+                allowed = hidden_region(labels, classes.classes, label, valid, edges=edges)
                 completed = {"occluded": int((edges & (classes.classes == OCCLUDED)).sum()),
                              "missing": int((edges & (classes.classes == MISSING)).sum())}
-            c = complete_object(pts, int(label), cloud.points, plane.normal.astype(
-                np.float64), float(plane.offset), p.spacing, p.tolerance,
-                allowed=allowed)
+            c = complete_object(pts, label, cloud.points, plane.normal.astype(np.float64),
+                                float(plane.offset), p.spacing, p.tolerance,
+                                allowed=allowed, camera=camera)
             out.append(c)
-            report.append(_as_dict(c, by_label.get(int(label)), completed))
+            report.append(_as_dict(c, by_label.get(label), completed))
         return {"completions": out, "report": report}
 
 
