@@ -168,7 +168,8 @@ def evaluate_completion(scenes: int, seed: int, hidden: float = 0.2,
                                        frame)["plane"]
         if plane is None:
             continue
-        classes = classify_boundaries(cloud.points, gt.labels).classes if restrict else None
+        classes = (classify_boundaries(cloud.points, gt.labels).classes
+                   if restrict and repair == "prior" else None)  # only the prior uses them
         ideal = renderer.ideal()
         truth = true_classes(gt.labels, ideal["labels"], ideal["depth"])
         camera = Intrinsics.from_cloud(cloud.points)
