@@ -8,7 +8,8 @@ the image border are left out. Per class: precision, recall, F (``boundary_f``).
 
 mOSD learn scenes with occluded objects (``--mosd``, default learn25 and learn29 in
 ../shared/data/mosd): a boundary pixel whose neighbour belongs to another, nearer object
-(measured depth) is occluded; precision and recall of the ``occluded`` class.
+(measured depth) is occluded; precision and recall of the ``occluded`` class. These
+clouds are registered to the colour camera, and the classifier is told so.
 
 The classifier sees only depth and the object masks (the true labels here, so segmentation
 errors do not mix in). ``--json`` ends with one JSON object: ``boundary_f`` per class,
@@ -275,7 +276,8 @@ def evaluate_mosd(files: list[Path]) -> dict[str, float]:
             zq = shift(z, dy, dx, np.nan)
             with np.errstate(invalid="ignore"):
                 truth |= (objects >= 2) & (q >= 2) & (q != objects) & (zq < z)
-        pred = classify_boundaries(cloud.points, objects).classes == OCCLUDED
+        pred = classify_boundaries(cloud.points, objects,
+                                   registered=True).classes == OCCLUDED
         keep = ~border_mask(objects.shape)
         tp += int((pred & truth & keep).sum())
         fp += int((pred & ~truth & keep).sum())

@@ -3,24 +3,29 @@
 For every object pixel p with a 4-neighbour q outside the object (direction d = q − p):
 
 * q measured: the surface beyond is compared with the object's own depth just inside the
-  boundary (the median of p, p − d, p − 2d). Nearer by more than ``jump``·z: the object
-  continues behind it — **occluded**; so also when q is another object whose depth just
-  beyond (the median of 3 pixels) is nearer at all (``touch``: touching objects differ by
-  millimetres). Otherwise, when the object itself comes back within
-  ``reappear`` pixels after q, q is a wrong reading in its own data (edge speckle) —
+  boundary (the median of p, p − d, p − 2d, extrapolated outward on a face slanted
+  towards the camera). Nearer by more than ``jump``·z: the object continues behind it —
+  **occluded**; so also when q is another object in front of it: by the medians of 3
+  pixels each side (``touch``), or, where the two meet at the same depth, by the two
+  pixels in contact. Otherwise, when the object itself comes back within ``reappear``
+  pixels after q and goes on, q is a wrong reading in its own data (edge speckle) —
   **missing**; else (farther, or the support it stands on) the object ends — **true
   contour**.
 * q missing (NaN): the missing region is grown from q along d until a measured pixel r is
   reached (at most ``max_gap`` pixels). r on the object itself and the object going on
-  for ``continues`` pixels from q: a hole in its data — **missing** (a pixel or two of it
-  and then its end: its lost silhouette — **contour**). r nearer, and the object on the
-  shadow side of it (projector shadows fall on the far surface beside a near surface's
-  edge on the side away from the projector: the left in a Kinect's image): the region is
-  that surface's shadow falling on the object, which goes on under it — **missing**. r
-  nearer on any other side: the gap is the nearer surface's lost edge pixels —
-  **occluded**. r farther or level: the object's own shadow, lost silhouette or a dropout
-  on what lies behind it — **true contour**. Nothing reached: the missing region's
-  cluster decides — mostly surrounded by the object, or at the image border: **missing**.
+  (missing pixels counted as its own) for ``continues`` pixels from q: a hole in its
+  data — **missing** (a pixel or two of it and then its end: its lost silhouette —
+  **contour**). r nearer across a wide horizontal gap (``min_missing``): a strip beside
+  the nearer surface's edge that one camera sees and the other does not — its projector
+  shadow (on the side away from the projector: the left in a Kinect's image) or, in a
+  cloud registered to the colour camera, the strip only that camera sees (the right);
+  the object goes on under it — **missing**. r nearer otherwise: the gap is the nearer
+  surface's lost edge pixels — **occluded**. r farther across a wide gap on the object's
+  lit side (where its own shadow cannot fall): its surface turning away from the sensor
+  (grazing dropout) — **missing**. r farther or level otherwise: the object's own shadow,
+  lost silhouette or a dropout on what lies behind it — **true contour**. Nothing
+  reached: the missing region's cluster decides — mostly surrounded by the object (a
+  hole in it): **missing**; else (out of range beyond it) **contour**.
 
 A pixel with several outside neighbours takes the strongest class: occluded over missing
 over contour (the object goes on behind at least one of them). This is the study's
@@ -94,8 +99,8 @@ def focal_length(points: np.ndarray) -> float:
 def classify_boundaries(points: np.ndarray, objects: np.ndarray, jump: float = 0.01,
                         max_gap: int = 30, enclosed_share: float = 0.6,
                         shadow_side: str = "left", look: int = 6, min_missing: int = 3,
-                        continues: int = 3, reappear: int = 2, touch: float = 0.002
-                        ) -> Boundaries:
+                        continues: int = 3, reappear: int = 2, touch: float = 0.002,
+                        contact: float = 0.002, registered: bool = False) -> Boundaries:
     """Boundary classes of the objects (labels ≥ 2) of an organized cloud (H, W, 3).
 
     min_missing : a missing gap at least this wide can hide part of the object (narrower:
@@ -103,11 +108,15 @@ def classify_boundaries(points: np.ndarray, objects: np.ndarray, jump: float = 0
     the object must go on beyond a boundary to hide surface there. reappear : pixels after
     a foreign measured pixel within which the object coming back makes that pixel a wrong
     reading of it. touch : relative depth margin by which another object right beyond the
-    boundary (medians of 3 pixels each side) must be nearer to occlude.
+    boundary (medians of 3 pixels each side) must be nearer to occlude; contact : relative
+    depth difference of the two pixels in contact within which they decide instead (the
+    objects meet there at the same depth, and the medians reach past the contact line).
     jump : relative depth step that makes a surface nearer. look : pixels beyond the
     boundary over which another object's nearest depth counts. max_gap : longest walk across
     missing data, pixels. shadow_side : where projector shadows fall beside a near edge in
-    the image ("left" for a Kinect, whose projector is to the right of the camera)."""
+    the image ("left" for a Kinect, whose projector is to the right of the camera).
+    registered : the cloud is registered to the colour camera (beside the depth camera on
+    the projector's side), so strips beside a near edge on the other side are unseen too."""
     toward_shadow_edge = 1 if shadow_side == "left" else -1  # walking +x from the shadow
     z = points[..., 2].astype(np.float32)
     valid = np.isfinite(z)
@@ -131,6 +140,11 @@ def classify_boundaries(points: np.ndarray, objects: np.ndarray, jump: float = 0
             zk = z[yy, xx]
             stack.append(np.where((obj[yy, xx] == lab) & valid[yy, xx], zk, np.nan))
         z_in = _nanmedian(np.stack(stack))
+        # the object's own depth change per pixel outward where it comes towards the
+        # camera (a slanted face): the surface beyond is compared with it extrapolated
+        slope = np.where(np.isfinite(stack[2]), (stack[0] - stack[2]) / 2,
+                         np.where(np.isfinite(stack[1]), stack[0] - stack[1], 0))
+        slope = np.minimum(slope, 0)
         cls = np.full(len(ys), CONTOUR, np.uint8)
         qv = q_valid[ys, xs]
         qy, qx = ys + dy, xs + dx
@@ -145,7 +159,7 @@ def classify_boundaries(points: np.ndarray, objects: np.ndarray, jump: float = 0
             same_surface = ok & valid[yy, xx] & (obj[yy, xx] == q_lab) & (q_lab >= 2)
             if k == 1:
                 same_surface = ok & valid[yy, xx]
-            z_out = np.where(same_surface, np.fmin(z_out, z[yy, xx]), z_out)
+            z_out = np.where(same_surface, np.fmin(z_out, z[yy, xx] - slope * k), z_out)
         # another object right beyond: which of the two is in front decides, by the
         # medians of a few pixels on either side (touching objects differ by millimetres)
         other = np.full((3, len(ys)), np.nan, np.float32)
@@ -154,9 +168,12 @@ def classify_boundaries(points: np.ndarray, objects: np.ndarray, jump: float = 0
             on_other = (obj[yy, xx] == q_lab) & valid[yy, xx]
             other[k - 1] = np.where(on_other, z[yy, xx], np.nan)
         z_other = _nanmedian(other)
+        # where the two meet at (nearly) the same depth, the two pixels in contact
+        z_q = z[np.clip(qy, 0, h - 1), np.clip(qx, 0, w - 1)]
         with np.errstate(invalid="ignore"):
-            occluded = qv & ((z_out < z_in * (1 - jump)) |
-                             ((q_lab >= 2) & (z_other < z_in * (1 - touch))))
+            in_front = np.where(np.abs(z_q - zp) > contact * zp, z_other < z_in * (1 - touch),
+                                z_q < zp)
+            occluded = qv & ((z_out < z_in * (1 - jump)) | ((q_lab >= 2) & in_front))
         cls[occluded] = OCCLUDED
         # a measured pixel that is not the object, with the object going on right after
         # it: the object's own data is wrong there (edge speckle) — **missing**
@@ -165,18 +182,21 @@ def classify_boundaries(points: np.ndarray, objects: np.ndarray, jump: float = 0
             yy, xx = ys + k * dy, xs + k * dx
             ok = (yy >= 0) & (yy < h) & (xx >= 0) & (xx < w)
             yy, xx = np.clip(yy, 0, h - 1), np.clip(xx, 0, w - 1)
-            back |= ok & (obj[yy, xx] == lab) & valid[yy, xx]
+            at = ok & (obj[yy, xx] == lab) & valid[yy, xx]
+            back |= at & (k + _object_run(obj, valid, ys + k * dy, xs + k * dx, lab, dy, dx,
+                                          continues) >= continues)
         cls[qv & ~occluded & back] = MISSING
         # across missing data: grow the NaN region along d to the first measured pixel
         todo = np.flatnonzero(~qv & (qy >= 0) & (qy < h) & (qx >= 0) & (qx < w))
         result = np.full(len(todo), -1, np.int8)  # -1 unresolved
+        ran_off = np.zeros(len(todo), bool)
         for k in range(1, max_gap + 1):
-            open_ = result < 0
+            open_ = (result < 0) & ~ran_off
             if not open_.any():
                 break
             ry, rx = ys[todo] + k * dy, xs[todo] + k * dx
             outside = (ry < 0) | (ry >= h) | (rx < 0) | (rx >= w)
-            result[open_ & outside] = MISSING  # ran off the image
+            ran_off |= open_ & outside  # the region decides, as for a long walk
             ryc, rxc = np.clip(ry, 0, h - 1), np.clip(rx, 0, w - 1)
             hit = open_ & ~outside & valid[ryc, rxc]
             if hit.any():
@@ -184,23 +204,24 @@ def classify_boundaries(points: np.ndarray, objects: np.ndarray, jump: float = 0
                 same = obj[ryc[hit], rxc[hit]] == lab[todo[hit]]
                 # the object beyond the gap must go on far enough to be hidden surface:
                 # a pixel or two of it and then its end is its lost silhouette
-                run = np.zeros(len(zr), np.int64)
-                going = same.copy()
-                for m in range(1, continues):
-                    ty, tx = ry[hit] + m * dy, rx[hit] + m * dx
-                    inside_img = (ty >= 0) & (ty < h) & (tx >= 0) & (tx < w)
-                    ty, tx = np.clip(ty, 0, h - 1), np.clip(tx, 0, w - 1)
-                    going &= inside_img & (obj[ty, tx] == lab[todo[hit]])
-                    run += going
+                run = np.where(same, _object_run(obj, valid, ry[hit], rx[hit],
+                                                 lab[todo[hit]], dy, dx, continues - 1), 0)
                 same_hidden = same & (k + run >= continues)  # gap (k − 1), r, run
                 ref = z_in[todo[hit]]
                 nearer = zr < ref * (1 - jump)
                 gap = k - 1
                 wide = np.full(len(zr), gap >= min_missing)
-                # a nearer surface's shadow falls on the object (it goes on under it)
-                under_shadow = nearer & wide & (dy == 0) & (dx == toward_shadow_edge)
-                result[hit] = np.select([same_hidden, same, under_shadow, nearer],
-                                        [MISSING, CONTOUR, MISSING, OCCLUDED], CONTOUR)
+                # beside a nearer surface's edge, a wide gap is its projector shadow (on
+                # the shadow side) or, in a cloud registered to the colour camera, the
+                # strip that camera sees and the depth camera did not (the other side):
+                # the object goes on under it
+                under_shadow = nearer & wide & (dy == 0) & ((dx == toward_shadow_edge) |
+                                                            registered)
+                # a wide gap on the object's lit side before a farther surface is its
+                # own surface turning away (grazing dropout): its shadow falls the other way
+                lit_side = ~nearer & wide & (dy == 0) & (dx == toward_shadow_edge)
+                result[hit] = np.select([same_hidden, same, under_shadow, nearer, lit_side],
+                                        [MISSING, CONTOUR, MISSING, OCCLUDED, MISSING], CONTOUR)
         left = result < 0
         if left.any():  # the missing region's cluster decides
             idx = todo[left]
@@ -213,6 +234,23 @@ def classify_boundaries(points: np.ndarray, objects: np.ndarray, jump: float = 0
     return Boundaries(classes, np.where(classes > 0, obj, 0))
 
 
+def _object_run(obj: np.ndarray, valid: np.ndarray, ys: np.ndarray, xs: np.ndarray,
+                lab: np.ndarray, dy: int, dx: int, n: int) -> np.ndarray:
+    """How many of the n pixels after (ys, xs) along (dy, dx) go on being object ``lab``
+    without a break; missing pixels count as the object (its data lost there)."""
+    run = np.zeros(len(ys), np.int64)
+    going = np.ones(len(ys), bool)
+    h, w = obj.shape
+    for m in range(1, n + 1):
+        ty, tx = ys + m * dy, xs + m * dx
+        inside_img = (ty >= 0) & (ty < h) & (tx >= 0) & (tx < w)
+        ty, tx = np.clip(ty, 0, h - 1), np.clip(tx, 0, w - 1)
+        here = (obj[ty, tx] == lab) | ~valid[ty, tx]
+        going &= inside_img & here
+        run += going
+    return run
+
+
 def _nanmedian(stack: np.ndarray) -> np.ndarray:
     """Median over axis 0 ignoring NaN; NaN where a column has no value (quietly)."""
     with warnings.catch_warnings():
@@ -222,11 +260,9 @@ def _nanmedian(stack: np.ndarray) -> np.ndarray:
 
 def _region_class(regions: np.ndarray, region: int, obj: np.ndarray, label: int,
                   enclosed_share: float) -> int:
-    """MISSING when the missing-data region is mostly surrounded by the object or touches
-    the image border; else CONTOUR."""
+    """MISSING when the missing-data region is mostly surrounded by the object (a hole in
+    it); else CONTOUR (beyond the object: out of range, or what lies behind it)."""
     mask = regions == region
-    if mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any():
-        return MISSING
     rim = ndimage.binary_dilation(mask) & ~mask
     return MISSING if (obj[rim] == label).mean() >= enclosed_share else CONTOUR
 
@@ -252,6 +288,10 @@ class ClassifyBoundaries(Cell):
         shadow_side: Literal["left", "right"] = Field(
             "left", description="Image side of a near edge where projector shadows fall "
             "(left for a Kinect).")
+        registered: bool = Field(False, description="The depth is registered to the "
+                                 "colour camera (a Kinect's registered mode, the mOSD "
+                                 "clouds): strips beside near edges on the side away "
+                                 "from the shadows are unseen data too.")
 
     def process(self, cloud: PointCloud, labels: np.ndarray) -> dict[str, Any]:
         if not cloud.organized or labels.shape != cloud.shape:
@@ -263,5 +303,5 @@ class ClassifyBoundaries(Cell):
         p = self.params
         b = classify_boundaries(cloud.points, labels, p.jump, p.max_gap,
                                 shadow_side=p.shadow_side, look=p.look,
-                                min_missing=p.min_missing)
+                                min_missing=p.min_missing, registered=p.registered)
         return {"boundaries": b, "summary": b.summary()}

@@ -94,3 +94,47 @@ def test_the_cell_summarizes_per_object_and_warns_on_unorganized_clouds():
     cell.warn = warned.append
     empty = cell.process(PointCloud(np.ones((5, 3), np.float32)), np.ones(5, np.int64))
     assert empty["summary"] == [] and warned
+
+
+def test_a_strip_beside_a_near_edge_is_missing_only_in_a_registered_cloud():
+    z, labels = _scene()
+    z[20:100, 130:150], labels[20:100, 130:150] = 1.5, 2  # object 2 also right of 3
+    # the strip right of the near object that the colour camera sees and the depth
+    # camera did not: f·b_rgb·(1/1.0 − 1/1.5) ≈ 1.2 px at this focal length; 5 px here
+    z[30:90, 130:135], labels[30:90, 130:135] = np.nan, 0
+    plain = classify_boundaries(_cloud(z), labels).classes
+    assert (plain[40:80, 135] == OCCLUDED).all()  # the near edge's lost pixels
+    registered = classify_boundaries(_cloud(z), labels, registered=True).classes
+    assert (registered[40:80, 135] == MISSING).all()  # object 2 goes on under the strip
+    assert (registered[40:80, 89] == OCCLUDED).all()  # and behind object 3 as before
+
+
+def test_a_wide_gap_on_the_lit_side_is_the_object_turning_away():
+    z, labels = _scene()
+    z[30:90, 130:135], labels[30:90, 130:135] = np.nan, 0  # right of object 3: no shadow
+    classes = classify_boundaries(_cloud(z), labels).classes
+    assert (classes[40:80, 129] == MISSING).all()  # grazing dropout on its own surface
+    z[30:90, 130:135], labels[30:90, 130:135] = 2.0, 1
+    z[30:90, 130:132], labels[30:90, 130:132] = np.nan, 0  # 2 px: its lost edge pixels
+    classes = classify_boundaries(_cloud(z), labels).classes
+    assert (classes[40:80, 129] == CONTOUR).all()
+
+
+def test_out_of_range_beyond_the_object_is_a_contour():
+    z, labels = _scene()
+    z[:20], labels[:20] = np.nan, 0  # nothing returned above object 2, to the image top
+    classes = classify_boundaries(_cloud(z), labels).classes
+    assert (classes[20, 45:85] == CONTOUR).all()
+
+
+def test_a_face_slanted_towards_the_camera_is_not_taken_for_an_occluder():
+    z = np.full((120, 160), 2.0, np.float32)
+    labels = np.ones((120, 160), np.int64)
+    cols = np.arange(160, dtype=np.float32)
+    slant = 1.2 - 0.003 * (cols - 40)  # 3 mm nearer per pixel to the right
+    z[10:50, 10:40], labels[10:50, 10:40] = slant[10:40], 2
+    # object 3 continues the slant 4 mm behind object 2's edge: object 2 is in front
+    z[10:50, 40:70], labels[10:50, 40:70] = slant[40:70] + 0.004, 3
+    classes = classify_boundaries(_cloud(z), labels).classes
+    assert (classes[15:45, 39] == CONTOUR).all()
+    assert (classes[15:45, 40] == OCCLUDED).all()
