@@ -12,7 +12,8 @@ mOSD learn scenes with occluded objects (``--mosd``, default learn25 and learn29
 clouds are registered to the colour camera, and the classifier is told so.
 
 The classifier sees only depth and the object masks (the true labels here, so segmentation
-errors do not mix in). ``--json`` ends with one JSON object: ``boundary_f`` per class,
+errors do not mix in); ``--classifier learned`` scores the learned one
+(``cells/occlusion/learned.py``, trained on other seeds) instead of the rules. ``--json`` ends with one JSON object: ``boundary_f`` per class,
 ``boundary`` (P/R/F per class), ``mosd_occluded`` (P/R), ``ms_per_frame`` and
 ``chamfer_before``, ``chamfer_after`` (mean over objects at least 20 % hidden, metres),
 ``false_fill_area`` (m² of added surface farther than 1 cm from the true one) and
@@ -38,61 +39,15 @@ import numpy as np
 
 from cells.occlusion.boundaries import (
     CLASS_NAMES,
-    CONTOUR,
     DIRECTIONS,
-    MISSING,
-    NONE,
     OCCLUDED,
-    PRIORITY,
     classify_boundaries,
     shift,
 )
+from cells.occlusion.truth import border_mask, true_classes
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "data" / "mosd"
-
-
-def true_classes(labels: np.ndarray, ideal_labels: np.ndarray, ideal_depth: np.ndarray,
-                 continues: int = 3) -> np.ndarray:
-    """(H, W) uint8 true boundary classes of the objects (labels ≥ 2) of a simulated frame;
-    labels: measured (0 where depth is NaN); ideal_*: the noise-free render.
-
-    Along each direction out of the object, the noise-free render says what is really
-    there: the object going on for ``continues`` pixels or more → missing (its data was
-    lost); the object ending first (a lost silhouette pixel) or nothing of it → what comes
-    after it decides: a nearer object → occluded, anything else → true contour."""
-    h, w = labels.shape
-    out = np.zeros((h, w), np.uint8)
-    inside = labels >= 2
-    lab = labels.astype(np.int64)
-    ideal = ideal_labels.astype(np.int64)
-    for dy, dx in DIRECTIONS:
-        q_lab = shift(lab, dy, dx, -1)
-        edge = inside & (q_lab != lab) & (q_lab >= 0)
-        run = np.ones((h, w), bool)  # the object still there at q, q + d, …
-        after = np.full((h, w), -1, np.int64)
-        after_depth = np.full((h, w), np.nan, np.float32)
-        for k in range(1, continues + 1):
-            ik = shift(ideal, k * dy, k * dx, -1)
-            dk = shift(ideal_depth, k * dy, k * dx, np.nan)
-            ends = run & (ik != lab)
-            after = np.where(ends, ik, after)
-            after_depth = np.where(ends, dk, after_depth)
-            run &= ik == lab
-        cls = np.full((h, w), CONTOUR, np.uint8)
-        cls[run] = MISSING
-        with np.errstate(invalid="ignore"):
-            cls[~run & (after >= 2) & (after != lab) & (after_depth < ideal_depth)] = \
-                OCCLUDED
-        cls[~edge] = NONE
-        out = np.where(PRIORITY[cls] > PRIORITY[out], cls, out)
-    return out
-
-
-def border_mask(shape: tuple[int, int]) -> np.ndarray:
-    m = np.zeros(shape, bool)
-    m[0], m[-1], m[:, 0], m[:, -1] = True, True, True, True
-    return m
 
 
 def scores(pred: np.ndarray, truth: np.ndarray) -> dict[str, dict[str, float]]:
@@ -107,10 +62,23 @@ def scores(pred: np.ndarray, truth: np.ndarray) -> dict[str, dict[str, float]]:
     return out
 
 
-def evaluate_sim(scenes: int, seed: int) -> tuple[dict[str, Any], float]:
+def classifier(method: str = "rules") -> Any:
+    """The boundary classifier ``ClassifyBoundaries`` runs with ``method``: a function
+    (points, objects, registered=False) → Boundaries."""
+    if method == "rules":
+        return classify_boundaries
+    from cells.occlusion.learned import classify_learned, load_model
+    model = load_model()
+    return lambda points, objects, registered=False: classify_learned(
+        points, objects, model, registered)
+
+
+def evaluate_sim(scenes: int, seed: int, method: str = "rules"
+                 ) -> tuple[dict[str, Any], float]:
     from cells.sim.families import make_scene
     from cells.sim.kinect_model import KinectNoise
     from cells.sim.render import SceneRenderer
+    classify = classifier(method)
     preds, truths, ms = [], [], []
     for k in range(scenes):
         renderer = SceneRenderer(make_scene("occlusion", seed + k))
@@ -118,7 +86,7 @@ def evaluate_sim(scenes: int, seed: int) -> tuple[dict[str, Any], float]:
         ideal = renderer.ideal()
         points = frame.to_cloud().points
         t0 = time.perf_counter()
-        pred = classify_boundaries(points, gt.labels).classes
+        pred = classify(points, gt.labels).classes
         ms.append((time.perf_counter() - t0) * 1e3)
         truth = true_classes(gt.labels, ideal["labels"], ideal["depth"])
         keep = ~border_mask(truth.shape) & (truth > 0)
@@ -139,7 +107,8 @@ def chamfer(pred: np.ndarray, true: np.ndarray, at: float = 0.005) -> tuple[floa
 
 
 def evaluate_completion(scenes: int, seed: int, hidden: float = 0.2,
-                        restrict: bool = True, repair: str = "prior") -> dict[str, Any]:
+                        restrict: bool = True, repair: str = "prior",
+                        method: str = "rules") -> dict[str, Any]:
     """Chamfer and F-score (5 mm) of each object's points before and after completion
     against its true complete surface, on simulated occlusion scenes. ``restrict``: as
     the graph, complete only behind the boundaries classified occluded or missing.
@@ -160,6 +129,7 @@ def evaluate_completion(scenes: int, seed: int, hidden: float = 0.2,
     from cells.sim.kinect_model import KinectNoise
     from cells.sim.render import SceneRenderer
     from cells.types import Intrinsics
+    classify = classifier(method)
     rows, false_area, behind_area, ms = [], 0.0, 0.0, []
     for k in range(scenes):
         renderer = SceneRenderer(make_scene("occlusion", seed + k))
@@ -169,7 +139,7 @@ def evaluate_completion(scenes: int, seed: int, hidden: float = 0.2,
                                        frame)["plane"]
         if plane is None:
             continue
-        classes = (classify_boundaries(cloud.points, gt.labels).classes
+        classes = (classify(cloud.points, gt.labels).classes
                    if restrict and repair == "prior" else None)  # only the prior uses them
         ideal = renderer.ideal()
         truth = true_classes(gt.labels, ideal["labels"], ideal["depth"])
@@ -262,8 +232,9 @@ def hole_fill_timing(sizes: tuple[int, ...] = (24, 48, 100), repeats: int = 5
     return out
 
 
-def evaluate_mosd(files: list[Path]) -> dict[str, float]:
+def evaluate_mosd(files: list[Path], method: str = "rules") -> dict[str, float]:
     from cells.io.pcd import read_pcd
+    classify = classifier(method)
     tp = fp = fn = 0
     for path in files:
         cloud = read_pcd(path)
@@ -276,8 +247,7 @@ def evaluate_mosd(files: list[Path]) -> dict[str, float]:
             zq = shift(z, dy, dx, np.nan)
             with np.errstate(invalid="ignore"):
                 truth |= (objects >= 2) & (q >= 2) & (q != objects) & (zq < z)
-        pred = classify_boundaries(cloud.points, objects,
-                                   registered=True).classes == OCCLUDED
+        pred = classify(cloud.points, objects, registered=True).classes == OCCLUDED
         keep = ~border_mask(objects.shape)
         tp += int((pred & truth & keep).sum())
         fp += int((pred & ~truth & keep).sum())
@@ -300,11 +270,14 @@ def main(argv: list[str] | None = None) -> int:
                         default="prior", help="the completion evaluated: the shape prior "
                         "(CompleteObjects) or a baseline (ConvexHullCompletion, "
                         "NoCompletion)")
+    parser.add_argument("--classifier", choices=["rules", "learned"], default="rules",
+                        help="the boundary classifier (ClassifyBoundaries' method)")
     parser.add_argument("--json", action="store_true")
     opts = parser.parse_args(argv)
-    sim, ms = evaluate_sim(opts.scenes, opts.seed)
-    mosd = evaluate_mosd([p for p in opts.mosd if p.exists()])
+    sim, ms = evaluate_sim(opts.scenes, opts.seed, opts.classifier)
+    mosd = evaluate_mosd([p for p in opts.mosd if p.exists()], opts.classifier)
     comp = evaluate_completion(opts.scenes, opts.seed, restrict=not opts.unrestricted,
+                               method=opts.classifier,
                                repair=opts.repair)
     holes = hole_fill_timing()
     print(f"{opts.scenes} simulated occlusion scenes, boundary pixels by class:")
@@ -325,6 +298,7 @@ def main(argv: list[str] | None = None) -> int:
     if opts.json:
         print(json.dumps({"hole_fill_ms": holes,
                           "boundary_f": {k: v["F"] for k, v in sim.items()},
+                          "classifier": opts.classifier,
                           "boundary": sim, "mosd_occluded": mosd, "ms_per_frame": ms,
                           "chamfer_before": comp["chamfer_before"],
                           "chamfer_after": comp["chamfer_after"],

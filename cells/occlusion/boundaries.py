@@ -292,6 +292,16 @@ class ClassifyBoundaries(Cell):
                                  "colour camera (a Kinect's registered mode, the mOSD "
                                  "clouds): strips beside near edges on the side away "
                                  "from the shadows are unseen data too.")
+        method: Literal["rules", "learned"] = Field(
+            "rules", description="'rules': the rules above; 'learned': trees trained on "
+            "simulated scenes decide each boundary pixel the rules find "
+            "(cells/occlusion/learned.py; trained once, about a minute, and cached).")
+
+    def start(self) -> None:
+        self._model = None
+        if self.params.method == "learned":
+            from cells.occlusion.learned import load_model
+            self._model = load_model()
 
     def process(self, cloud: PointCloud, labels: np.ndarray) -> dict[str, Any]:
         if not cloud.organized or labels.shape != cloud.shape:
@@ -301,7 +311,13 @@ class ClassifyBoundaries(Cell):
             empty = Boundaries(np.zeros(shape, np.uint8), np.zeros(shape, np.int64))
             return {"boundaries": empty, "summary": []}
         p = self.params
-        b = classify_boundaries(cloud.points, labels, p.jump, p.max_gap,
-                                shadow_side=p.shadow_side, look=p.look,
-                                min_missing=p.min_missing, registered=p.registered)
+        rules = {"jump": p.jump, "max_gap": p.max_gap, "shadow_side": p.shadow_side,
+                 "look": p.look, "min_missing": p.min_missing}
+        if p.method == "learned":
+            from cells.occlusion.learned import classify_learned, load_model
+            if getattr(self, "_model", None) is None:
+                self._model = load_model()
+            b = classify_learned(cloud.points, labels, self._model, p.registered, **rules)
+        else:
+            b = classify_boundaries(cloud.points, labels, registered=p.registered, **rules)
         return {"boundaries": b, "summary": b.summary()}

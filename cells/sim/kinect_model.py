@@ -35,6 +35,11 @@ class KinectNoise(Params):
     range_limits: bool = Field(True, description="NaN outside [min_range, max_range].")
     edges: bool = Field(True, description="Dropout and mixed pixels at depth jumps.")
     baseline: float = Field(0.075, gt=0, description="Projector-camera baseline, m.")
+    registered: bool = Field(False, description="Depth registered to the colour camera "
+                             "(a Kinect's registered mode): the frame is that camera's, "
+                             "with the strips it sees and the depth camera did not empty.")
+    colour_offset: float = Field(0.025, gt=0, description="Colour camera's offset from "
+                                 "the depth camera along +x (the projector's side), m.")
     subpixel: int = Field(8, ge=1, description="Disparity steps per pixel.")
     min_range: float = Field(0.5, gt=0, description="Nearest valid depth, m.")
     max_range: float = Field(4.0, gt=0, description="Farthest valid depth, m.")
@@ -162,6 +167,39 @@ def epipolar_shadows(depth: np.ndarray, focal: float, baseline: float) -> np.nda
     nearest_right = np.full_like(proj_col, np.inf)
     nearest_right[:, :-1] = right_min[:, 1:]
     return valid & (nearest_right < proj_col - np.float32(0.5))
+
+
+def register_to_colour(depth: np.ndarray, labels: np.ndarray, focal: float,
+                       offset: float, crack: float = 0.01) -> tuple[np.ndarray, np.ndarray]:
+    """Depth (H, W, metres) and labels of the depth camera warped into a colour camera
+    ``offset`` metres along +x with the same intrinsics, as a Kinect's registered mode.
+
+    A point at column u and depth z lands on column u − f·offset/z of the same row (z is
+    unchanged); where several land on one pixel the nearest wins, and pixels nothing lands
+    on are NaN — the strips beside near edges (on their right) that only the colour camera
+    sees. One-pixel cracks inside a surface (neighbours within ``crack``·z) are filled.
+    """
+    h, w = depth.shape
+    valid = np.isfinite(depth)
+    rows, cols = np.nonzero(valid)
+    z = depth[rows, cols]
+    target = np.rint(cols - np.float32(focal * offset) / z).astype(np.int64)
+    keep = (target >= 0) & (target < w)
+    rows, cols, z, target = rows[keep], cols[keep], z[keep], target[keep]
+    flat = rows * w + target
+    order = np.lexsort((z, flat))  # by pixel, nearest first
+    first = order[np.r_[True, flat[order][1:] != flat[order][:-1]]]
+    out = np.full(h * w, np.nan, np.float32)
+    out_labels = np.zeros(h * w, labels.dtype)
+    out[flat[first]] = z[first]
+    out_labels[flat[first]] = labels[rows[first], cols[first]]
+    out, out_labels = out.reshape(h, w), out_labels.reshape(h, w)
+    left, right = out[:, :-2], out[:, 2:]
+    with np.errstate(invalid="ignore"):
+        fill = (~np.isfinite(out[:, 1:-1]) & (np.abs(left - right) < crack * left))
+    out[:, 1:-1][fill] = ((left + right) / 2)[fill]
+    out_labels[:, 1:-1][fill] = out_labels[:, :-2][fill]
+    return out, out_labels
 
 
 def discontinuities(depth: np.ndarray, jump: float) -> tuple[np.ndarray, np.ndarray]:

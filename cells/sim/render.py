@@ -10,6 +10,7 @@ angle and shading) and the object hit (ground-truth labels). Projector shadows u
 
 from __future__ import annotations
 
+import copy
 import os
 from typing import Any
 
@@ -17,6 +18,7 @@ import numpy as np
 
 from cells.sim.kinect_model import (
     KinectNoise,
+    register_to_colour,
     apply_depth_noise,
     dilate,
     discontinuities,
@@ -86,6 +88,7 @@ class SceneRenderer:
              self._dirs], axis=1).astype(np.float32))
         self._ideal = None
         self._objects = None
+        self.__dict__.pop("_colour_views", None)
 
     def reset(self) -> None:
         """Forget the cached noise-free render (as after the camera moved)."""
@@ -116,6 +119,20 @@ class SceneRenderer:
                 "color": color.reshape(h, w, 3),
             }
         return self._ideal
+
+    def colour_view(self, offset: float) -> SceneRenderer:
+        """This renderer from the colour camera, ``offset`` metres along the depth
+        camera's +x axis (cached; it shares the scene): the ideal render, the object truth
+        and the pose of a frame registered to that camera."""
+        views = self.__dict__.setdefault("_colour_views", {})
+        if offset not in views:
+            view = copy.copy(self)
+            view.__dict__.pop("_colour_views", None)
+            pose = self.cam_pose.copy()
+            pose[:3, 3] += offset * pose[:3, 0]
+            view.set_camera(pose)
+            views[offset] = view
+        return views[offset]
 
     def shadow_mask(self, method: str, baseline: float) -> np.ndarray:
         """bool (H, W): pixels the projector cannot see (cached per method and baseline)."""
@@ -228,13 +245,18 @@ class SceneRenderer:
             noisy.reshape(-1)[near] = moved
             labels = labels.copy()
             labels.reshape(-1)[near] = labels.reshape(-1)[src]
-        frame = RGBDFrame(noisy, self.intrinsics, ideal["color"], self.cam_pose,
+        view = self
+        if noise.registered:
+            noisy, labels = register_to_colour(noisy, labels, self.intrinsics.fx,
+                                               noise.colour_offset)
+            view = self.colour_view(noise.colour_offset)
+        frame = RGBDFrame(noisy, self.intrinsics, view.ideal()["color"], view.cam_pose,
                           timestamp, index)
         if not truth:
             return frame, None
         out_labels = np.where(np.isfinite(noisy), labels, 0).astype(np.uint32)
-        gt = GroundTruth(out_labels, self.objects(), ideal["depth"],
-                         self.scene.model_dump(mode="json"), self.cam_pose.copy())
+        gt = GroundTruth(out_labels, view.objects(), view.ideal()["depth"],
+                         self.scene.model_dump(mode="json"), view.cam_pose.copy())
         return frame, gt
 
 

@@ -124,3 +124,39 @@ def test_fast_normal_is_standard_normal_and_seeded():
 def test_noise_model_rejects_inverted_range():
     with pytest.raises(ValueError, match="min_range must be below max_range"):
         KinectNoise(min_range=5.0, max_range=4.0)
+
+
+def test_registered_frames_leave_the_colour_cameras_strip_right_of_a_near_edge():
+    z_box, z_wall = 1.0, 2.0
+    scene = facing_scene(z_wall, box=(0.3, 0.1, 0.3), box_distance=z_box)
+    renderer = SceneRenderer(scene)
+    plain, _ = renderer.render(ONLY_SHADOWS, np.random.default_rng(0))
+    noise = ONLY_SHADOWS.model_copy(update={"registered": True})
+    frame, gt = renderer.render(noise, np.random.default_rng(0))
+    predicted = 580.0 * 0.025 * (1 / z_box - 1 / z_wall)  # 7.25 px
+    strips = []
+    for row in range(200, 280):
+        # (the last columns see what the depth camera's image did not reach: NaN too)
+        right = np.flatnonzero(np.isnan(frame.depth[row, 320:600])) + 320
+        assert len(right), "no strip right of the box in a registered frame"
+        strips.append(len(right))
+        assert not np.isnan(plain.depth[row, 320:]).any()  # the depth camera's own view
+    assert abs(np.median(strips) - predicted) <= 1, (np.median(strips), predicted)
+    # the frame, its truth and its pose are the colour camera's
+    view = renderer.colour_view(0.025)
+    assert np.allclose(frame.pose, view.cam_pose)
+    assert np.allclose(frame.pose[:3, 3] - plain.pose[:3, 3], 0.025 * plain.pose[:3, 0])
+    measured = np.isfinite(frame.depth)
+    assert (gt.labels[measured] == view.ideal()["labels"][measured]).mean() > 0.99
+    inside = np.isfinite(frame.depth) & np.isfinite(view.ideal()["depth"])
+    assert np.abs(frame.depth[inside] - view.ideal()["depth"][inside]).max() < 1e-3
+
+
+def test_registration_leaves_no_cracks_in_a_slanted_surface():
+    from cells.sim.kinect_model import register_to_colour
+    cols = np.arange(200, dtype=np.float32)
+    depth = np.tile(0.8 + 0.004 * cols, (10, 1))  # 4 mm deeper per pixel to the right
+    labels = np.ones(depth.shape, np.uint32)
+    out, out_labels = register_to_colour(depth, labels, 580.0, 0.025)
+    assert np.isfinite(out[:, 20:180]).all()
+    assert (out_labels[:, 20:180] == 1).all()

@@ -1,0 +1,199 @@
+"""A learned boundary classifier: gradient-boosted trees on the local pattern around each
+object boundary pixel, trained on simulated occlusion scenes against their noise-free
+truth (``cells/occlusion/truth.py``).
+
+The hand-written rules (``boundaries.py``) read one line of pixels out of the object; the
+noise of a Kinect's silhouettes (lateral noise, dropout, mixed pixels) makes one line a
+weak witness of whether the object really goes on three pixels or ends. The trees see the
+same evidence on the two neighbouring lines too, with depths, the object's own depth
+inside, and the rules' own class, in all four directions (the image sides differ: shadows
+fall on the left). They are trained once on scenes of the simulator (seeds from 10 000,
+disjoint from the ones ``tools/eval_occlusion.py`` scores), half of them registered to the
+colour camera, and cached under ``$GRAPHKIT_CACHE`` (default ``~/.cache/graphkit``) by a
+key over the training settings and the source of every module that shapes the data, so a
+change to the simulator or the features retrains. scikit-learn's
+``HistGradientBoostingClassifier`` (Ke et al. 2017, LightGBM's histogram boosting).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import pickle
+import sys
+import tempfile
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cells.occlusion.boundaries import DIRECTIONS, Boundaries, classify_boundaries
+
+TRAIN_SEED = 10_000
+LINE = 8  # pixels read along the direction out of the object
+SIDE_LINE = 5  # pixels read on each neighbouring line
+INSIDE = 3  # pixels of the object's own depth read inwards
+# codes of a pixel beyond the boundary
+OBJECT, NAN, OTHER, SUPPORT, OFF_IMAGE = 0, 1, 2, 3, 4
+
+
+@dataclass(frozen=True)
+class TrainingSettings:
+    """What the classifier is trained on and how (part of the cache key)."""
+
+    scenes: int = 80
+    seed: int = TRAIN_SEED
+    registered_every: int = 2  # every n-th scene registered to the colour camera
+    # colour camera offsets cycled over the registered scenes (m): wider ones give the
+    # wide strips that nearer and farther objects far apart leave
+    colour_offsets: tuple[float, ...] = (0.025, 0.05, 0.075)
+    iterations: int = 200
+    leaves: int = 31
+    learning_rate: float = 0.1
+
+
+def boundary_features(points: np.ndarray, objects: np.ndarray, rules: np.ndarray,
+                      registered: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Features (N, F) float32 of the N boundary pixels the rules found (``rules`` > 0),
+    and their rows and columns.
+
+    Per direction: the code (object, missing, other object, support, off the image) of
+    LINE pixels out along it and SIDE_LINE on each neighbouring line, the relative depth
+    (z − z_p)/z_p of the LINE pixels and of INSIDE pixels of the object inwards; then
+    the rules' class, the depth z_p (m) and ``registered``. NaN where there is no depth.
+    """
+    z = points[..., 2].astype(np.float32)
+    valid = np.isfinite(z)
+    obj = np.asarray(objects).astype(np.int64)
+    h, w = obj.shape
+    ys, xs = np.nonzero(rules > 0)
+    me, zp = obj[ys, xs], z[ys, xs]
+    columns = [rules[ys, xs].astype(np.float32)]
+    for dy, dx in DIRECTIONS:
+        for off in (-1, 0, 1):
+            oy, ox = off * dx, off * dy  # across the direction
+            for k in range(1, (LINE if off == 0 else SIDE_LINE) + 1):
+                yy, xx = ys + oy + k * dy, xs + ox + k * dx
+                ok = (yy >= 0) & (yy < h) & (xx >= 0) & (xx < w)
+                yy, xx = np.clip(yy, 0, h - 1), np.clip(xx, 0, w - 1)
+                lab, v = obj[yy, xx], valid[yy, xx]
+                columns.append(np.select(
+                    [~ok, ~v, lab == me, lab >= 2], [OFF_IMAGE, NAN, OBJECT, OTHER],
+                    SUPPORT).astype(np.float32))
+                if off == 0:
+                    columns.append(np.where(ok & v, (z[yy, xx] - zp) / zp, np.nan))
+        for k in range(1, INSIDE + 1):
+            yy, xx = np.clip(ys - k * dy, 0, h - 1), np.clip(xs - k * dx, 0, w - 1)
+            own = valid[yy, xx] & (obj[yy, xx] == me)
+            columns.append(np.where(own, (z[yy, xx] - zp) / zp, np.nan))
+    columns += [zp, np.full(len(ys), float(registered), np.float32)]
+    return np.stack(columns, 1).astype(np.float32), ys, xs
+
+
+def classify_learned(points: np.ndarray, objects: np.ndarray, model: Any,
+                     registered: bool = False, **rules: Any) -> Boundaries:
+    """Boundary classes of the objects (labels ≥ 2) of an organized cloud (H, W, 3): the
+    rules find the boundary pixels (``rules`` are their keyword arguments) and the trained
+    ``model`` (``load_model``) decides each one's class."""
+    found = classify_boundaries(points, objects, registered=registered, **rules)
+    x, ys, xs = boundary_features(points, objects, found.classes, registered)
+    classes = np.zeros_like(found.classes)
+    if len(ys):
+        classes[ys, xs] = model.predict(x).astype(np.uint8)
+    obj = np.asarray(objects).astype(np.int64)
+    return Boundaries(classes, np.where(classes > 0, obj, 0))
+
+
+def training_data(settings: TrainingSettings) -> tuple[np.ndarray, np.ndarray]:
+    """Features and true classes of the boundary pixels of ``settings.scenes`` simulated
+    occlusion scenes (image border left out)."""
+    from cells.occlusion.truth import border_mask, true_classes
+    from cells.sim.families import make_scene
+    from cells.sim.kinect_model import KinectNoise
+    from cells.sim.render import SceneRenderer
+    xs_, ys_ = [], []
+    for k in range(settings.scenes):
+        seed = settings.seed + k
+        registered = k % settings.registered_every == settings.registered_every - 1
+        offsets = settings.colour_offsets
+        noise = KinectNoise(registered=registered,
+                            colour_offset=offsets[(k // settings.registered_every) %
+                                                  len(offsets)])
+        renderer = SceneRenderer(make_scene("occlusion", seed))
+        frame, gt = renderer.render(noise, np.random.default_rng([seed, 0]))
+        view = renderer.colour_view(noise.colour_offset) if registered else renderer
+        ideal = view.ideal()
+        points = frame.to_cloud().points
+        rules = classify_boundaries(points, gt.labels, registered=registered).classes
+        x, rows, cols = boundary_features(points, gt.labels, rules, registered)
+        truth = true_classes(gt.labels, ideal["labels"], ideal["depth"])
+        keep = ((truth > 0) & ~border_mask(truth.shape))[rows, cols]
+        truth = truth[rows, cols]
+        xs_.append(x[keep])
+        ys_.append(truth[keep])
+    return np.concatenate(xs_), np.concatenate(ys_)
+
+
+def train(settings: TrainingSettings = TrainingSettings()) -> Any:
+    """Fit the classifier on freshly rendered training scenes (about a minute)."""
+    from sklearn.ensemble import HistGradientBoostingClassifier
+    x, y = training_data(settings)
+    model = HistGradientBoostingClassifier(
+        max_iter=settings.iterations, max_leaf_nodes=settings.leaves,
+        learning_rate=settings.learning_rate, random_state=0)
+    return model.fit(x, y)
+
+
+_SOURCES = ("occlusion/boundaries.py", "occlusion/learned.py", "occlusion/truth.py",
+            "sim/kinect_model.py", "sim/render.py", "sim/families.py", "sim/scene.py",
+            "sim/meshes.py")
+_LOADED: dict[str, Any] = {}
+
+
+def cache_dir() -> Path:
+    """Where trained models are kept: ``$GRAPHKIT_CACHE``, else ``$XDG_CACHE_HOME`` or
+    ``~/.cache``, then ``graphkit``."""
+    if os.environ.get("GRAPHKIT_CACHE"):
+        return Path(os.environ["GRAPHKIT_CACHE"])
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "graphkit"
+
+
+def model_key(settings: TrainingSettings = TrainingSettings()) -> str:
+    """Hash of the training settings, the scikit-learn version and the source of the
+    modules that shape the training data and features."""
+    import sklearn
+    digest = hashlib.sha256(repr((sorted(asdict(settings).items()),
+                                  sklearn.__version__)).encode())
+    root = Path(__file__).resolve().parents[1]
+    for name in _SOURCES:
+        digest.update((root / name).read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def load_model(settings: TrainingSettings = TrainingSettings(), quiet: bool = False) -> Any:
+    """The trained classifier: from this process, else the cache, else trained now (and
+    cached; a note goes to stderr as it takes about a minute)."""
+    key = model_key(settings)
+    if key in _LOADED:
+        return _LOADED[key]
+    path = cache_dir() / f"boundary-classifier-{key}.pkl"
+    model = None
+    if path.exists():
+        try:
+            with path.open("rb") as f:
+                model = pickle.load(f)
+        except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ImportError):
+            model = None  # a damaged or foreign cache file: train again
+    if model is None:
+        if not quiet:
+            print(f"graphkit: training the boundary classifier on {settings.scenes} "
+                  f"simulated scenes (once; cached in {path.parent})", file=sys.stderr)
+        model = train(settings)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile("wb", dir=path.parent, delete=False) as f:
+            pickle.dump(model, f)
+        os.replace(f.name, path)
+    _LOADED[key] = model
+    return model
