@@ -13,7 +13,8 @@ clouds are registered to the colour camera, and the classifier is told so.
 
 The classifier sees only depth and the object masks (the true labels here, so segmentation
 errors do not mix in); ``--classifier learned`` scores the learned one
-(``cells/occlusion/learned.py``, trained on other seeds) instead of the rules. ``--json`` ends with one JSON object: ``boundary_f`` per class,
+(``cells/occlusion/learned.py``, trained on other seeds) instead of the rules. ``--json``
+ends with one JSON object: ``classifier``, ``boundary_f`` per class,
 ``boundary`` (P/R/F per class), ``mosd_occluded`` (P/R), ``ms_per_frame`` and
 ``chamfer_before``, ``chamfer_after`` (mean over objects at least 20 % hidden, metres),
 ``false_fill_area`` (m² of added surface farther than 1 cm from the true one) and
