@@ -56,14 +56,16 @@ def correct_share(features: Any, model_features: dict, corr: dict, truth: Any
     return total, good
 
 
-def evaluate(sets: list[str], scenes: int, seed: int) -> dict[str, Any]:
-    graph = load_graph(ROOT / "graphs" / "bin_picking.yaml",
-                       overrides=[f"kinect.scenes={scenes}", f"kinect.seed={seed}",
-                                  "kinect.family=bin", *sets])
+def evaluate(sets: list[str], scenes: int, seed: int,
+             graph_file: Path = ROOT / "graphs" / "bin_picking.yaml") -> dict[str, Any]:
+    graph = load_graph(graph_file, overrides=[f"kinect.scenes={scenes}",
+                                              f"kinect.seed={seed}", "kinect.family=bin",
+                                              *sets])
+    collect = [c for c in COLLECT if c.split(".")[0] in graph.nodes]
     with tempfile.TemporaryDirectory() as out:
         t0 = time.perf_counter()
         result = SequentialScheduler(on_error="skip").run(
-            graph, context=RunContext(out, graph.name), collect=COLLECT)
+            graph, context=RunContext(out, graph.name), collect=collect)
         wall = time.perf_counter() - t0
     metrics = [m for m in result.collected["score.metrics"] if m is not ABSENT]
     found = sum(m["found"] for m in metrics)
@@ -71,14 +73,16 @@ def evaluate(sets: list[str], scenes: int, seed: int) -> dict[str, Any]:
     correct = sum(m["correct"] for m in metrics)
     detections = sum(m["detections"] for m in metrics)
     n_corr = n_good = 0
-    for f, mf, c, t in zip(*(result.collected[k] for k in COLLECT[1:])):
-        if f is ABSENT:
-            continue
-        a, b = correct_share(f, mf, c, t)
-        n_corr, n_good = n_corr + a, n_good + b
+    if collect == COLLECT:  # a descriptor pipeline (PPF has no correspondences)
+        for f, mf, c, t in zip(*(result.collected[k] for k in COLLECT[1:])):
+            if f is ABSENT:
+                continue
+            a, b = correct_share(f, mf, c, t)
+            n_corr, n_good = n_corr + a, n_good + b
     cells = result.stats.cells
     source_ms = cells["kinect"].total_ns * 1e-6
-    stages = {s: cells[s].total_ns * 1e-6 / max(len(metrics), 1) for s in STAGES}
+    stages = {s: cells[s].total_ns * 1e-6 / max(len(metrics), 1) for s in STAGES
+              if s in cells}
     return {"sets": sets, "scenes": len(metrics), "recall": found / objects if objects else 0.0,
             "precision": correct / detections if detections else 0.0,
             "objects": objects, "detections": detections,
@@ -92,6 +96,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenes", type=int, default=30)
     parser.add_argument("--seed", type=int, default=5000)
+    parser.add_argument("--graph", type=Path, default=ROOT / "graphs" / "bin_picking.yaml",
+                        help="the graph evaluated (e.g. graphs/bin_picking_ppf.yaml)")
     parser.add_argument("--set", dest="sets", action="append", default=[],
                         help="override of the evaluated variant (as graphkit run --set)")
     parser.add_argument("--table", action="store_true",
@@ -99,7 +105,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--table-scenes", type=int, default=3)
     parser.add_argument("--json", action="store_true")
     opts = parser.parse_args(argv)
-    best = evaluate(opts.sets, opts.scenes, opts.seed)
+    best = evaluate(opts.sets, opts.scenes, opts.seed, opts.graph)
     print(f"{best['scenes']} simulated bins ({' '.join(opts.sets) or 'defaults'}): recall "
           f"{best['recall']:.3f}, precision {best['precision']:.3f} "
           f"({best['detections']} detections, {best['objects']} objects), "

@@ -294,9 +294,10 @@ def _mask_organized(cloud: PointCloud, keep: np.ndarray) -> PointCloud:
 
 
 class PPFPoses(Cell):
-    """Poses by point-pair-feature voting (Drost et al. 2010), refined by ICP and verified
-    like EstimatePoses: the keypoint-free alternative for parts with flat faces, where
-    local descriptors are ambiguous."""
+    """Poses by point-pair-feature voting (Drost et al. 2010), screened, refined by ICP and
+    verified like EstimatePoses: the keypoint-free alternative for parts with flat faces,
+    where local descriptors are ambiguous. Pairs of near-parallel normals are left out of
+    the voting (``min_normal_angle``): on flat faces they match every face alike."""
 
     inputs = (Input("cloud", PointCloud, "scene with normals, m"),
               Input("models", ModelSet, "the models"),
@@ -306,62 +307,74 @@ class PPFPoses(Cell):
                       "(4, 4) model -> camera in metres, score in [0, 1]"),)
 
     class Params(VerifyParams):
-        sampling: float = Field(0.05, gt=0, le=0.5, description="Point spacing for the "
+        sampling: float = Field(0.08, gt=0, le=0.5, description="Point spacing for the "
                                 "pairs, as a share of each model's diameter.")
         angle_step: float = Field(12.0, gt=0, le=90, description="Angle quantization, "
                                   "degrees.")
-        ref_stride: int = Field(8, ge=1, description="Every n-th scene point is a "
+        min_normal_angle: float = Field(25.0, ge=0, lt=180, description="Pairs whose "
+                                        "normals differ by less are not voted, degrees.")
+        ref_stride: int = Field(4, ge=1, description="Every n-th scene point is a "
                                 "reference point.")
-        hypotheses: int = Field(12, ge=1, description="Pose clusters refined per model.")
+        hypotheses: int = Field(40, ge=1, description="Pose clusters per model, screened "
+                                "by a coarse score.")
+        refine_top: int = Field(24, ge=1, description="Hypotheses (best coarse score "
+                                "first, over all models) refined by ICP and scored again.")
         icp_distance: float = Field(0.008, gt=0, description="ICP correspondence distance, m.")
         icp_iterations: int = Field(20, ge=0, description="ICP iterations (0: none).")
 
     def process(self, cloud: PointCloud, models: ModelSet,
                 frame: RGBDFrame | None) -> dict[str, Any]:
+        from cells.features.local_cells import scene_arrays
         from cells.recognition import ppf
         p = self.params
-        from cells.features.local_cells import scene_arrays
         scene, scene_n = scene_arrays(cloud)
         if len(scene) < 10:
             return {"detections": []}
         tree = cKDTree(scene)
         depth = frame.depth if frame is not None else None
         intr = frame.intrinsics if frame is not None else None
-        hyps: list[Hypothesis] = []
         angle = np.radians(p.angle_step)
+        coarse: list[Hypothesis] = []
         for model in models:
             step = p.sampling * model.diameter
-            recipe = {"ppf": "PPFPoses", "sampling": p.sampling, "angle_step": p.angle_step}
+            recipe = {"ppf": "PPFPoses", "sampling": p.sampling}
 
             def build(model: Any = model, step: float = step) -> dict[str, np.ndarray]:
                 from cells.features.keypoints import uniform_keypoints
-                keep = uniform_keypoints(model.points, step)
-                return {"index": keep}
+                return {"index": uniform_keypoints(model.points, step)}
 
             sub = models.cached(model.name, recipe, build)["index"]
-            table = self._table(model.name, models, recipe, model.points[sub],
-                                model.normals[sub], step, angle)
+            table = self._table(model.name, models, model.points[sub], model.normals[sub],
+                                step, angle, np.radians(p.min_normal_angle))
             s_idx = _thin(scene, step)
             refs = np.arange(0, len(s_idx), p.ref_stride)
             poses, votes = ppf.vote(table, scene[s_idx], scene_n[s_idx], refs,
                                     model.diameter)
+            screen = model.points[::4], model.normals[::4]
             for pose in ppf.cluster_poses(poses, votes, 0.1 * model.diameter,
                                           np.radians(15), p.hypotheses):
-                if p.icp_iterations:
-                    pose = refine(model, pose, scene, scene_n, tree, p.icp_distance,
-                                  p.icp_iterations)
-                hyps.append(score_hypothesis(Hypothesis(model.name, pose), model.points,
-                                             model.normals, scene, tree, depth, intr,
-                                             p.inlier, p.conflict_weight))
+                coarse.append(score_hypothesis(Hypothesis(model.name, pose), *screen,
+                                               scene, tree, depth, intr, 2 * p.inlier,
+                                               p.conflict_weight))
+        hyps: list[Hypothesis] = []
+        for h in sorted(coarse, key=lambda h: -h.score)[:p.refine_top]:
+            model = models.by_name(h.model)
+            pose = h.pose
+            if p.icp_iterations:
+                pose = refine(model, pose, scene, scene_n, tree, p.icp_distance,
+                              p.icp_iterations)
+            hyps.append(score_hypothesis(Hypothesis(h.model, pose), model.points,
+                                         model.normals, scene, tree, depth, intr, p.inlier,
+                                         p.conflict_weight))
         return {"detections": accepted(hyps, p)}
 
-    def _table(self, name: str, models: ModelSet, recipe: dict[str, Any], pts: np.ndarray,
-               nrm: np.ndarray, step: float, angle: float) -> Any:
+    def _table(self, name: str, models: ModelSet, pts: np.ndarray, nrm: np.ndarray,
+               step: float, angle: float, min_normal: float) -> Any:
         from cells.recognition import ppf
-        key = (name, "ppf-table", step, angle)
+        key = (name, "ppf-table", step, angle, min_normal)
         table = models.memory.get(key)  # type: ignore[call-overload]
         if table is None:
-            table = ppf.build_model(pts, nrm, step, angle)
+            table = ppf.build_model(pts, nrm, step, angle, min_normal)
             models.memory[key] = table  # type: ignore[index]
         return table
 

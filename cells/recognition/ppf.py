@@ -40,19 +40,28 @@ def _align(points: np.ndarray, normals: np.ndarray) -> np.ndarray:
     return t
 
 
-def _features(p1, n1, p2, n2, dist_step, angle_step):
+def _angles(p1: np.ndarray, n1: np.ndarray, p2: np.ndarray, n2: np.ndarray
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The point pair feature: distance (m) and the angles ∠(n1, d), ∠(n2, d), ∠(n1, n2)
+    (radians) of pairs (P, 3)."""
     d = p2 - p1
-    dist = np.linalg.norm(d, axis=1)
+    dist = np.sqrt(np.einsum("ij,ij->i", d, d))
     dn = d / np.maximum(dist, 1e-12)[:, None]
     f2 = np.arccos(np.clip(np.einsum("ij,ij->i", n1, dn), -1, 1))
     f3 = np.arccos(np.clip(np.einsum("ij,ij->i", n2, dn), -1, 1))
     f4 = np.arccos(np.clip(np.einsum("ij,ij->i", n1, n2), -1, 1))
+    return dist, f2, f3, f4
+
+
+def _key(dist: np.ndarray, f2: np.ndarray, f3: np.ndarray, f4: np.ndarray,
+         dist_step: float, angle_step: float, dist_bins: int) -> np.ndarray:
+    """Quantized feature → one integer in [0, dist_bins · nb³) (distances beyond the
+    last bin are clipped into it)."""
     nb = int(np.ceil(np.pi / angle_step)) + 1
-    q = (((np.floor(dist / dist_step).astype(np.int64) * nb +
-           np.floor(f2 / angle_step).astype(np.int64)) * nb +
-          np.floor(f3 / angle_step).astype(np.int64)) * nb +
-         np.floor(f4 / angle_step).astype(np.int64))
-    return q
+    q_d = np.minimum(np.floor(dist / dist_step).astype(np.int64), dist_bins - 1)
+    return (((q_d * nb + np.floor(f2 / angle_step).astype(np.int64)) * nb +
+             np.floor(f3 / angle_step).astype(np.int64)) * nb +
+            np.floor(f4 / angle_step).astype(np.int64))
 
 
 def _alpha(align: np.ndarray, other: np.ndarray) -> np.ndarray:
@@ -63,6 +72,9 @@ def _alpha(align: np.ndarray, other: np.ndarray) -> np.ndarray:
 
 @dataclass
 class PPFModel:
+    """A model's point pair table: entries sorted by feature key; ``starts[key]`` is the
+    first entry of that key (a dense index over the whole key space)."""
+
     points: np.ndarray
     normals: np.ndarray
     align: np.ndarray
@@ -71,34 +83,55 @@ class PPFModel:
     alpha: np.ndarray
     dist_step: float
     angle_step: float
+    min_normal_angle: float = 0.0
+    starts: np.ndarray | None = None
+    dist_bins: int = 0
+
+    def lookup(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(first entry, count) of each key."""
+        lo = self.starts[keys]
+        return lo, self.starts[keys + 1] - lo
 
 
 def build_model(points: np.ndarray, normals: np.ndarray, dist_step: float,
-                angle_step: float) -> PPFModel:
-    """The model's hash table of point pair features (all ordered pairs)."""
+                angle_step: float, min_normal_angle: float = 0.0) -> PPFModel:
+    """The model's hash table of point pair features (all ordered pairs whose normals
+    differ by at least ``min_normal_angle`` radians).
+
+    Pairs of (near-)parallel normals are left out when asked: on flat-faced parts they are
+    most of the pairs, every face matches every other alike, and they flood the votes
+    (and the time) without telling poses apart; pairs across edges carry the pose."""
     n = len(points)
     i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
     keep = i != j
     i, j = i[keep], j[keep]
+    dist, f2, f3, f4 = _angles(points[i], normals[i], points[j], normals[j])
+    keep = f4 >= min_normal_angle
+    i, j = i[keep], j[keep]
     align = _align(points, normals)
-    keys = _features(points[i], normals[i], points[j], normals[j], dist_step, angle_step)
+    dist_bins = int(np.floor(dist.max() / dist_step)) + 2 if len(dist) else 1
+    keys = _key(dist[keep], f2[keep], f3[keep], f4[keep], dist_step, angle_step, dist_bins)
     alpha = _alpha(align[i], points[j])
     order = np.argsort(keys, kind="stable")
+    nb = int(np.ceil(np.pi / angle_step)) + 1
+    space = dist_bins * nb ** 3
+    starts = np.zeros(space + 1, np.int64)
+    np.cumsum(np.bincount(keys, minlength=space), out=starts[1:])
     return PPFModel(points, normals, align, keys[order], i[order], alpha[order], dist_step,
-                    angle_step)
+                    angle_step, min_normal_angle, starts, dist_bins)
 
 
 def vote(model: PPFModel, scene_pts: np.ndarray, scene_nrm: np.ndarray,
-         refs: np.ndarray, reach: float, angle_bins: int = 30, chunk: int = 64
-         ) -> tuple[np.ndarray, np.ndarray]:
-    """Pose candidates (P, 4, 4) model → scene and their votes (P,), one per scene
-    reference point (its best (model point, α) cell); references are voted ``chunk`` at
-    a time so memory stays bounded."""
-    tree = cKDTree(scene_pts)
+         refs: np.ndarray, reach: float, angle_bins: int = 30, chunk: int = 256,
+         peaks: int = 1, tree: cKDTree | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Pose candidates (P, 4, 4) model → scene and their votes (P,): the ``peaks`` best
+    (model point, α) cells of each scene reference point; references are voted ``chunk``
+    at a time so memory stays bounded."""
+    tree = tree if tree is not None else cKDTree(scene_pts)
     poses, votes = [], []
     for start in range(0, len(refs), chunk):
         p, v = _vote_chunk(model, scene_pts, scene_nrm, refs[start:start + chunk], reach,
-                           angle_bins, tree)
+                           angle_bins, tree, peaks)
         poses.append(p)
         votes.append(v)
     if not poses:
@@ -107,40 +140,45 @@ def vote(model: PPFModel, scene_pts: np.ndarray, scene_nrm: np.ndarray,
 
 
 def _vote_chunk(model: PPFModel, scene_pts: np.ndarray, scene_nrm: np.ndarray,
-                refs: np.ndarray, reach: float, angle_bins: int, tree: cKDTree
-                ) -> tuple[np.ndarray, np.ndarray]:
-    lists = tree.query_ball_point(scene_pts[refs], reach)
-    lengths = np.fromiter((len(x) for x in lists), np.int64, len(lists))
-    r_row = np.repeat(np.arange(len(refs)), lengths)
-    partner = np.fromiter((p for x in lists for p in x), np.int64, int(lengths.sum()))
+                refs: np.ndarray, reach: float, angle_bins: int, tree: cKDTree,
+                peaks: int) -> tuple[np.ndarray, np.ndarray]:
+    empty = np.zeros((0, 4, 4)), np.zeros(0)
+    pairs = cKDTree(scene_pts[refs]).sparse_distance_matrix(tree, reach,
+                                                            output_type="ndarray")
+    r_row, partner = pairs["i"].astype(np.int64), pairs["j"].astype(np.int64)
     ref_pt = refs[r_row]
-    keep = partner != ref_pt
+    # the cheap test first: normals apart enough (and not the point itself)
+    cos = np.einsum("ij,ij->i", scene_nrm[ref_pt], scene_nrm[partner])
+    keep = (partner != ref_pt) & (cos <= np.cos(model.min_normal_angle))
     r_row, partner, ref_pt = r_row[keep], partner[keep], ref_pt[keep]
+    if not len(r_row):
+        return empty
+    dist, f2, f3, f4 = _angles(scene_pts[ref_pt], scene_nrm[ref_pt], scene_pts[partner],
+                               scene_nrm[partner])
+    keys = _key(dist, f2, f3, f4, model.dist_step, model.angle_step, model.dist_bins)
+    lo, count = model.lookup(keys)
+    hit = count > 0
+    r_row, partner, lo, count = r_row[hit], partner[hit], lo[hit], count[hit]
+    if not len(r_row):
+        return empty
     s_align = _align(scene_pts[refs], scene_nrm[refs])
-    keys = _features(scene_pts[ref_pt], scene_nrm[ref_pt], scene_pts[partner],
-                     scene_nrm[partner], model.dist_step, model.angle_step)
     a_s = _alpha(s_align[r_row], scene_pts[partner])
-    lo = np.searchsorted(model.keys, keys, "left")
-    hi = np.searchsorted(model.keys, keys, "right")
-    count = hi - lo
-    rows = np.repeat(np.arange(len(keys)), count)
-    if not len(rows):
-        return np.zeros((0, 4, 4)), np.zeros(0)
+    rows = np.repeat(np.arange(len(r_row)), count)
     offsets = np.arange(len(rows)) - np.repeat(np.cumsum(count) - count, count)
     entry = np.repeat(lo, count) + offsets
     alpha = model.alpha[entry] - a_s[rows]
     a_bin = np.floor((alpha + np.pi) / (2 * np.pi) * angle_bins).astype(np.int64) % angle_bins
-    cell = (r_row[rows] * len(model.points) + model.ref[entry]) * angle_bins + a_bin
+    n_model = len(model.points)
+    cell = (r_row[rows] * n_model + model.ref[entry]) * angle_bins + a_bin
     cells, votes = np.unique(cell, return_counts=True)
-    ref_of = cells // (len(model.points) * angle_bins)
+    ref_of = cells // (n_model * angle_bins)
     order = np.lexsort((-votes, ref_of))
-    first = np.ones(len(order), bool)
-    first[1:] = ref_of[order[1:]] != ref_of[order[:-1]]
-    best = order[first]
+    rank = np.arange(len(order)) - np.searchsorted(ref_of[order], ref_of[order], "left")
+    best = order[rank < peaks]
     c = cells[best]
     a_bin = c % angle_bins
-    m_ref = (c // angle_bins) % len(model.points)
-    rr = c // (len(model.points) * angle_bins)
+    m_ref = (c // angle_bins) % n_model
+    rr = c // (n_model * angle_bins)
     angle = (a_bin + 0.5) / angle_bins * 2 * np.pi - np.pi
     rx = np.zeros((len(c), 4, 4))
     rx[:, 0, 0] = 1
