@@ -115,8 +115,8 @@ def main(argv: list[str] | None = None) -> int:
     out = dict(best)
     if opts.table:
         rows = []
-        print(f"\n| keypoints | descriptor | grouping | s/scene | corr/scene | correct | "
-              f"recall | precision |\n|---|---|---|---|---|---|---|---|")
+        print("\n| keypoints | descriptor | grouping | s/scene | corr/scene | correct | "
+              "recall | precision |\n|---|---|---|---|---|---|---|---|")
         for kp, de, gr in itertools.product(KEYPOINTS, DESCRIPTORS, GROUPINGS):
             r = evaluate([f"keypoints.cell={kp}", f"describe.cell={de}",
                           f"group.cell={gr}"], opts.table_scenes, opts.seed + 1000)

@@ -57,7 +57,6 @@ def local_frames(points: np.ndarray, keypoints: np.ndarray, radius: float,
     cov /= np.maximum(wsum, 1e-30)[:, None, None]
     _, vecs = np.linalg.eigh(cov)  # ascending eigenvalues; columns
     x, z = vecs[:, :, 2].copy(), vecs[:, :, 0].copy()
-    count = np.bincount(k, minlength=len(keypoints))
     for axis in (x, z):  # point the axis where most neighbours are; ties by the sum
         proj = np.einsum("ij,ij->i", d, axis[k])
         side = np.bincount(k, (proj > 0).astype(float), len(keypoints))

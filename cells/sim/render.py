@@ -18,12 +18,12 @@ import numpy as np
 
 from cells.sim.kinect_model import (
     KinectNoise,
-    register_to_colour,
     apply_depth_noise,
     dilate,
     discontinuities,
     epipolar_shadows,
     lateral_sigma,
+    register_to_colour,
     resample_lateral,
 )
 from cells.sim.meshes import add_to_raycasting, object_mesh
