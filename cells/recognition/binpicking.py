@@ -307,6 +307,9 @@ class PPFPoses(Cell):
                       "(4, 4) model -> camera in metres, score in [0, 1]"),)
 
     class Params(VerifyParams):
+        min_score: float = Field(0.6, description="Smallest accepted score (voting "
+                                 "proposes many poses of flat parts on other parts' "
+                                 "faces; they score up to about 0.6).")
         sampling: float = Field(0.08, gt=0, le=0.5, description="Point spacing for the "
                                 "pairs, as a share of each model's diameter.")
         angle_step: float = Field(12.0, gt=0, le=90, description="Angle quantization, "
@@ -315,10 +318,13 @@ class PPFPoses(Cell):
                                         "normals differ by less are not voted, degrees.")
         ref_stride: int = Field(4, ge=1, description="Every n-th scene point is a "
                                 "reference point.")
-        hypotheses: int = Field(40, ge=1, description="Pose clusters per model, screened "
+        hypotheses: int = Field(80, ge=1, description="Pose clusters per model, screened "
                                 "by a coarse score.")
-        refine_top: int = Field(24, ge=1, description="Hypotheses (best coarse score "
+        refine_top: int = Field(40, ge=1, description="Hypotheses (best coarse score "
                                 "first, over all models) refined by ICP and scored again.")
+        screen_overlap: float = Field(0.5, ge=0, le=1, description="A coarse hypothesis "
+                                      "sharing more of its explained points with a better "
+                                      "one is a near-duplicate and not refined.")
         icp_distance: float = Field(0.008, gt=0, description="ICP correspondence distance, m.")
         icp_iterations: int = Field(20, ge=0, description="ICP iterations (0: none).")
 
@@ -357,7 +363,10 @@ class PPFPoses(Cell):
                                                scene, tree, depth, intr, 2 * p.inlier,
                                                p.conflict_weight))
         hyps: list[Hypothesis] = []
-        for h in sorted(coarse, key=lambda h: -h.score)[:p.refine_top]:
+        # the best of each group of near-duplicates (clusters of neighbouring references
+        # land on the same object), so the refined ones are as many objects as can be
+        distinct = select(coarse, -np.inf, 1, p.screen_overlap)
+        for h in distinct[:p.refine_top]:
             model = models.by_name(h.model)
             pose = h.pose
             if p.icp_iterations:

@@ -126,3 +126,33 @@ def test_point_pair_voting_recovers_a_pose():
                             model.diameter)
     best = ppf.cluster_poses(poses, votes, 0.01, np.radians(15), 1)[0]
     assert add_s(model.points, best, truth) < 0.05 * model.diameter
+
+
+def test_voting_without_parallel_normal_pairs_finds_a_part_lying_on_a_plane():
+    from cells.evaluation.pose_score import add_s
+    from cells.features.keypoints import uniform_keypoints
+    from cells.models.model import bin_part_models
+    from cells.recognition import ppf
+    model = bin_part_models()[2]
+    step = 0.08 * model.diameter
+    sub = uniform_keypoints(model.points, step)
+    pts, nrm = model.points[sub], model.normals[sub]
+    full = ppf.build_model(pts, nrm, step, np.radians(12))
+    lean = ppf.build_model(pts, nrm, step, np.radians(12), np.radians(25))
+    assert len(lean.keys) < len(full.keys)
+    lo, count = lean.lookup(lean.keys)  # every stored key finds its own entries
+    assert (lo <= np.arange(len(lean.keys))).all()
+    assert (lo + count > np.arange(len(lean.keys))).all()
+    truth = _pose(11)
+    part = pts @ truth[:3, :3].T + truth[:3, 3]
+    # a flat floor under it, facing the camera like the part's faces: clutter whose
+    # pairs all have parallel normals
+    g = np.arange(-0.1, 0.1, step)
+    floor = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)
+    floor = np.column_stack([floor + truth[:2, 3], np.full(len(floor), truth[2, 3] + 0.06)])
+    scene = np.vstack([part, floor])
+    normals = np.vstack([nrm @ truth[:3, :3].T, np.tile([0.0, 0, -1], (len(floor), 1))])
+    poses, votes = ppf.vote(lean, scene, normals, np.arange(0, len(part), 3),
+                            model.diameter)
+    best = ppf.cluster_poses(poses, votes, 0.1 * model.diameter, np.radians(15), 1)[0]
+    assert add_s(model.points, best, truth) < 0.05 * model.diameter
