@@ -181,6 +181,10 @@ class VerifyParams(Params):
                                "hypothesis explains.")
     max_overlap: float = Field(0.3, ge=0, le=1, description="Largest share of its "
                                "explained points another accepted object may hold.")
+    clutter_weight: float = Field(0.0, ge=0, description="Penalty per scene point that "
+                                  "continues the posed model's surface past its outline "
+                                  "(a part posed on another's face), as a share of its "
+                                  "facing points.")
 
 
 def accepted(hyps: list[Hypothesis], p: VerifyParams) -> list[Detection]:
@@ -307,9 +311,12 @@ class PPFPoses(Cell):
                       "(4, 4) model -> camera in metres, score in [0, 1]"),)
 
     class Params(VerifyParams):
-        min_score: float = Field(0.6, description="Smallest accepted score (voting "
-                                 "proposes many poses of flat parts on other parts' "
-                                 "faces; they score up to about 0.6).")
+        min_score: float = Field(0.5, description="Smallest accepted score.")
+        clutter_weight: float = Field(2.0, ge=0, description="Penalty per scene point "
+                                      "that continues the posed model's surface past its "
+                                      "outline, as a share of its facing points: voting "
+                                      "proposes many poses of flat parts lying on other "
+                                      "parts' faces.")
         sampling: float = Field(0.08, gt=0, le=0.5, description="Point spacing for the "
                                 "pairs, as a share of each model's diameter.")
         angle_step: float = Field(12.0, gt=0, le=90, description="Angle quantization, "
@@ -374,7 +381,7 @@ class PPFPoses(Cell):
                               p.icp_iterations)
             hyps.append(score_hypothesis(Hypothesis(h.model, pose), model.points,
                                          model.normals, scene, tree, depth, intr, p.inlier,
-                                         p.conflict_weight))
+                                         p.conflict_weight, scene_n, p.clutter_weight))
         return {"detections": accepted(hyps, p)}
 
     def _table(self, name: str, models: ModelSet, pts: np.ndarray, nrm: np.ndarray,

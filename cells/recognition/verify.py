@@ -31,12 +31,15 @@ class Hypothesis:
     explained: np.ndarray | None = None  # indices of scene points it explains
     visible: int = 0
     conflicts: int = 0
+    clutter: int = 0  # scene points continuing its surface past its outline
 
 
 def score_hypothesis(h: Hypothesis, model_pts: np.ndarray, model_normals: np.ndarray,
                      scene_pts: np.ndarray, scene_tree: cKDTree, depth: np.ndarray | None,
                      intrinsics: Intrinsics | None, inlier: float,
-                     conflict_weight: float) -> Hypothesis:
+                     conflict_weight: float, scene_normals: np.ndarray | None = None,
+                     clutter_weight: float = 0.0, clutter_radius: float = 0.015
+                     ) -> Hypothesis:
     r, t = h.pose[:3, :3], h.pose[:3, 3]
     p = model_pts @ r.T + t
     n = model_normals @ r.T
@@ -63,7 +66,35 @@ def score_hypothesis(h: Hypothesis, model_pts: np.ndarray, model_normals: np.nda
     # over all camera-facing points, occluded ones included: a pose sunk into the pile
     # hides most of itself behind the surface, and must not score as if it were seen
     h.score = (explained.sum() - conflict_weight * h.conflicts) / max(len(p), 1)
+    if clutter_weight > 0 and scene_normals is not None and len(p):
+        h.clutter = surface_beyond(p, n[facing], scene_pts, scene_normals, scene_tree,
+                                   inlier, clutter_radius)
+        h.score -= clutter_weight * h.clutter / len(p)
     return h
+
+
+def surface_beyond(points: np.ndarray, normals: np.ndarray, scene_pts: np.ndarray,
+                   scene_normals: np.ndarray, scene_tree: cKDTree, inlier: float,
+                   radius: float, max_angle: float = 25.0, max_offset: float = 0.008
+                   ) -> int:
+    """Scene points that continue the posed model's surface past its outline: within
+    ``radius`` of a model point (camera frame, (M, 3), normals (M, 3)) but not within
+    ``inlier``, with a normal within ``max_angle`` degrees of that model point's and
+    within ``max_offset`` of its tangent plane. A part posed on a larger face of another
+    one has the face going on all around it; a part really there has its edges (Aldoma
+    et al. 2012's clutter cue)."""
+    near = scene_tree.query_ball_point(points, radius)
+    idx = np.unique(np.fromiter((i for lst in near for i in lst), np.int64))
+    if not len(idx):
+        return 0
+    dist, nearest = cKDTree(points).query(scene_pts[idx])
+    beyond = dist >= inlier
+    idx, nearest = idx[beyond], nearest[beyond]
+    along = np.einsum("ij,ij->i", scene_normals[idx], normals[nearest]) > \
+        np.cos(np.radians(max_angle))
+    offset = np.abs(np.einsum("ij,ij->i", scene_pts[idx] - points[nearest],
+                              normals[nearest]))
+    return int((along & (offset < max_offset)).sum())
 
 
 def select(hyps: list[Hypothesis], min_score: float, min_explained: int,
