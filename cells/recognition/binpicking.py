@@ -381,7 +381,8 @@ class PPFPoses(Cell):
                               p.icp_iterations)
             hyps.append(score_hypothesis(Hypothesis(h.model, pose), model.points,
                                          model.normals, scene, tree, depth, intr, p.inlier,
-                                         p.conflict_weight, scene_n, p.clutter_weight))
+                                         p.conflict_weight, scene_n, p.clutter_weight,
+                                         clutter_from=p.min_score))
         return {"detections": accepted(hyps, p)}
 
     def _table(self, name: str, models: ModelSet, pts: np.ndarray, nrm: np.ndarray,

@@ -38,8 +38,8 @@ def score_hypothesis(h: Hypothesis, model_pts: np.ndarray, model_normals: np.nda
                      scene_pts: np.ndarray, scene_tree: cKDTree, depth: np.ndarray | None,
                      intrinsics: Intrinsics | None, inlier: float,
                      conflict_weight: float, scene_normals: np.ndarray | None = None,
-                     clutter_weight: float = 0.0, clutter_radius: float = 0.015
-                     ) -> Hypothesis:
+                     clutter_weight: float = 0.0, clutter_radius: float = 0.015,
+                     clutter_from: float = -np.inf) -> Hypothesis:
     r, t = h.pose[:3, :3], h.pose[:3, 3]
     p = model_pts @ r.T + t
     n = model_normals @ r.T
@@ -66,7 +66,10 @@ def score_hypothesis(h: Hypothesis, model_pts: np.ndarray, model_normals: np.nda
     # over all camera-facing points, occluded ones included: a pose sunk into the pile
     # hides most of itself behind the surface, and must not score as if it were seen
     h.score = (explained.sum() - conflict_weight * h.conflicts) / max(len(p), 1)
-    if clutter_weight > 0 and scene_normals is not None and len(p):
+    # (only lowers the score: not looked for where the score is already below
+    # ``clutter_from``, the acceptance threshold)
+    if clutter_weight > 0 and scene_normals is not None and len(p) and \
+            h.score >= clutter_from:
         h.clutter = surface_beyond(p, n[facing], scene_pts, scene_normals, scene_tree,
                                    inlier, clutter_radius)
         h.score -= clutter_weight * h.clutter / len(p)
@@ -83,12 +86,15 @@ def surface_beyond(points: np.ndarray, normals: np.ndarray, scene_pts: np.ndarra
     within ``max_offset`` of its tangent plane. A part posed on a larger face of another
     one has the face going on all around it; a part really there has its edges (Aldoma
     et al. 2012's clutter cue)."""
-    near = scene_tree.query_ball_point(points, radius)
-    idx = np.unique(np.fromiter((i for lst in near for i in lst), np.int64))
-    if not len(idx):
+    pairs = cKDTree(points).sparse_distance_matrix(scene_tree, radius,
+                                                   output_type="ndarray")
+    if not len(pairs):
         return 0
-    dist, nearest = cKDTree(points).query(scene_pts[idx])
-    beyond = dist >= inlier
+    order = np.lexsort((pairs["v"], pairs["j"]))  # per scene point, nearest model first
+    pairs = pairs[order]
+    first = np.r_[True, pairs["j"][1:] != pairs["j"][:-1]]
+    idx, nearest = pairs["j"][first].astype(np.int64), pairs["i"][first].astype(np.int64)
+    beyond = pairs["v"][first] >= inlier
     idx, nearest = idx[beyond], nearest[beyond]
     along = np.einsum("ij,ij->i", scene_normals[idx], normals[nearest]) > \
         np.cos(np.radians(max_angle))
