@@ -181,6 +181,9 @@ class VerifyParams(Params):
                                "hypothesis explains.")
     max_overlap: float = Field(0.3, ge=0, le=1, description="Largest share of its "
                                "explained points another accepted object may hold.")
+    self_occlusion: bool = Field(True, description="Leave out of the score the model "
+                                 "points the posed model hides itself (a z-buffer of its "
+                                 "own points): a concave part cannot show them.")
     clutter_weight: float = Field(0.0, ge=0, description="Penalty per scene point that "
                                   "continues the posed model's surface past its outline "
                                   "(a part posed on another's face), as a share of its "
@@ -239,7 +242,8 @@ class EstimatePoses(Cell):
                     continue
                 coarse.append(score_hypothesis(Hypothesis(name, pose), model.points,
                                                model.normals, scene, tree, depth, intr,
-                                               2 * p.inlier, p.conflict_weight))
+                                               2 * p.inlier, p.conflict_weight,
+                                               self_occlusion=p.self_occlusion))
         hyps: list[Hypothesis] = []
         for h in sorted(coarse, key=lambda h: -h.score)[:p.refine_top]:
             model = models.by_name(h.model)
@@ -249,7 +253,8 @@ class EstimatePoses(Cell):
                               p.icp_iterations)
             hyps.append(score_hypothesis(Hypothesis(h.model, pose), model.points,
                                          model.normals, scene, tree, depth, intr, p.inlier,
-                                         p.conflict_weight))
+                                         p.conflict_weight,
+                                         self_occlusion=p.self_occlusion))
         return {"detections": accepted(hyps, p)}
 
 
@@ -311,7 +316,7 @@ class PPFPoses(Cell):
                       "(4, 4) model -> camera in metres, score in [0, 1]"),)
 
     class Params(VerifyParams):
-        min_score: float = Field(0.5, description="Smallest accepted score.")
+        min_score: float = Field(0.6, description="Smallest accepted score.")
         clutter_weight: float = Field(2.0, ge=0, description="Penalty per scene point "
                                       "that continues the posed model's surface past its "
                                       "outline, as a share of its facing points: voting "
@@ -368,7 +373,8 @@ class PPFPoses(Cell):
                                           np.radians(15), p.hypotheses):
                 coarse.append(score_hypothesis(Hypothesis(model.name, pose), *screen,
                                                scene, tree, depth, intr, 2 * p.inlier,
-                                               p.conflict_weight))
+                                               p.conflict_weight,
+                                         self_occlusion=p.self_occlusion))
         hyps: list[Hypothesis] = []
         # the best of each group of near-duplicates (clusters of neighbouring references
         # land on the same object), so the refined ones are as many objects as can be
@@ -382,7 +388,8 @@ class PPFPoses(Cell):
             hyps.append(score_hypothesis(Hypothesis(h.model, pose), model.points,
                                          model.normals, scene, tree, depth, intr, p.inlier,
                                          p.conflict_weight, scene_n, p.clutter_weight,
-                                         clutter_from=p.min_score))
+                                         clutter_from=p.min_score,
+                                         self_occlusion=p.self_occlusion))
         return {"detections": accepted(hyps, p)}
 
     def _table(self, name: str, models: ModelSet, pts: np.ndarray, nrm: np.ndarray,

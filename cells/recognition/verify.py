@@ -39,11 +39,14 @@ def score_hypothesis(h: Hypothesis, model_pts: np.ndarray, model_normals: np.nda
                      intrinsics: Intrinsics | None, inlier: float,
                      conflict_weight: float, scene_normals: np.ndarray | None = None,
                      clutter_weight: float = 0.0, clutter_radius: float = 0.015,
-                     clutter_from: float = -np.inf) -> Hypothesis:
+                     clutter_from: float = -np.inf, self_occlusion: bool = False
+                     ) -> Hypothesis:
     r, t = h.pose[:3, :3], h.pose[:3, 3]
     p = model_pts @ r.T + t
     n = model_normals @ r.T
     facing = np.einsum("ij,ij->i", n, -p) > 0
+    if intrinsics is not None and self_occlusion:
+        facing &= ~hidden_by_itself(p, facing, intrinsics)
     p = p[facing]
     occluded = np.zeros(len(p), bool)
     conflict = np.zeros(len(p), bool)
@@ -74,6 +77,26 @@ def score_hypothesis(h: Hypothesis, model_pts: np.ndarray, model_normals: np.nda
                                    inlier, clutter_radius)
         h.score -= clutter_weight * h.clutter / len(p)
     return h
+
+
+def hidden_by_itself(points: np.ndarray, facing: np.ndarray, intrinsics: Intrinsics,
+                     block: int = 3, depth_margin: float = 0.01) -> np.ndarray:
+    """bool (M,): camera-facing model points (camera frame, m) that the posed model hides
+    itself — a z-buffer over blocks of ``block`` pixels (the model's samples are sparser
+    than pixels); farther than the block's nearest by ``depth_margin``. The flange of a
+    bracket hides part of its plate: those points are not the sensor's to see."""
+    out = np.zeros(len(points), bool)
+    idx = np.flatnonzero(facing & (points[:, 2] > 0))
+    if not len(idx):
+        return out
+    q = points[idx]
+    u = np.floor((intrinsics.fx * q[:, 0] / q[:, 2] + intrinsics.cx) / block).astype(np.int64)
+    v = np.floor((intrinsics.fy * q[:, 1] / q[:, 2] + intrinsics.cy) / block).astype(np.int64)
+    cell = (v - v.min()) * (int(u.max() - u.min()) + 1) + (u - u.min())
+    nearest = np.full(int(cell.max()) + 1, np.inf)
+    np.minimum.at(nearest, cell, q[:, 2])
+    out[idx] = q[:, 2] > nearest[cell] + depth_margin
+    return out
 
 
 def surface_beyond(points: np.ndarray, normals: np.ndarray, scene_pts: np.ndarray,

@@ -175,3 +175,21 @@ def test_a_part_posed_on_a_larger_face_has_the_surface_going_on_past_its_outline
     alone = surface_beyond(patch, up, patch, up, cKDTree(patch), 0.005, 0.015)
     assert alone == 0
     assert on_face > 0.5 * len(patch)  # a 1.5 cm band all around, minus the inlier
+
+
+def test_a_posed_model_hides_part_of_itself_from_the_camera():
+    from cells.recognition.verify import hidden_by_itself
+    from cells.types import Intrinsics
+    k = Intrinsics(640, 480, 580.0, 580.0, 319.5, 239.5)
+    g = np.arange(-0.02, 0.02, 0.002)
+    square = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)
+    near = np.column_stack([square, np.full(len(square), 1.0)])  # a plate at 1 m
+    far = np.column_stack([square, np.full(len(square), 1.05)])  # one 5 cm behind it
+    beside = np.column_stack([square + [0.1, 0], np.full(len(square), 1.05)])
+    points = np.vstack([near, far, beside])
+    hidden = hidden_by_itself(points, np.ones(len(points), bool), k)
+    n = len(square)
+    assert not hidden[:n].any()
+    assert hidden[n + n // 4: 2 * n - n // 4].mean() > 0.9  # behind the plate (inner part)
+    assert not hidden[2 * n:].any()  # nothing in front of it
+    assert not hidden_by_itself(points, np.zeros(len(points), bool), k).any()
