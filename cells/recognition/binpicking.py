@@ -181,7 +181,7 @@ class VerifyParams(Params):
                                "hypothesis explains.")
     max_overlap: float = Field(0.3, ge=0, le=1, description="Largest share of its "
                                "explained points another accepted object may hold.")
-    self_occlusion: bool = Field(True, description="Leave out of the score the model "
+    self_occlusion: bool = Field(False, description="Leave out of the score the model "
                                  "points the posed model hides itself (a z-buffer of its "
                                  "own points): a concave part cannot show them.")
     clutter_weight: float = Field(0.0, ge=0, description="Penalty per scene point that "
@@ -317,6 +317,9 @@ class PPFPoses(Cell):
 
     class Params(VerifyParams):
         min_score: float = Field(0.6, description="Smallest accepted score.")
+        self_occlusion: bool = Field(True, description="Leave out of the score the model "
+                                     "points the posed model hides itself (a z-buffer of "
+                                     "its own points): a concave part cannot show them.")
         clutter_weight: float = Field(2.0, ge=0, description="Penalty per scene point "
                                       "that continues the posed model's surface past its "
                                       "outline, as a share of its facing points: voting "
