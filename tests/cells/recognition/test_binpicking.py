@@ -4,7 +4,6 @@ milk-carton scene and on a simulated bin."""
 import json
 
 import numpy as np
-import pytest
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
@@ -35,7 +34,7 @@ def _synthetic(seed=0, n=40, outliers=60):
 
 
 def test_ransac_recovers_the_pose_despite_outliers():
-    model, scene, corr, truth = _synthetic()
+    model, scene, _corr, truth = _synthetic()
     pose, inliers = cg.ransac_pose(model, scene, 0.005, 300)
     assert inliers[:40].mean() > 0.9 and inliers[40:].mean() < 0.1
     assert np.abs(pose - truth).max() < 0.01
