@@ -373,7 +373,7 @@ class PPFPoses(Cell):
                                     model.diameter)
             screen = model.points[::4], model.normals[::4]
             for pose in ppf.cluster_poses(poses, votes, 0.1 * model.diameter,
-                                          np.radians(15), p.hypotheses):
+                                          np.radians(15), p.hypotheses, average=True):
                 coarse.append(score_hypothesis(Hypothesis(model.name, pose), *screen,
                                                scene, tree, depth, intr, 2 * p.inlier,
                                                p.conflict_weight,

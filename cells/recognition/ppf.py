@@ -190,9 +190,11 @@ def _vote_chunk(model: PPFModel, scene_pts: np.ndarray, scene_nrm: np.ndarray,
 
 
 def cluster_poses(poses: np.ndarray, votes: np.ndarray, max_shift: float,
-                  max_angle: float, top: int) -> list[np.ndarray]:
+                  max_angle: float, top: int, average: bool = False) -> list[np.ndarray]:
     """Greedy clustering of pose candidates (most votes first); a cluster's pose is its
-    best member's. Returns up to ``top`` poses, best clusters first."""
+    best member's, or with ``average`` the vote-weighted mean of its members (rotation:
+    the nearest rotation to the weighted sum, by SVD), as Drost et al. do. Returns up to
+    ``top`` poses, best clusters first."""
     order = np.argsort(-votes, kind="stable")
     taken = np.zeros(len(poses), bool)
     clusters: list[tuple[float, np.ndarray]] = []
@@ -204,7 +206,14 @@ def cluster_poses(poses: np.ndarray, votes: np.ndarray, max_shift: float,
         cos = np.clip((np.trace(rel, axis1=1, axis2=2) - 1) / 2, -1, 1)
         member = ~taken & (shift < max_shift) & (np.arccos(cos) < max_angle)
         taken |= member
-        clusters.append((float(votes[member].sum()), poses[i]))
+        pose = poses[i]
+        if average and member.sum() > 1:
+            w = votes[member]
+            u, _, vt = np.linalg.svd(np.einsum("n,nij->ij", w, poses[member, :3, :3]))
+            pose = np.eye(4)
+            pose[:3, :3] = u @ np.diag([1, 1, np.sign(np.linalg.det(u @ vt))]) @ vt
+            pose[:3, 3] = w @ poses[member, :3, 3] / w.sum()
+        clusters.append((float(votes[member].sum()), pose))
         if len(clusters) >= 4 * top:
             break
     clusters.sort(key=lambda c: -c[0])

@@ -192,3 +192,26 @@ def test_a_posed_model_hides_part_of_itself_from_the_camera():
     assert hidden[n + n // 4: 2 * n - n // 4].mean() > 0.9  # behind the plate (inner part)
     assert not hidden[2 * n:].any()  # nothing in front of it
     assert not hidden_by_itself(points, np.zeros(len(points), bool), k).any()
+
+
+def test_an_averaged_cluster_pose_is_a_rotation_between_its_members():
+    from cells.recognition import ppf
+    truth = _pose(5)
+    rng = np.random.default_rng(0)
+    members = []
+    for _ in range(20):  # noisy candidates around one pose: ~2°, ~2 mm
+        jitter = np.eye(4)
+        jitter[:3, :3] = Rotation.from_rotvec(rng.normal(0, 0.035, 3)).as_matrix()
+        jitter[:3, 3] = rng.normal(0, 0.002, 3)
+        members.append(truth @ jitter)  # in the model frame
+    poses, votes = np.array(members), rng.uniform(5, 10, 20)
+    best = ppf.cluster_poses(poses, votes, 0.02, np.radians(20), 1)[0]
+    mean = ppf.cluster_poses(poses, votes, 0.02, np.radians(20), 1, average=True)[0]
+    assert np.allclose(mean[:3, :3] @ mean[:3, :3].T, np.eye(3), atol=1e-9)
+    assert np.linalg.det(mean[:3, :3]) > 0
+
+    def angle(a):
+        rel = a[:3, :3].T @ truth[:3, :3]
+        return np.arccos(np.clip((np.trace(rel) - 1) / 2, -1, 1))
+    assert angle(mean) < angle(best)  # the mean of many is nearer than the best one
+    assert np.linalg.norm(mean[:3, 3] - truth[:3, 3]) < 0.002
