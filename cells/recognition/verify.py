@@ -86,16 +86,23 @@ def hidden_by_itself(points: np.ndarray, facing: np.ndarray, intrinsics: Intrins
     than pixels); farther than the block's nearest by ``depth_margin``. The flange of a
     bracket hides part of its plate: those points are not the sensor's to see."""
     out = np.zeros(len(points), bool)
-    idx = np.flatnonzero(facing & (points[:, 2] > 0))
+    idx = np.flatnonzero(facing & (points[:, 2] > 1e-3))
     if not len(idx):
         return out
     q = points[idx]
-    u = np.floor((intrinsics.fx * q[:, 0] / q[:, 2] + intrinsics.cx) / block).astype(np.int64)
-    v = np.floor((intrinsics.fy * q[:, 1] / q[:, 2] + intrinsics.cy) / block).astype(np.int64)
-    cell = (v - v.min()) * (int(u.max() - u.min()) + 1) + (u - u.min())
-    nearest = np.full(int(cell.max()) + 1, np.inf)
-    np.minimum.at(nearest, cell, q[:, 2])
-    out[idx] = q[:, 2] > nearest[cell] + depth_margin
+    with np.errstate(invalid="ignore", over="ignore"):
+        u = np.floor(intrinsics.fx * q[:, 0] / q[:, 2] + intrinsics.cx)
+        v = np.floor(intrinsics.fy * q[:, 1] / q[:, 2] + intrinsics.cy)
+    inside = (u >= 0) & (u < intrinsics.width) & (v >= 0) & (v < intrinsics.height)
+    idx, q = idx[inside], q[inside]
+    if not len(idx):
+        return out
+    cols = -(-intrinsics.width // block)
+    cell = (v[inside].astype(np.int64) // block) * cols + u[inside].astype(np.int64) // block
+    cells, which = np.unique(cell, return_inverse=True)
+    nearest = np.full(len(cells), np.inf)
+    np.minimum.at(nearest, which, q[:, 2])
+    out[idx] = q[:, 2] > nearest[which] + depth_margin
     return out
 
 

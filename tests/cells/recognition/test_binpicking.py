@@ -215,3 +215,13 @@ def test_an_averaged_cluster_pose_is_a_rotation_between_its_members():
         return np.arccos(np.clip((np.trace(rel) - 1) / 2, -1, 1))
     assert angle(mean) < angle(best)  # the mean of many is nearer than the best one
     assert np.linalg.norm(mean[:3, 3] - truth[:3, 3]) < 0.002
+
+
+def test_self_occlusion_copes_with_points_at_the_camera_and_outside_the_image():
+    from cells.recognition.verify import hidden_by_itself
+    from cells.types import Intrinsics
+    k = Intrinsics(640, 480, 580.0, 580.0, 319.5, 239.5)
+    points = np.array([[0.0, 0, 1.0], [0.0, 0, 1.05], [1e3, -1e3, 1e-6], [5.0, 0, 0.5],
+                       [0.0, 0, -1.0], [np.nan, 0, 1.0]])
+    hidden = hidden_by_itself(points, np.ones(len(points), bool), k)
+    assert hidden.tolist() == [False, True, False, False, False, False]
