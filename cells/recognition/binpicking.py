@@ -170,6 +170,11 @@ class Hough3DGrouping(GroupingCell):
         return {"groups": groups}
 
 
+SELF_OCCLUSION_DOC = ("Leave out of the score the model points the posed model hides "
+                      "itself (a z-buffer of its own points): a concave part cannot show "
+                      "them.")
+
+
 class VerifyParams(Params):
     """Verification and selection params shared by the pose cells."""
 
@@ -181,9 +186,7 @@ class VerifyParams(Params):
                                "hypothesis explains.")
     max_overlap: float = Field(0.3, ge=0, le=1, description="Largest share of its "
                                "explained points another accepted object may hold.")
-    self_occlusion: bool = Field(False, description="Leave out of the score the model "
-                                 "points the posed model hides itself (a z-buffer of its "
-                                 "own points): a concave part cannot show them.")
+    self_occlusion: bool = Field(False, description=SELF_OCCLUSION_DOC)
     clutter_weight: float = Field(0.0, ge=0, description="Penalty per scene point that "
                                   "continues the posed model's surface past its outline "
                                   "(a part posed on another's face), as a share of its "
@@ -194,6 +197,26 @@ def accepted(hyps: list[Hypothesis], p: VerifyParams) -> list[Detection]:
     """The consistent set of accepted hypotheses as detections, scores in [0, 1]."""
     chosen = select(hyps, p.min_score, p.min_explained, p.max_overlap)
     return [Detection(h.model, h.pose, float(np.clip(h.score, 0, 1))) for h in chosen]
+
+
+def refined_detections(coarse: list[Hypothesis], models: ModelSet, scene: np.ndarray,
+                       scene_normals: np.ndarray | None, tree: cKDTree,
+                       depth: np.ndarray | None, intrinsics: Any, p: Any) -> list[Detection]:
+    """Each coarse hypothesis refined by ICP (``p.icp_iterations``, ``p.icp_distance``),
+    scored again at the verification distance, and the consistent set accepted."""
+    hyps = []
+    for h in coarse:
+        model = models.by_name(h.model)
+        pose = h.pose
+        if p.icp_iterations:
+            pose = refine(model, pose, scene, scene_normals, tree, p.icp_distance,
+                          p.icp_iterations)
+        hyps.append(score_hypothesis(Hypothesis(h.model, pose), model.points, model.normals,
+                                     scene, tree, depth, intrinsics, p.inlier,
+                                     p.conflict_weight, scene_normals, p.clutter_weight,
+                                     clutter_from=p.min_score,
+                                     self_occlusion=p.self_occlusion))
+    return accepted(hyps, p)
 
 
 class EstimatePoses(Cell):
@@ -244,18 +267,9 @@ class EstimatePoses(Cell):
                                                model.normals, scene, tree, depth, intr,
                                                2 * p.inlier, p.conflict_weight,
                                                self_occlusion=p.self_occlusion))
-        hyps: list[Hypothesis] = []
-        for h in sorted(coarse, key=lambda h: -h.score)[:p.refine_top]:
-            model = models.by_name(h.model)
-            pose = h.pose
-            if p.icp_iterations:
-                pose = refine(model, pose, scene, features.normals, tree, p.icp_distance,
-                              p.icp_iterations)
-            hyps.append(score_hypothesis(Hypothesis(h.model, pose), model.points,
-                                         model.normals, scene, tree, depth, intr, p.inlier,
-                                         p.conflict_weight,
-                                         self_occlusion=p.self_occlusion))
-        return {"detections": accepted(hyps, p)}
+        best = sorted(coarse, key=lambda h: -h.score)[:p.refine_top]
+        return {"detections": refined_detections(best, models, scene, features.normals,
+                                                 tree, depth, intr, p)}
 
 
 class RemovePlane(Cell):
@@ -317,9 +331,7 @@ class PPFPoses(Cell):
 
     class Params(VerifyParams):
         min_score: float = Field(0.6, description="Smallest accepted score.")
-        self_occlusion: bool = Field(True, description="Leave out of the score the model "
-                                     "points the posed model hides itself (a z-buffer of "
-                                     "its own points): a concave part cannot show them.")
+        self_occlusion: bool = Field(True, description=SELF_OCCLUSION_DOC)
         clutter_weight: float = Field(2.0, ge=0, description="Penalty per scene point "
                                       "that continues the posed model's surface past its "
                                       "outline, as a share of its facing points: voting "
@@ -377,23 +389,12 @@ class PPFPoses(Cell):
                 coarse.append(score_hypothesis(Hypothesis(model.name, pose), *screen,
                                                scene, tree, depth, intr, 2 * p.inlier,
                                                p.conflict_weight,
-                                         self_occlusion=p.self_occlusion))
-        hyps: list[Hypothesis] = []
+                                               self_occlusion=p.self_occlusion))
         # the best of each group of near-duplicates (clusters of neighbouring references
         # land on the same object), so the refined ones are as many objects as can be
         distinct = select(coarse, -np.inf, 1, p.screen_overlap)
-        for h in distinct[:p.refine_top]:
-            model = models.by_name(h.model)
-            pose = h.pose
-            if p.icp_iterations:
-                pose = refine(model, pose, scene, scene_n, tree, p.icp_distance,
-                              p.icp_iterations)
-            hyps.append(score_hypothesis(Hypothesis(h.model, pose), model.points,
-                                         model.normals, scene, tree, depth, intr, p.inlier,
-                                         p.conflict_weight, scene_n, p.clutter_weight,
-                                         clutter_from=p.min_score,
-                                         self_occlusion=p.self_occlusion))
-        return {"detections": accepted(hyps, p)}
+        return {"detections": refined_detections(distinct[:p.refine_top], models, scene,
+                                                 scene_n, tree, depth, intr, p)}
 
     def _table(self, name: str, models: ModelSet, pts: np.ndarray, nrm: np.ndarray,
                step: float, angle: float, min_normal: float) -> Any:
