@@ -330,7 +330,7 @@ class PPFPoses(Cell):
                       "(4, 4) model -> camera in metres, score in [0, 1]"),)
 
     class Params(VerifyParams):
-        min_score: float = Field(0.6, description="Smallest accepted score.")
+        min_score: float = Field(0.62, description="Smallest accepted score.")
         self_occlusion: bool = Field(True, description=SELF_OCCLUSION_DOC)
         clutter_weight: float = Field(2.0, ge=0, description="Penalty per scene point "
                                       "that continues the posed model's surface past its "
@@ -345,15 +345,17 @@ class PPFPoses(Cell):
                                         "normals differ by less are not voted, degrees.")
         ref_stride: int = Field(4, ge=1, description="Every n-th scene point is a "
                                 "reference point.")
-        hypotheses: int = Field(80, ge=1, description="Pose clusters per model, screened "
-                                "by a coarse score.")
+        hypotheses: int = Field(150, ge=1, description="Pose clusters per model, "
+                                "screened by a coarse score on the depth image.")
         refine_top: int = Field(40, ge=1, description="Hypotheses (best coarse score "
                                 "first, over all models) refined by ICP and scored again.")
         screen_overlap: float = Field(0.5, ge=0, le=1, description="A coarse hypothesis "
                                       "sharing more of its explained points with a better "
                                       "one is a near-duplicate and not refined.")
         icp_distance: float = Field(0.008, gt=0, description="ICP correspondence distance, m.")
-        icp_iterations: int = Field(20, ge=0, description="ICP iterations (0: none).")
+        icp_iterations: int = Field(8, ge=0, description="ICP iterations (0: none).")
+        coarse_steps: int = Field(5, ge=0, description="Point-to-plane steps every pose "
+                                  "cluster takes before screening, batched (0: none).")
 
     def process(self, cloud: PointCloud, models: ModelSet,
                 frame: RGBDFrame | None) -> dict[str, Any]:
@@ -383,18 +385,45 @@ class PPFPoses(Cell):
             refs = np.arange(0, len(s_idx), p.ref_stride)
             poses, votes = ppf.vote(table, scene[s_idx], scene_n[s_idx], refs,
                                     model.diameter)
-            screen = model.points[::4], model.normals[::4]
-            for pose in ppf.cluster_poses(poses, votes, 0.1 * model.diameter,
-                                          np.radians(15), p.hypotheses, average=True):
-                coarse.append(score_hypothesis(Hypothesis(model.name, pose), *screen,
-                                               scene, tree, depth, intr, 2 * p.inlier,
-                                               p.conflict_weight,
-                                               self_occlusion=p.self_occlusion))
+            clusters = np.array(ppf.cluster_poses(poses, votes, 0.1 * model.diameter,
+                                                  np.radians(15), p.hypotheses,
+                                                  average=True)).reshape(-1, 4, 4)
+            coarse += self._screen(model, clusters, scene, scene_n, tree, depth, intr)
         # the best of each group of near-duplicates (clusters of neighbouring references
         # land on the same object), so the refined ones are as many objects as can be
         distinct = select(coarse, -np.inf, 1, p.screen_overlap)
         return {"detections": refined_detections(distinct[:p.refine_top], models, scene,
                                                  scene_n, tree, depth, intr, p)}
+
+    def _screen(self, model: Any, poses: np.ndarray, scene: np.ndarray,
+                scene_n: np.ndarray, tree: cKDTree, depth: np.ndarray | None,
+                intr: Any) -> list[Hypothesis]:
+        """Coarse hypotheses of one model's pose clusters (H, 4, 4): each after a few
+        batched point-to-plane steps when they explain more of the depth image than
+        before, scored on the image (explained pixels as their ``explained``)."""
+        from cells.recognition.batch import batch_icp, image_scores, scene_mask
+        p = self.params
+        if depth is None or intr is None:  # no image: the KD-tree score of verify
+            return [score_hypothesis(Hypothesis(model.name, pose), model.points[::4],
+                                     model.normals[::4], scene, tree, None, None,
+                                     2 * p.inlier, p.conflict_weight) for pose in poses]
+        pts, nrm = model.points[::4], model.normals[::4]
+        mask = scene_mask(scene, intr, depth.shape)
+        score, pixels = image_scores(poses, pts, nrm, depth, intr, 2 * p.inlier,
+                                     p.conflict_weight, mask, p.self_occlusion)
+        if p.coarse_steps:
+            reach = tuple(np.geomspace(1.5 * p.icp_distance, 0.6 * p.inlier,
+                                       p.coarse_steps))
+            moved = batch_icp(poses, model.points[::8], model.normals[::8], tree, scene,
+                              scene_n, reach)
+            score2, pixels2 = image_scores(moved, pts, nrm, depth, intr, 2 * p.inlier,
+                                           p.conflict_weight, mask, p.self_occlusion)
+            better = score2 > score
+            poses = np.where(better[:, None, None], moved, poses)
+            score = np.where(better, score2, score)
+            pixels = [b if k else a for a, b, k in zip(pixels, pixels2, better)]
+        return [Hypothesis(model.name, pose, float(s), explained=e)
+                for pose, s, e in zip(poses, score, pixels)]
 
     def _table(self, name: str, models: ModelSet, pts: np.ndarray, nrm: np.ndarray,
                step: float, angle: float, min_normal: float) -> Any:

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import cKDTree
+from scipy.spatial.distance import cdist
 
 
 def _align(points: np.ndarray, normals: np.ndarray) -> np.ndarray:
@@ -169,16 +170,20 @@ def _vote_chunk(model: PPFModel, scene_pts: np.ndarray, scene_nrm: np.ndarray,
     alpha = model.alpha[entry] - a_s[rows]
     a_bin = np.floor((alpha + np.pi) / (2 * np.pi) * angle_bins).astype(np.int64) % angle_bins
     n_model = len(model.points)
-    cell = (r_row[rows] * n_model + model.ref[entry]) * angle_bins + a_bin
-    cells, votes = np.unique(cell, return_counts=True)
-    ref_of = cells // (n_model * angle_bins)
-    order = np.lexsort((-votes, ref_of))
-    rank = np.arange(len(order)) - np.searchsorted(ref_of[order], ref_of[order], "left")
-    best = order[rank < peaks]
-    c = cells[best]
+    # a dense accumulator per reference: (model point, α bin) cells
+    width = n_model * angle_bins
+    acc = np.bincount(r_row[rows] * width + model.ref[entry] * angle_bins + a_bin,
+                      minlength=len(refs) * width).reshape(len(refs), width)
+    k = min(peaks, width)
+    best = np.argpartition(-acc, k - 1, axis=1)[:, :k] if k > 1 else \
+        acc.argmax(1)[:, None]
+    votes = np.take_along_axis(acc, best, 1).reshape(-1)
+    rr = np.repeat(np.arange(len(refs)), k)
+    c = best.reshape(-1)
+    has = votes > 0
+    c, rr, votes = c[has], rr[has], votes[has]
     a_bin = c % angle_bins
-    m_ref = (c // angle_bins) % n_model
-    rr = c // (n_model * angle_bins)
+    m_ref = c // angle_bins
     angle = (a_bin + 0.5) / angle_bins * 2 * np.pi - np.pi
     rx = np.zeros((len(c), 4, 4))
     rx[:, 0, 0] = 1
@@ -186,33 +191,39 @@ def _vote_chunk(model: PPFModel, scene_pts: np.ndarray, scene_nrm: np.ndarray,
     rx[:, 2, 1], rx[:, 2, 2] = np.sin(angle), np.cos(angle)
     rx[:, 3, 3] = 1
     poses = np.linalg.inv(s_align[rr]) @ rx @ model.align[m_ref]
-    return poses, votes[best].astype(float)
+    return poses, votes.astype(float)
 
 
 def cluster_poses(poses: np.ndarray, votes: np.ndarray, max_shift: float,
                   max_angle: float, top: int, average: bool = False) -> list[np.ndarray]:
-    """Greedy clustering of pose candidates (most votes first); a cluster's pose is its
-    best member's, or with ``average`` the vote-weighted mean of its members (rotation:
-    the nearest rotation to the weighted sum, by SVD), as Drost et al. do. Returns up to
-    ``top`` poses, best clusters first."""
+    """Greedy clustering of pose candidates (most votes first): each unclustered
+    candidate takes every unclustered one within ``max_shift`` (m) and ``max_angle``
+    (radians) of it. A cluster's pose is its best member's, or with ``average`` the
+    vote-weighted mean of its members (rotation: the nearest rotation to the weighted
+    sum, by SVD), as Drost et al. do. Returns up to ``top`` poses, most votes first."""
+    if not len(poses):
+        return []
     order = np.argsort(-votes, kind="stable")
+    poses, votes = poses[order], votes[order]
+    rot, shift = poses[:, :3, :3], poses[:, :3, 3]
+    # all neighbourhoods at once: trace(R_iᵀ R_j) = Σ R_i ∘ R_j
+    cos_limit = 2 * np.cos(max_angle) + 1
+    flat = rot.reshape(len(rot), 9)
+    near = (flat @ flat.T > cos_limit) & (cdist(shift, shift) < max_shift)
     taken = np.zeros(len(poses), bool)
     clusters: list[tuple[float, np.ndarray]] = []
-    for i in order:
+    for i in range(len(poses)):
         if taken[i]:
             continue
-        shift = np.linalg.norm(poses[:, :3, 3] - poses[i, :3, 3], axis=1)
-        rel = np.einsum("ij,njk->nik", poses[i, :3, :3].T, poses[:, :3, :3])
-        cos = np.clip((np.trace(rel, axis1=1, axis2=2) - 1) / 2, -1, 1)
-        member = ~taken & (shift < max_shift) & (np.arccos(cos) < max_angle)
+        member = near[i] & ~taken
         taken |= member
         pose = poses[i]
         if average and member.sum() > 1:
             w = votes[member]
-            u, _, vt = np.linalg.svd(np.einsum("n,nij->ij", w, poses[member, :3, :3]))
+            u, _, vt = np.linalg.svd(np.einsum("n,nij->ij", w, rot[member]))
             pose = np.eye(4)
             pose[:3, :3] = u @ np.diag([1, 1, np.sign(np.linalg.det(u @ vt))]) @ vt
-            pose[:3, 3] = w @ poses[member, :3, 3] / w.sum()
+            pose[:3, 3] = w @ shift[member] / w.sum()
         clusters.append((float(votes[member].sum()), pose))
         if len(clusters) >= 4 * top:
             break

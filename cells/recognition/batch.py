@@ -1,0 +1,147 @@
+"""Many pose hypotheses of one model at once: point-to-plane ICP steps and a depth-image
+score, vectorized over the hypotheses.
+
+Voting proposes hundreds of poses per model, each a few millimetres and degrees off. Scored
+as they are, right poses of flat parts look no better than wrong ones; refined one by one
+(``refine``) they cost a dozen milliseconds each. Here every hypothesis takes a few
+Gauss-Newton steps of point-to-plane ICP (Chen & Medioni 1991, in the small-angle
+linearization of Low 2004) on a sparse sample of the model, all in one KD-tree query per
+step, and is then scored against the depth image alone.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from cells.types import Intrinsics
+
+
+def _rotations(w: np.ndarray) -> np.ndarray:
+    """(H, 3, 3) rotations of rotation vectors (H, 3) (radians), by Rodrigues' formula."""
+    angle = np.linalg.norm(w, axis=1)
+    k = w / np.maximum(angle, 1e-12)[:, None]
+    cross = np.zeros((len(w), 3, 3))
+    cross[:, 0, 1], cross[:, 0, 2] = -k[:, 2], k[:, 1]
+    cross[:, 1, 0], cross[:, 1, 2] = k[:, 2], -k[:, 0]
+    cross[:, 2, 0], cross[:, 2, 1] = -k[:, 1], k[:, 0]
+    s, c = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
+    return np.eye(3) + s * cross + (1 - c) * (cross @ cross)
+
+
+def _moved(rot: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """(H, M, 3): points (M, 3) turned by each rotation (H, 3, 3)."""
+    return points @ rot.transpose(0, 2, 1)
+
+
+def batch_icp(poses: np.ndarray, points: np.ndarray, normals: np.ndarray,
+              scene_tree: cKDTree, scene_pts: np.ndarray, scene_normals: np.ndarray,
+              distances: tuple[float, ...], min_pairs: int = 12,
+              min_normal_cos: float = 0.7) -> np.ndarray:
+    """(H, 4, 4) poses model → camera after one point-to-plane step per entry of
+    ``distances`` (the correspondence distance of that step, m; shrink them).
+
+    points, normals : (M, 3) model sample. Only model points facing the camera pair up,
+    with their nearest scene point within the distance whose normal agrees (cosine above
+    ``min_normal_cos``). A hypothesis with fewer than ``min_pairs`` pairs in a step keeps
+    its pose for that step."""
+    poses = np.array(poses, dtype=float, copy=True)
+    h, m = len(poses), len(points)
+    if not h or not m:
+        return poses
+    for reach in distances:
+        rot, shift = poses[:, :3, :3], poses[:, :3, 3]
+        src = _moved(rot, points) + shift[:, None]
+        src_n = _moved(rot, normals)
+        dist, idx = scene_tree.query(src.reshape(-1, 3), distance_upper_bound=reach)
+        idx = idx.reshape(h, m)
+        paired = np.isfinite(dist.reshape(h, m)) & ((src_n * src).sum(-1) < 0)
+        idx = np.where(paired, idx, 0)
+        target, target_n = scene_pts[idx], scene_normals[idx]
+        paired &= (target_n * src_n).sum(-1) > min_normal_cos
+        residual = ((src - target) * target_n).sum(-1)
+        jac = np.concatenate([np.cross(src, target_n), target_n], axis=2)  # (H, M, 6)
+        weighted = (jac * paired[..., None]).transpose(0, 2, 1)  # (H, 6, M)
+        lhs = weighted @ jac + 1e-9 * np.eye(6)
+        rhs = -(weighted @ residual[..., None])[..., 0]
+        enough = paired.sum(1) >= min_pairs
+        step = np.zeros((h, 6))
+        step[enough] = np.linalg.solve(lhs[enough], rhs[enough][..., None])[..., 0]
+        turn = _rotations(step[:, :3])
+        poses[:, :3, :3] = turn @ rot
+        poses[:, :3, 3] = np.einsum("hij,hj->hi", turn, shift) + step[:, 3:]
+    return poses
+
+
+def image_scores(poses: np.ndarray, points: np.ndarray, normals: np.ndarray,
+                 depth: np.ndarray, intrinsics: Intrinsics, inlier: float,
+                 conflict_weight: float, scene_mask: np.ndarray | None = None,
+                 self_occlusion: bool = True, block: int = 3,
+                 depth_margin: float = 0.01) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Score (H,) of each pose (H, 4, 4) and the flat indices of the depth pixels it
+    explains, from the depth image (H_img, W_img, metres) alone: the model points
+    (M, 3) facing the camera are projected; one whose pixel's depth is within ``inlier``
+    is explained (when ``scene_mask``, bool (H_img, W_img), holds that pixel: the
+    floor and the outliers removed from the scene explain nothing), one the sensor saw
+    through (depth farther by more) is a conflict.
+    score = (explained − conflict_weight · conflicts) / facing points, as
+    ``verify.score_hypothesis`` without its KD-tree. With ``self_occlusion``, facing
+    points the posed model hides itself (farther by ``depth_margin`` than its nearest
+    point in the same ``block`` × ``block`` pixels) leave the count, as
+    ``verify.hidden_by_itself``."""
+    rot, shift = poses[:, :3, :3], poses[:, :3, 3]
+    p = _moved(rot, points) + shift[:, None]
+    facing = (_moved(rot, normals) * p).sum(-1) < 0
+    z = p[..., 2]
+    rows, cols = depth.shape
+    with np.errstate(invalid="ignore", divide="ignore"):
+        u = np.round(intrinsics.fx * p[..., 0] / z + intrinsics.cx)
+        v = np.round(intrinsics.fy * p[..., 1] / z + intrinsics.cy)
+    inside = facing & (z > 0) & (u >= 0) & (u < cols) & (v >= 0) & (v < rows)
+    if self_occlusion:
+        hidden = _hidden_by_itself(z, u, v, inside, cols, block, depth_margin)
+        facing &= ~hidden
+        inside &= ~hidden
+    pixel = np.where(inside, v * cols + u, 0).astype(np.int64)
+    seen = np.where(inside, depth.reshape(-1)[pixel], np.nan)
+    with np.errstate(invalid="ignore"):
+        explained = np.abs(seen - z) < inlier
+        conflict = seen > z + inlier
+    if scene_mask is not None:
+        explained &= scene_mask.reshape(-1)[pixel]
+    score = (explained.sum(1) - conflict_weight * conflict.sum(1)) / \
+        np.maximum(facing.sum(1), 1)
+    return score, [np.unique(pixel[k][explained[k]]) for k in range(len(poses))]
+
+
+def _hidden_by_itself(z: np.ndarray, u: np.ndarray, v: np.ndarray, inside: np.ndarray,
+                      cols: int, block: int, depth_margin: float) -> np.ndarray:
+    """bool (H, M): projected points (pixel u, v, depth z, all (H, M)) farther than their
+    own pose's nearest point in the same block of pixels by ``depth_margin``."""
+    h, m = z.shape
+    blocks = -(-cols // block)
+    cell = (v // block) * blocks + u // block
+    key = np.where(inside, np.arange(h)[:, None] * (blocks * blocks * 4) + cell, -1)
+    flat = key.reshape(-1).astype(np.int64)
+    keep = flat >= 0
+    keys, which = np.unique(flat[keep], return_inverse=True)
+    nearest = np.full(len(keys), np.inf)
+    np.minimum.at(nearest, which, z.reshape(-1)[keep])
+    hidden = np.zeros(h * m, bool)
+    hidden[np.flatnonzero(keep)] = z.reshape(-1)[keep] > nearest[which] + depth_margin
+    return hidden.reshape(h, m)
+
+
+def scene_mask(points: np.ndarray, intrinsics: Intrinsics, shape: tuple[int, int],
+               grow: int = 1) -> np.ndarray:
+    """bool (rows, cols): the pixels the scene points (N, 3), camera frame, project to,
+    grown by ``grow`` pixels (a voxelized cloud is sparser than the pixels)."""
+    from scipy.ndimage import binary_dilation
+    mask = np.zeros(shape, bool)
+    z = points[:, 2]
+    ok = z > 1e-6
+    u = np.round(intrinsics.fx * points[ok, 0] / z[ok] + intrinsics.cx).astype(np.int64)
+    v = np.round(intrinsics.fy * points[ok, 1] / z[ok] + intrinsics.cy).astype(np.int64)
+    inside = (u >= 0) & (u < shape[1]) & (v >= 0) & (v < shape[0])
+    mask[v[inside], u[inside]] = True
+    return binary_dilation(mask, iterations=grow) if grow else mask
