@@ -78,7 +78,7 @@ def test_a_hypothesis_with_nothing_near_it_keeps_its_pose():
 
 
 def test_image_scores_rank_like_the_kd_tree_score():
-    model, truth, scene, normals = _posed_part()
+    model, truth, scene, _ = _posed_part()
     depth = _depth_image(scene)
     behind = truth.copy()
     behind[:3, 3] += [0, 0, 0.03]  # sunk 3 cm into what the sensor saw: hidden
@@ -102,7 +102,7 @@ def test_image_scores_rank_like_the_kd_tree_score():
 
 
 def test_the_floor_explains_nothing_outside_the_scene_mask():
-    model, truth, scene, normals = _posed_part()
+    model, truth, scene, _ = _posed_part()
     depth = _depth_image(scene)
     pts, nrm = model.points[::4], model.normals[::4]
     nothing = np.zeros(depth.shape, bool)
