@@ -17,17 +17,12 @@ change to the simulator or the features retrains. scikit-learn's
 
 from __future__ import annotations
 
-import hashlib
-import os
-import pickle
-import sys
-import tempfile
 from dataclasses import asdict, dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from cells import model_cache as cached
 from cells.occlusion.boundaries import DIRECTIONS, Boundaries, classify_boundaries
 
 TRAIN_SEED = 10_000
@@ -148,52 +143,17 @@ def train(settings: TrainingSettings = TrainingSettings()) -> Any:
 _SOURCES = ("occlusion/boundaries.py", "occlusion/learned.py", "occlusion/truth.py",
             "sim/kinect_model.py", "sim/render.py", "sim/families.py", "sim/scene.py",
             "sim/meshes.py")
-_LOADED: dict[str, Any] = {}
-
-
-def cache_dir() -> Path:
-    """Where trained models are kept: ``$GRAPHKIT_CACHE``, else ``$XDG_CACHE_HOME`` or
-    ``~/.cache``, then ``graphkit``."""
-    if os.environ.get("GRAPHKIT_CACHE"):
-        return Path(os.environ["GRAPHKIT_CACHE"])
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "graphkit"
 
 
 def model_key(settings: TrainingSettings = TrainingSettings()) -> str:
     """Hash of the training settings, the scikit-learn version and the source of the
     modules that shape the training data and features."""
-    import sklearn
-    digest = hashlib.sha256(repr((sorted(asdict(settings).items()),
-                                  sklearn.__version__)).encode())
-    root = Path(__file__).resolve().parents[1]
-    for name in _SOURCES:
-        digest.update((root / name).read_bytes())
-    return digest.hexdigest()[:16]
+    return cached.model_key(sorted(asdict(settings).items()), _SOURCES)
 
 
 def load_model(settings: TrainingSettings = TrainingSettings(), quiet: bool = False) -> Any:
     """The trained classifier: from this process, else the cache, else trained now (and
     cached; a note goes to stderr as it takes about a minute)."""
-    key = model_key(settings)
-    if key in _LOADED:
-        return _LOADED[key]
-    path = cache_dir() / f"boundary-classifier-{key}.pkl"
-    model = None
-    if path.exists():
-        try:
-            with path.open("rb") as f:
-                model = pickle.load(f)
-        except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ImportError):
-            model = None  # a damaged or foreign cache file: train again
-    if model is None:
-        if not quiet:
-            print(f"graphkit: training the boundary classifier on {settings.scenes} "
-                  f"simulated scenes (once; cached in {path.parent})", file=sys.stderr)
-        model = train(settings)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile("wb", dir=path.parent, delete=False) as f:
-            pickle.dump(model, f)
-        os.replace(f.name, path)
-    _LOADED[key] = model
-    return model
+    return cached.cached_model(
+        "boundary-classifier", model_key(settings), lambda: train(settings),
+        f"training the boundary classifier on {settings.scenes} simulated scenes", quiet)

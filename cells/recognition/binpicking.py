@@ -6,7 +6,7 @@ or Hough3DGrouping → EstimatePoses (RANSAC + ICP + verification) → detection
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 from pydantic import Field
@@ -199,11 +199,13 @@ def accepted(hyps: list[Hypothesis], p: VerifyParams) -> list[Detection]:
     return [Detection(h.model, h.pose, float(np.clip(h.score, 0, 1))) for h in chosen]
 
 
-def refined_detections(coarse: list[Hypothesis], models: ModelSet, scene: np.ndarray,
+def refined_hypotheses(coarse: list[Hypothesis], models: ModelSet, scene: np.ndarray,
                        scene_normals: np.ndarray | None, tree: cKDTree,
-                       depth: np.ndarray | None, intrinsics: Any, p: Any) -> list[Detection]:
-    """Each coarse hypothesis refined by ICP (``p.icp_iterations``, ``p.icp_distance``),
-    scored again at the verification distance, and the consistent set accepted."""
+                       depth: np.ndarray | None, intrinsics: Any, p: Any,
+                       clutter_from: float | None = None) -> list[Hypothesis]:
+    """Each coarse hypothesis refined by ICP (``p.icp_iterations``, ``p.icp_distance``)
+    and scored again at the verification distance (the clutter cue from
+    ``clutter_from``, default ``p.min_score``)."""
     hyps = []
     for h in coarse:
         model = models.by_name(h.model)
@@ -211,12 +213,20 @@ def refined_detections(coarse: list[Hypothesis], models: ModelSet, scene: np.nda
         if p.icp_iterations:
             pose = refine(model, pose, scene, scene_normals, tree, p.icp_distance,
                           p.icp_iterations)
-        hyps.append(score_hypothesis(Hypothesis(h.model, pose), model.points, model.normals,
-                                     scene, tree, depth, intrinsics, p.inlier,
-                                     p.conflict_weight, scene_normals, p.clutter_weight,
-                                     clutter_from=p.min_score,
-                                     self_occlusion=p.self_occlusion))
-    return accepted(hyps, p)
+        hyps.append(score_hypothesis(
+            Hypothesis(h.model, pose), model.points, model.normals, scene, tree, depth,
+            intrinsics, p.inlier, p.conflict_weight, scene_normals, p.clutter_weight,
+            clutter_from=p.min_score if clutter_from is None else clutter_from,
+            self_occlusion=p.self_occlusion))
+    return hyps
+
+
+def refined_detections(coarse: list[Hypothesis], models: ModelSet, scene: np.ndarray,
+                       scene_normals: np.ndarray | None, tree: cKDTree,
+                       depth: np.ndarray | None, intrinsics: Any, p: Any) -> list[Detection]:
+    """The consistent set of accepted ``refined_hypotheses``."""
+    return accepted(refined_hypotheses(coarse, models, scene, scene_normals, tree, depth,
+                                       intrinsics, p), p)
 
 
 class EstimatePoses(Cell):
@@ -356,15 +366,44 @@ class PPFPoses(Cell):
         icp_iterations: int = Field(8, ge=0, description="ICP iterations (0: none).")
         coarse_steps: int = Field(5, ge=0, description="Point-to-plane steps every pose "
                                   "cluster takes before screening, batched (0: none).")
+        acceptance: Literal["learned", "score"] = Field(
+            "learned", description="'learned': trees trained on simulated bins weigh "
+            "each refined hypothesis' verification counts (cells/recognition/"
+            "acceptance.py; trained once, cached); 'score': the score above min_score.")
+        min_probability: float = Field(0.5, ge=0, le=1, description="Smallest accepted "
+                                       "probability of a right pose ('learned').")
+        consider_from: float = Field(0.3, description="Score from which the clutter cue "
+                                     "is computed for the learned acceptance.")
+
+    def start(self) -> None:
+        self._acceptance = None
+        if self.params.acceptance == "learned":
+            from cells.recognition.acceptance import load_model
+            self._acceptance = load_model()
 
     def process(self, cloud: PointCloud, models: ModelSet,
                 frame: RGBDFrame | None) -> dict[str, Any]:
+        p = self.params
+        hyps = self.hypotheses(cloud, models, frame)
+        if p.acceptance == "score":
+            return {"detections": accepted(hyps, p)}
+        from cells.recognition.acceptance import probabilities
+        if getattr(self, "_acceptance", None) is None:
+            self.start()
+        for h, prob in zip(hyps, probabilities(self._acceptance, hyps)):
+            h.score = float(prob)
+        chosen = select(hyps, p.min_probability, p.min_explained, p.max_overlap)
+        return {"detections": [Detection(h.model, h.pose, h.score) for h in chosen]}
+
+    def hypotheses(self, cloud: PointCloud, models: ModelSet,
+                   frame: RGBDFrame | None) -> list[Hypothesis]:
+        """The refined, scored hypotheses the acceptance weighs (camera frame)."""
         from cells.features.local_cells import scene_arrays
         from cells.recognition import ppf
         p = self.params
         scene, scene_n = scene_arrays(cloud)
         if len(scene) < 10:
-            return {"detections": []}
+            return []
         tree = cKDTree(scene)
         depth = frame.depth if frame is not None else None
         intr = frame.intrinsics if frame is not None else None
@@ -392,8 +431,9 @@ class PPFPoses(Cell):
         # the best of each group of near-duplicates (clusters of neighbouring references
         # land on the same object), so the refined ones are as many objects as can be
         distinct = select(coarse, -np.inf, 1, p.screen_overlap)
-        return {"detections": refined_detections(distinct[:p.refine_top], models, scene,
-                                                 scene_n, tree, depth, intr, p)}
+        clutter_from = p.min_score if p.acceptance == "score" else p.consider_from
+        return refined_hypotheses(distinct[:p.refine_top], models, scene, scene_n, tree,
+                                  depth, intr, p, clutter_from)
 
     def _screen(self, model: Any, poses: np.ndarray, scene: np.ndarray,
                 scene_n: np.ndarray, tree: cKDTree, depth: np.ndarray | None,

@@ -21,7 +21,7 @@ def model(tmp_path_factory):
     cache = tmp_path_factory.mktemp("cache")
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("GRAPHKIT_CACHE", str(cache))
-        mp.setattr(learned, "_LOADED", {})
+        mp.setattr(learned.cached, "_LOADED", {})
         yield learned.load_model(SMALL, quiet=True), cache
 
 
@@ -73,14 +73,14 @@ def test_the_model_is_cached_by_a_key_over_its_settings_and_sources(model, monke
     key = learned.model_key(SMALL)
     assert (cache / f"boundary-classifier-{key}.pkl").exists()
     assert learned.model_key(learned.TrainingSettings(scenes=13, iterations=60)) != key
-    monkeypatch.setattr(learned, "_LOADED", {})
+    monkeypatch.setattr(learned.cached, "_LOADED", {})
     monkeypatch.setattr(learned, "train", lambda settings: pytest.fail("retrained"))
     assert learned.load_model(SMALL, quiet=True) is not None  # read from the cache
 
 
 def test_a_damaged_cache_file_is_trained_again(model, monkeypatch, tmp_path):
     monkeypatch.setenv("GRAPHKIT_CACHE", str(tmp_path))
-    monkeypatch.setattr(learned, "_LOADED", {})
+    monkeypatch.setattr(learned.cached, "_LOADED", {})
     path = tmp_path / f"boundary-classifier-{learned.model_key(SMALL)}.pkl"
     path.write_bytes(b"not a model")
     monkeypatch.setattr(learned, "train", lambda settings: model[0])

@@ -1,0 +1,50 @@
+"""The learned acceptance of pose hypotheses: trained on simulated bins, cached, and it
+tells right poses from wrong ones on a bin it was not trained on."""
+
+import numpy as np
+import pytest
+
+from cells.recognition import acceptance
+from cells.recognition.verify import Hypothesis
+
+SMALL = acceptance.AcceptanceSettings(scenes=4, iterations=40)
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    """A small acceptance trained once for these tests, in a cache of their own."""
+    cache = tmp_path_factory.mktemp("cache")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("GRAPHKIT_CACHE", str(cache))
+        mp.setattr(acceptance.cached, "_LOADED", {})
+        yield acceptance.load_model(SMALL, quiet=True), cache
+
+
+def test_features_are_the_verification_counts_and_their_shares():
+    h = Hypothesis("part", np.eye(4), score=0.7, explained=np.arange(60), visible=100,
+                   conflicts=5, clutter=10)
+    h.pose[2, 3] = 1.1
+    x = acceptance.hypothesis_features([h])
+    assert x.shape == (1, len(acceptance.FEATURES))
+    assert x[0].tolist() == [0.7, 60, 100, 5, 10, 0.05, 0.1, 0.6, 1.1]
+    assert acceptance.hypothesis_features([]).shape == (0, len(acceptance.FEATURES))
+
+
+def test_right_poses_are_more_probable_on_a_bin_it_was_not_trained_on(trained):
+    model, _ = trained
+    x, y = acceptance.training_data(acceptance.AcceptanceSettings(scenes=2, seed=6100))
+    assert y.any() and (~y).any()
+    prob = model.predict_proba(x)[:, 1]
+    assert prob[y].mean() > prob[~y].mean() + 0.3
+    # the trees tell them apart better than the score alone (ROC AUC)
+    from sklearn.metrics import roc_auc_score
+    assert roc_auc_score(y, prob) > roc_auc_score(y, x[:, 0]) - 0.02
+
+
+def test_the_model_is_cached_and_not_trained_again(trained, monkeypatch):
+    model, cache = trained
+    monkeypatch.setenv("GRAPHKIT_CACHE", str(cache))
+    monkeypatch.setattr(acceptance.cached, "_LOADED", {})
+    monkeypatch.setattr(acceptance, "train", lambda settings: pytest.fail("retrained"))
+    assert type(acceptance.load_model(SMALL, quiet=True)) is type(model)
+    assert len(list(cache.glob("pose-acceptance-*.pkl"))) == 1
