@@ -370,7 +370,7 @@ class PPFPoses(Cell):
             "learned", description="'learned': trees trained on simulated bins weigh "
             "each refined hypothesis' verification counts (cells/recognition/"
             "acceptance.py; trained once, cached); 'score': the score above min_score.")
-        min_probability: float = Field(0.5, ge=0, le=1, description="Smallest accepted "
+        min_probability: float = Field(0.4, ge=0, le=1, description="Smallest accepted "
                                        "probability of a right pose ('learned').")
         consider_from: float = Field(0.3, description="Score from which the clutter cue "
                                      "is computed for the learned acceptance.")
