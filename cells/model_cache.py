@@ -65,3 +65,12 @@ def cached_model(name: str, key: str, train: Callable[[], Any], note: str,
         os.replace(f.name, path)
     _LOADED[full] = model
     return model
+
+
+def fit_trees(x: Any, y: Any, iterations: int, leaves: int, learning_rate: float) -> Any:
+    """scikit-learn's ``HistGradientBoostingClassifier`` (Ke et al. 2017's histogram
+    boosting) fitted to features ``x`` (N, F) and labels ``y`` (N,), seeded."""
+    from sklearn.ensemble import HistGradientBoostingClassifier
+    return HistGradientBoostingClassifier(
+        max_iter=iterations, max_leaf_nodes=leaves, learning_rate=learning_rate,
+        random_state=0).fit(x, y)

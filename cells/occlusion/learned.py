@@ -132,17 +132,14 @@ def training_data(settings: TrainingSettings) -> tuple[np.ndarray, np.ndarray]:
 
 def train(settings: TrainingSettings = TrainingSettings()) -> Any:
     """Fit the classifier on freshly rendered training scenes (about a minute)."""
-    from sklearn.ensemble import HistGradientBoostingClassifier
     x, y = training_data(settings)
-    model = HistGradientBoostingClassifier(
-        max_iter=settings.iterations, max_leaf_nodes=settings.leaves,
-        learning_rate=settings.learning_rate, random_state=0)
-    return model.fit(x, y)
+    return cached.fit_trees(x, y, settings.iterations, settings.leaves,
+                            settings.learning_rate)
 
 
-_SOURCES = ("occlusion/boundaries.py", "occlusion/learned.py", "occlusion/truth.py",
-            "sim/kinect_model.py", "sim/render.py", "sim/families.py", "sim/scene.py",
-            "sim/meshes.py")
+_SOURCES = ("model_cache.py", "occlusion/boundaries.py", "occlusion/learned.py",
+            "occlusion/truth.py", "sim/kinect_model.py", "sim/render.py", "sim/families.py",
+            "sim/scene.py", "sim/meshes.py")
 
 
 def model_key(settings: TrainingSettings = TrainingSettings()) -> str:

@@ -93,18 +93,16 @@ def training_data(settings: AcceptanceSettings) -> tuple[np.ndarray, np.ndarray]
 
 def train(settings: AcceptanceSettings = AcceptanceSettings()) -> Any:
     """Fit the acceptance on freshly simulated bins (a few minutes)."""
-    from sklearn.ensemble import HistGradientBoostingClassifier
     x, y = training_data(settings)
-    model = HistGradientBoostingClassifier(
-        max_iter=settings.iterations, max_leaf_nodes=settings.leaves,
-        learning_rate=settings.learning_rate, random_state=0)
-    return model.fit(x, y)
+    return cached.fit_trees(x, y, settings.iterations, settings.leaves,
+                            settings.learning_rate)
 
 
-_SOURCES = ("recognition/acceptance.py", "recognition/binpicking.py",
+_SOURCES = ("model_cache.py", "recognition/acceptance.py", "recognition/binpicking.py",
             "recognition/batch.py", "recognition/ppf.py", "recognition/verify.py",
             "evaluation/pose_score.py", "sim/kinect_model.py", "sim/render.py",
-            "sim/families.py", "sim/scene.py", "sim/meshes.py", "../graphs/bin_picking_ppf.yaml")
+            "sim/families.py", "sim/scene.py", "sim/meshes.py",
+            "../graphs/bin_picking_ppf.yaml")
 
 
 def load_model(settings: AcceptanceSettings = AcceptanceSettings(),

@@ -400,6 +400,7 @@ class PPFPoses(Cell):
         """The refined, scored hypotheses the acceptance weighs (camera frame)."""
         from cells.features.local_cells import scene_arrays
         from cells.recognition import ppf
+        from cells.recognition.batch import scene_mask
         p = self.params
         scene, scene_n = scene_arrays(cloud)
         if len(scene) < 10:
@@ -408,6 +409,8 @@ class PPFPoses(Cell):
         depth = frame.depth if frame is not None else None
         intr = frame.intrinsics if frame is not None else None
         angle = np.radians(p.angle_step)
+        mask = None if depth is None or intr is None else \
+            scene_mask(scene, intr, depth.shape)
         coarse: list[Hypothesis] = []
         for model in models:
             step = p.sampling * model.diameter
@@ -427,7 +430,8 @@ class PPFPoses(Cell):
             clusters = np.array(ppf.cluster_poses(poses, votes, 0.1 * model.diameter,
                                                   np.radians(15), p.hypotheses,
                                                   average=True)).reshape(-1, 4, 4)
-            coarse += self._screen(model, clusters, scene, scene_n, tree, depth, intr)
+            coarse += self._screen(model, clusters, scene, scene_n, tree, depth, intr,
+                                   mask)
         # the best of each group of near-duplicates (clusters of neighbouring references
         # land on the same object), so the refined ones are as many objects as can be
         distinct = select(coarse, -np.inf, 1, p.screen_overlap)
@@ -437,18 +441,17 @@ class PPFPoses(Cell):
 
     def _screen(self, model: Any, poses: np.ndarray, scene: np.ndarray,
                 scene_n: np.ndarray, tree: cKDTree, depth: np.ndarray | None,
-                intr: Any) -> list[Hypothesis]:
+                intr: Any, mask: np.ndarray | None) -> list[Hypothesis]:
         """Coarse hypotheses of one model's pose clusters (H, 4, 4): each after a few
         batched point-to-plane steps when they explain more of the depth image than
         before, scored on the image (explained pixels as their ``explained``)."""
-        from cells.recognition.batch import batch_icp, image_scores, scene_mask
+        from cells.recognition.batch import batch_icp, image_scores
         p = self.params
         if depth is None or intr is None:  # no image: the KD-tree score of verify
             return [score_hypothesis(Hypothesis(model.name, pose), model.points[::4],
                                      model.normals[::4], scene, tree, None, None,
                                      2 * p.inlier, p.conflict_weight) for pose in poses]
         pts, nrm = model.points[::4], model.normals[::4]
-        mask = scene_mask(scene, intr, depth.shape)
         score, pixels = image_scores(poses, pts, nrm, depth, intr, 2 * p.inlier,
                                      p.conflict_weight, mask, p.self_occlusion)
         if p.coarse_steps:
