@@ -111,11 +111,14 @@ def test_doc_examples_run(doc: Path, tmp_path: Path, monkeypatch: pytest.MonkeyP
     monkeypatch.chdir(project)
     tmp_path = project
     namespace: dict[str, object] = {"__name__": f"doc_{doc.stem}"}
+    # the first use of a learned model trains it and says so on stderr; the examples show
+    # a machine where that has happened (the docs say it)
     if "bin_picking_ppf" in doc.read_text():
-        # the first use of the learned pose acceptance trains it and says so on stderr;
-        # the examples show a machine where that has happened (the docs say it)
         from cells.recognition.acceptance import load_model
         load_model(quiet=True)
+    if "occlusion_repair" in doc.read_text() or "eval_occlusion" in doc.read_text():
+        from cells.occlusion.learned import load_model as load_boundary_model
+        load_boundary_model(quiet=True)
     ran = 0
     for lang, info, body, line in blocks(doc):
         where = f"{doc.name}:{line}"

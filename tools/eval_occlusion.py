@@ -12,10 +12,13 @@ mOSD learn scenes with occluded objects (``--mosd``, default learn25 and learn29
 clouds are registered to the colour camera, and the classifier is told so.
 
 The classifier sees only depth and the object masks (the true labels here, so segmentation
-errors do not mix in); ``--classifier learned`` scores the learned one
-(``cells/occlusion/learned.py``, trained on other seeds) instead of the rules. ``--json``
+errors do not mix in): the learned one by default (``cells/occlusion/learned.py``, trained
+on other seeds, with its checks of the measured evidence), ``--classifier rules`` the rules
+alone. The whole graph ``graphs/occlusion_repair.yaml`` is timed on ``--graph-frames``
+simulated frames (every cell, the simulator and the writers included). ``--json``
 ends with one JSON object: ``classifier``, ``boundary_f`` per class,
-``boundary`` (P/R/F per class), ``mosd_occluded`` (P/R), ``ms_per_frame`` and
+``boundary`` (P/R/F per class), ``mosd_occluded`` (P/R), ``ms_per_frame`` (the
+classification), ``graph_ms_per_frame`` (median and max) and
 ``chamfer_before``, ``chamfer_after`` (mean over objects at least 20 % hidden, metres),
 ``false_fill_area`` (m² of added surface farther than 1 cm from the true one) and
 ``behind_contours_area`` (m² of added surface that projects, in the image, beyond the
@@ -32,6 +35,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -63,7 +67,7 @@ def scores(pred: np.ndarray, truth: np.ndarray) -> dict[str, dict[str, float]]:
     return out
 
 
-def classifier(method: str = "rules") -> Any:
+def classifier(method: str = "learned") -> Any:
     """The boundary classifier ``ClassifyBoundaries`` runs with ``method``: a function
     (points, objects, registered=False) → Boundaries."""
     if method == "rules":
@@ -74,7 +78,7 @@ def classifier(method: str = "rules") -> Any:
         points, objects, model, registered)
 
 
-def evaluate_sim(scenes: int, seed: int, method: str = "rules"
+def evaluate_sim(scenes: int, seed: int, method: str = "learned"
                  ) -> tuple[dict[str, Any], float]:
     from cells.sim.families import make_scene
     from cells.sim.kinect_model import KinectNoise
@@ -109,7 +113,7 @@ def chamfer(pred: np.ndarray, true: np.ndarray, at: float = 0.005) -> tuple[floa
 
 def evaluate_completion(scenes: int, seed: int, hidden: float = 0.2,
                         restrict: bool = True, repair: str = "prior",
-                        method: str = "rules") -> dict[str, Any]:
+                        method: str = "learned") -> dict[str, Any]:
     """Chamfer and F-score (5 mm) of each object's points before and after completion
     against its true complete surface, on simulated occlusion scenes. ``restrict``: as
     the graph, complete only behind the boundaries classified occluded or missing.
@@ -233,7 +237,20 @@ def hole_fill_timing(sizes: tuple[int, ...] = (24, 48, 100), repeats: int = 5
     return out
 
 
-def evaluate_mosd(files: list[Path], method: str = "rules") -> dict[str, float]:
+def graph_frame_times(frames: int, method: str = "learned") -> list[float]:
+    """Milliseconds per frame of graphs/occlusion_repair.yaml on ``frames`` simulated
+    scenes: the sum of every cell's time on that frame (source and sinks included)."""
+    from graphkit import RunContext, load_graph
+    from graphkit.schedulers import SequentialScheduler
+    graph = load_graph(ROOT / "graphs" / "occlusion_repair.yaml", overrides=[
+        f"tabletop/kinect.scenes={frames}", f"classify.method={method}"])
+    with tempfile.TemporaryDirectory() as out:
+        result = SequentialScheduler().run(graph, context=RunContext(out))
+    samples = [c.samples for c in result.stats.cells.values()]
+    return [sum(s[i] for s in samples if i < len(s)) * 1e-6 for i in range(frames)]
+
+
+def evaluate_mosd(files: list[Path], method: str = "learned") -> dict[str, float]:
     from cells.io.pcd import read_pcd
     classify = classifier(method)
     tp = fp = fn = 0
@@ -271,16 +288,23 @@ def main(argv: list[str] | None = None) -> int:
                         default="prior", help="the completion evaluated: the shape prior "
                         "(CompleteObjects) or a baseline (ConvexHullCompletion, "
                         "NoCompletion)")
-    parser.add_argument("--classifier", choices=["rules", "learned"], default="rules",
+    parser.add_argument("--classifier", choices=["rules", "learned"], default="learned",
                         help="the boundary classifier (ClassifyBoundaries' method)")
+    parser.add_argument("--graph-frames", type=int, default=10,
+                        help="simulated frames the whole graph is timed on (0: not timed)")
     parser.add_argument("--json", action="store_true")
     opts = parser.parse_args(argv)
+    if opts.graph_frames < 0 or opts.scenes < 1:
+        parser.error("--scenes must be at least 1 and --graph-frames at least 0")
     sim, ms = evaluate_sim(opts.scenes, opts.seed, opts.classifier)
     mosd = evaluate_mosd([p for p in opts.mosd if p.exists()], opts.classifier)
     comp = evaluate_completion(opts.scenes, opts.seed, restrict=not opts.unrestricted,
                                method=opts.classifier,
                                repair=opts.repair)
     holes = hole_fill_timing()
+    graph_ms = graph_frame_times(opts.graph_frames, opts.classifier) if opts.graph_frames else []
+    graph_stats = ({"median": float(np.median(graph_ms)), "max": float(np.max(graph_ms)),
+                    "frames": len(graph_ms)} if graph_ms else None)
     print(f"{opts.scenes} simulated occlusion scenes, boundary pixels by class:")
     for name, s in sim.items():
         print(f"  {name:9s} P {s['P']:.3f}  R {s['R']:.3f}  F {s['F']:.3f}  "
@@ -296,8 +320,12 @@ def main(argv: list[str] | None = None) -> int:
           f"{1e4 * comp['behind_contours_area']:.1f} cm² of it seen behind true contours")
     print("hole filling and fairing, median ms by hole size (edges): " + ", ".join(
         f"{n}: {ms_:.1f}" for n, ms_ in holes.items()))
+    if graph_stats:
+        print(f"whole graph (occlusion_repair.yaml), {graph_stats['frames']} simulated "
+              f"frames: median {graph_stats['median']:.0f} ms, max {graph_stats['max']:.0f} "
+              "ms per frame")
     if opts.json:
-        print(json.dumps({"hole_fill_ms": holes,
+        print(json.dumps({"hole_fill_ms": holes, "graph_ms_per_frame": graph_stats,
                           "boundary_f": {k: v["F"] for k, v in sim.items()},
                           "classifier": opts.classifier,
                           "boundary": sim, "mosd_occluded": mosd, "ms_per_frame": ms,

@@ -58,10 +58,14 @@ class Boundaries:
 
     classes : uint8 (H, W): 0 not a boundary, 1 contour, 2 occluded, 3 missing.
     objects : the object labels (H, W) the boundaries belong to (≥ 2 objects).
+    colour_strips : bool (H, W) or None: in a cloud registered to the colour camera, the
+    pixels found missing because they border a strip beside a nearer edge that only the
+    colour camera sees (the object goes on under it); None for the other kinds of cloud.
     """
 
     classes: np.ndarray
     objects: np.ndarray
+    colour_strips: np.ndarray | None = None
 
     def summary(self) -> list[dict[str, Any]]:
         """Per object: label and the pixel count of each class."""
@@ -125,6 +129,7 @@ def classify_boundaries(points: np.ndarray, objects: np.ndarray, jump: float = 0
     classes = np.zeros((h, w), np.uint8)
     inside = (obj >= 2) & valid
     missing_regions, _ = ndimage.label(~valid)
+    colour_strips = np.zeros((h, w), bool) if registered else None
     for dy, dx in DIRECTIONS:
         q_obj = shift(obj, dy, dx, -1)
         q_valid = shift(valid, dy, dx, False)
@@ -222,6 +227,9 @@ def classify_boundaries(points: np.ndarray, objects: np.ndarray, jump: float = 0
                 lit_side = ~nearer & wide & (dy == 0) & (dx == toward_shadow_edge)
                 result[hit] = np.select([same_hidden, same, under_shadow, nearer, lit_side],
                                         [MISSING, CONTOUR, MISSING, OCCLUDED, MISSING], CONTOUR)
+                if registered and dx == -toward_shadow_edge:
+                    strip = under_shadow & ~same
+                    colour_strips[ys[todo[hit]][strip], xs[todo[hit]][strip]] = True
         left = result < 0
         if left.any():  # the missing region's cluster decides
             idx = todo[left]
@@ -231,7 +239,7 @@ def classify_boundaries(points: np.ndarray, objects: np.ndarray, jump: float = 0
         cls[todo] = result
         current = classes[ys, xs]
         classes[ys, xs] = np.where(PRIORITY[cls] > PRIORITY[current], cls, current)
-    return Boundaries(classes, np.where(classes > 0, obj, 0))
+    return Boundaries(classes, np.where(classes > 0, obj, 0), colour_strips)
 
 
 def _object_run(obj: np.ndarray, valid: np.ndarray, ys: np.ndarray, xs: np.ndarray,
@@ -293,9 +301,10 @@ class ClassifyBoundaries(Cell):
                                  "clouds): strips beside near edges on the side away "
                                  "from the shadows are unseen data too.")
         method: Literal["rules", "learned"] = Field(
-            "rules", description="'rules': the rules above; 'learned': trees trained on "
-            "simulated scenes decide each boundary pixel the rules find "
-            "(cells/occlusion/learned.py; trained once, about a minute, and cached).")
+            "learned", description="'learned': trees trained on simulated scenes decide "
+            "each boundary pixel the rules find, where the measured depth does not speak "
+            "against them (cells/occlusion/learned.py; trained once, about a minute, and "
+            "cached); 'rules': the rules above alone.")
 
     def start(self) -> None:
         self._model = None

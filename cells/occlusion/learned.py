@@ -23,7 +23,14 @@ from typing import Any
 import numpy as np
 
 from cells import model_cache as cached
-from cells.occlusion.boundaries import DIRECTIONS, Boundaries, classify_boundaries
+from cells.occlusion.boundaries import (
+    DIRECTIONS,
+    MISSING,
+    OCCLUDED,
+    Boundaries,
+    classify_boundaries,
+    shift,
+)
 
 TRAIN_SEED = 10_000
 LINE = 8  # pixels read along the direction out of the object
@@ -37,7 +44,7 @@ OBJECT, NAN, OTHER, SUPPORT, OFF_IMAGE = 0, 1, 2, 3, 4
 class TrainingSettings:
     """What the classifier is trained on and how (part of the cache key)."""
 
-    scenes: int = 80
+    scenes: int = 200
     seed: int = TRAIN_SEED
     registered_every: int = 2  # every n-th scene registered to the colour camera
     # colour camera offsets cycled over the registered scenes (m): wider ones give the
@@ -87,17 +94,66 @@ def boundary_features(points: np.ndarray, objects: np.ndarray, rules: np.ndarray
 
 
 def classify_learned(points: np.ndarray, objects: np.ndarray, model: Any,
-                     registered: bool = False, **rules: Any) -> Boundaries:
+                     registered: bool = False, evidence: bool = True,
+                     **rules: Any) -> Boundaries:
     """Boundary classes of the objects (labels ≥ 2) of an organized cloud (H, W, 3): the
     rules find the boundary pixels (``rules`` are their keyword arguments) and the trained
-    ``model`` (``load_model``) decides each one's class."""
+    ``model`` (``load_model``) decides each one's class.
+
+    With ``evidence`` (the default), an *occluded* verdict of the trees must also stand on
+    the measured data, where the simulator they learned from differs from a real Kinect:
+
+    * in a registered cloud, a pixel bordering a strip that only the colour camera sees
+      (``Boundaries.colour_strips``) stays *missing*, as the rules find: the far object goes
+      on under the strip. The simulator's strips are about a pixel wider than a real
+      Kinect's beside the same depth step, so the trees never saw strips this narrow;
+    * at a contact with another object (every outside neighbour measured), with no
+      neighbour measured nearer and no surface nearer by ``jump``·z within ``look`` pixels
+      (``unevidenced_contacts``), the rules decide: the trees learned the noise-free
+      truth, where a face slanting on across the contact is nearer by a fraction of a
+      millimetre, which a Kinect's depth steps cannot show.
+    """
     found = classify_boundaries(points, objects, registered=registered, **rules)
     x, ys, xs = boundary_features(points, objects, found.classes, registered)
     classes = np.zeros_like(found.classes)
     if len(ys):
         classes[ys, xs] = model.predict(x).astype(np.uint8)
+    if evidence:
+        if found.colour_strips is not None:
+            classes[found.colour_strips & (classes == OCCLUDED)] = MISSING
+        weak = (classes == OCCLUDED) & unevidenced_contacts(
+            points, objects, rules.get("look", 6), rules.get("jump", 0.01))
+        classes[weak] = found.classes[weak]
     obj = np.asarray(objects).astype(np.int64)
-    return Boundaries(classes, np.where(classes > 0, obj, 0))
+    return Boundaries(classes, np.where(classes > 0, obj, 0), found.colour_strips)
+
+
+def unevidenced_contacts(points: np.ndarray, objects: np.ndarray, look: int = 6,
+                         jump: float = 0.01) -> np.ndarray:
+    """bool (H, W): object pixels (labels ≥ 2) that touch another object where nothing
+    measured shows it in front: every 4-neighbour outside the object is measured, at least
+    one is another object, none of those is nearer (measured depth), and along no direction
+    out of the object does a surface within ``look`` pixels come nearer than (1 − ``jump``)
+    times the pixel's depth."""
+    z = points[..., 2].astype(np.float32)
+    valid = np.isfinite(z)
+    obj = np.asarray(objects).astype(np.int64)
+    inside = (obj >= 2) & valid
+    touches = np.zeros(obj.shape, bool)
+    evidence = np.zeros(obj.shape, bool)
+    far = np.where(valid, z, np.inf)
+    for dy, dx in DIRECTIONS:
+        q_obj, q_valid = shift(obj, dy, dx, -1), shift(valid, dy, dx, False)
+        edge = inside & (q_obj != obj)
+        other = edge & q_valid & (q_obj >= 2)
+        touches |= other
+        nearest = np.full(obj.shape, np.inf, np.float32)
+        for k in range(1, look + 1):
+            nearest = np.minimum(nearest, shift(far, k * dy, k * dx, np.inf))
+        with np.errstate(invalid="ignore"):
+            evidence |= edge & (~q_valid | (other & (shift(z, dy, dx, np.nan) < z)) |
+                                (nearest < z * (1 - jump)))
+    return touches & ~evidence
 
 
 def training_data(settings: TrainingSettings) -> tuple[np.ndarray, np.ndarray]:

@@ -86,7 +86,7 @@ def test_focal_length_is_read_off_the_cloud():
 
 def test_the_cell_summarizes_per_object_and_warns_on_unorganized_clouds():
     z, labels = _scene()
-    cell = ClassifyBoundaries()
+    cell = ClassifyBoundaries(method="rules")
     out = cell.process(PointCloud(_cloud(z)), labels)
     far = next(s for s in out["summary"] if s["label"] == 2)
     assert far["occluded"] >= 40 and far["contour"] > far["occluded"]
@@ -104,9 +104,13 @@ def test_a_strip_beside_a_near_edge_is_missing_only_in_a_registered_cloud():
     z[30:90, 130:135], labels[30:90, 130:135] = np.nan, 0
     plain = classify_boundaries(_cloud(z), labels).classes
     assert (plain[40:80, 135] == OCCLUDED).all()  # the near edge's lost pixels
-    registered = classify_boundaries(_cloud(z), labels, registered=True).classes
-    assert (registered[40:80, 135] == MISSING).all()  # object 2 goes on under the strip
-    assert (registered[40:80, 89] == OCCLUDED).all()  # and behind object 3 as before
+    found = classify_boundaries(_cloud(z), labels, registered=True)
+    assert (found.classes[40:80, 135] == MISSING).all()  # object 2 goes on under the strip
+    assert (found.classes[40:80, 89] == OCCLUDED).all()  # and behind object 3 as before
+    # the pixels decided by the colour camera's strip are marked, and only they
+    assert found.colour_strips[40:80, 135].all()
+    assert found.colour_strips.sum() == found.colour_strips[30:90, 135].sum()
+    assert classify_boundaries(_cloud(z), labels).colour_strips is None
 
 
 def test_a_wide_gap_on_the_lit_side_is_the_object_turning_away():
