@@ -8,6 +8,12 @@ share of them that are correct (the model keypoint, moved by the true pose of an
 of that model, lies within 1 cm of the scene keypoint). ``--json`` prints one JSON object
 last with ``recall``, ``precision`` and ``seconds_per_scene`` of the chosen variant
 (``--set`` overrides), ``stages_ms`` and, with ``--table``, ``table``.
+
+``seconds_per_scene`` is the pipeline's processing per scene: every cell's time on the
+frames but the sources (the simulator, the model library), the evaluation's
+``PoseScore`` and the writers. ``wall_seconds_per_scene`` is the whole run's wall time
+less the simulator's, per scene: it also holds the one-off start (loading the models,
+and on a fresh machine training the learned pose acceptance) and the scoring.
 """
 
 from __future__ import annotations
@@ -81,12 +87,16 @@ def evaluate(sets: list[str], scenes: int, seed: int,
             n_corr, n_good = n_corr + a, n_good + b
     cells = result.stats.cells
     source_ms = cells["kinect"].total_ns * 1e-6
+    pipeline = [nid for nid, n in graph.nodes.items() if n.cls.inputs and n.cls.outputs
+                and n.cls.__name__ != "PoseScore" and nid in cells]
+    pipeline_ms = sum(cells[nid].total_ns for nid in pipeline) * 1e-6
     stages = {s: cells[s].total_ns * 1e-6 / max(len(metrics), 1) for s in STAGES
               if s in cells}
     return {"sets": sets, "scenes": len(metrics), "recall": found / objects if objects else 0.0,
             "precision": correct / detections if detections else 0.0,
             "objects": objects, "detections": detections,
-            "seconds_per_scene": (wall * 1e3 - source_ms) / 1e3 / max(len(metrics), 1),
+            "seconds_per_scene": pipeline_ms / 1e3 / max(len(metrics), 1),
+            "wall_seconds_per_scene": (wall * 1e3 - source_ms) / 1e3 / max(len(metrics), 1),
             "stages_ms": stages, "correspondences_per_scene": n_corr / max(len(metrics), 1),
             "correct_share": n_good / n_corr if n_corr else 0.0,
             "failures": [str(f) for f in result.failures]}
@@ -109,7 +119,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{best['scenes']} simulated bins ({' '.join(opts.sets) or 'defaults'}): recall "
           f"{best['recall']:.3f}, precision {best['precision']:.3f} "
           f"({best['detections']} detections, {best['objects']} objects), "
-          f"{best['seconds_per_scene']:.2f} s per scene (source excluded)")
+          f"{best['seconds_per_scene']:.2f} s per scene (processing; "
+          f"{best['wall_seconds_per_scene']:.2f} s wall, start-up and scoring included)")
     print("  ms per scene by stage: " + ", ".join(f"{k} {v:.0f}"
                                                   for k, v in best["stages_ms"].items()))
     out = dict(best)

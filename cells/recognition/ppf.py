@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from scipy.spatial import cKDTree
 from scipy.spatial.distance import cdist
@@ -143,37 +144,17 @@ def vote(model: PPFModel, scene_pts: np.ndarray, scene_nrm: np.ndarray,
 def _vote_chunk(model: PPFModel, scene_pts: np.ndarray, scene_nrm: np.ndarray,
                 refs: np.ndarray, reach: float, angle_bins: int, tree: cKDTree,
                 peaks: int) -> tuple[np.ndarray, np.ndarray]:
-    empty = np.zeros((0, 4, 4)), np.zeros(0)
     pairs = cKDTree(scene_pts[refs]).sparse_distance_matrix(tree, reach,
                                                             output_type="ndarray")
     r_row, partner = pairs["i"].astype(np.int64), pairs["j"].astype(np.int64)
-    ref_pt = refs[r_row]
-    # the cheap test first: normals apart enough (and not the point itself)
-    cos = np.einsum("ij,ij->i", scene_nrm[ref_pt], scene_nrm[partner])
-    keep = (partner != ref_pt) & (cos <= np.cos(model.min_normal_angle))
-    r_row, partner, ref_pt = r_row[keep], partner[keep], ref_pt[keep]
-    if not len(r_row):
-        return empty
-    dist, f2, f3, f4 = _angles(scene_pts[ref_pt], scene_nrm[ref_pt], scene_pts[partner],
-                               scene_nrm[partner])
-    keys = _key(dist, f2, f3, f4, model.dist_step, model.angle_step, model.dist_bins)
-    lo, count = model.lookup(keys)
-    hit = count > 0
-    r_row, partner, lo, count = r_row[hit], partner[hit], lo[hit], count[hit]
-    if not len(r_row):
-        return empty
     s_align = _align(scene_pts[refs], scene_nrm[refs])
-    a_s = _alpha(s_align[r_row], scene_pts[partner])
-    rows = np.repeat(np.arange(len(r_row)), count)
-    offsets = np.arange(len(rows)) - np.repeat(np.cumsum(count) - count, count)
-    entry = np.repeat(lo, count) + offsets
-    alpha = model.alpha[entry] - a_s[rows]
-    a_bin = np.floor((alpha + np.pi) / (2 * np.pi) * angle_bins).astype(np.int64) % angle_bins
-    n_model = len(model.points)
     # a dense accumulator per reference: (model point, α bin) cells
-    width = n_model * angle_bins
-    acc = np.bincount(r_row[rows] * width + model.ref[entry] * angle_bins + a_bin,
-                      minlength=len(refs) * width).reshape(len(refs), width)
+    width = len(model.points) * angle_bins
+    nb = int(np.ceil(np.pi / model.angle_step)) + 1
+    acc = _vote_pairs(r_row, partner, refs, scene_pts, scene_nrm, s_align, model.starts,
+                      model.ref, model.alpha, model.dist_step, model.angle_step,
+                      model.dist_bins, nb, np.cos(model.min_normal_angle), angle_bins,
+                      width)
     k = min(peaks, width)
     best = np.argpartition(-acc, k - 1, axis=1)[:, :k] if k > 1 else \
         acc.argmax(1)[:, None]
@@ -192,6 +173,56 @@ def _vote_chunk(model: PPFModel, scene_pts: np.ndarray, scene_nrm: np.ndarray,
     rx[:, 3, 3] = 1
     poses = np.linalg.inv(s_align[rr]) @ rx @ model.align[m_ref]
     return poses, votes.astype(float)
+
+
+@numba.njit(cache=True, nogil=True)
+def _vote_pairs(r_row: np.ndarray, partner: np.ndarray, refs: np.ndarray,
+                scene_pts: np.ndarray, scene_nrm: np.ndarray, s_align: np.ndarray,
+                starts: np.ndarray, m_ref: np.ndarray, m_alpha: np.ndarray,
+                dist_step: float, angle_step: float, dist_bins: int, nb: int,
+                max_cos: float, angle_bins: int, width: int) -> np.ndarray:
+    """(len(refs), width) int32 votes of the scene pairs (reference refs[r_row[n]],
+    partner[n]): each pair whose normals differ enough (cosine at most ``max_cos``) is
+    described as ``_angles`` and ``_key`` do, looked up in the model table, and votes
+    once per matching entry for (model reference point, α bin), α = α_m − α_s
+    (``_alpha``). One pass over the pairs, none of the per-pair arrays (millions per
+    scene) that the same steps in numpy allocate."""
+    acc = np.zeros((len(refs), width), np.int32)
+    two_pi = 2 * np.pi
+    for n in range(len(r_row)):
+        r, j = r_row[n], partner[n]
+        i = refs[r]
+        if i == j:
+            continue
+        n1, n2 = scene_nrm[i], scene_nrm[j]
+        c12 = n1[0] * n2[0] + n1[1] * n2[1] + n1[2] * n2[2]
+        if c12 > max_cos:
+            continue
+        d0 = scene_pts[j, 0] - scene_pts[i, 0]
+        d1 = scene_pts[j, 1] - scene_pts[i, 1]
+        d2 = scene_pts[j, 2] - scene_pts[i, 2]
+        dist = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        inv = 1.0 / max(dist, 1e-12)
+        c1 = (n1[0] * d0 + n1[1] * d1 + n1[2] * d2) * inv
+        c2 = (n2[0] * d0 + n2[1] * d1 + n2[2] * d2) * inv
+        f2 = np.arccos(min(max(c1, -1.0), 1.0))
+        f3 = np.arccos(min(max(c2, -1.0), 1.0))
+        f4 = np.arccos(min(max(c12, -1.0), 1.0))
+        q_d = min(np.int64(np.floor(dist / dist_step)), dist_bins - 1)
+        key = ((q_d * nb + np.int64(np.floor(f2 / angle_step))) * nb +
+               np.int64(np.floor(f3 / angle_step))) * nb + np.int64(np.floor(f4 / angle_step))
+        lo, hi = starts[key], starts[key + 1]
+        if lo == hi:
+            continue
+        t = s_align[r]
+        p = scene_pts[j]
+        y = t[1, 0] * p[0] + t[1, 1] * p[1] + t[1, 2] * p[2] + t[1, 3]
+        z = t[2, 0] * p[0] + t[2, 1] * p[1] + t[2, 2] * p[2] + t[2, 3]
+        a_s = np.arctan2(-z, y)
+        for e in range(lo, hi):
+            b = np.int64(np.floor((m_alpha[e] - a_s + np.pi) / two_pi * angle_bins))
+            acc[r, m_ref[e] * angle_bins + b % angle_bins] += 1
+    return acc
 
 
 def cluster_poses(poses: np.ndarray, votes: np.ndarray, max_shift: float,

@@ -73,7 +73,7 @@ def score_hypothesis(h: Hypothesis, model_pts: np.ndarray, model_normals: np.nda
     # ``clutter_from``, the acceptance threshold)
     if clutter_weight > 0 and scene_normals is not None and len(p) and \
             h.score >= clutter_from:
-        h.clutter = surface_beyond(p, n[facing], scene_pts, scene_normals, scene_tree,
+        h.clutter = surface_beyond(p, n[facing], scene_pts, scene_normals,
                                    inlier, clutter_radius)
         h.score -= clutter_weight * h.clutter / len(p)
     return h
@@ -107,25 +107,24 @@ def hidden_by_itself(points: np.ndarray, facing: np.ndarray, intrinsics: Intrins
 
 
 def surface_beyond(points: np.ndarray, normals: np.ndarray, scene_pts: np.ndarray,
-                   scene_normals: np.ndarray, scene_tree: cKDTree, inlier: float,
-                   radius: float, max_angle: float = 25.0, max_offset: float = 0.008
-                   ) -> int:
+                   scene_normals: np.ndarray, inlier: float, radius: float,
+                   max_angle: float = 25.0, max_offset: float = 0.008) -> int:
     """Scene points that continue the posed model's surface past its outline: within
     ``radius`` of a model point (camera frame, (M, 3), normals (M, 3)) but not within
     ``inlier``, with a normal within ``max_angle`` degrees of that model point's and
     within ``max_offset`` of its tangent plane. A part posed on a larger face of another
     one has the face going on all around it; a part really there has its edges (Aldoma
-    et al. 2012's clutter cue)."""
-    pairs = cKDTree(points).sparse_distance_matrix(scene_tree, radius,
-                                                   output_type="ndarray")
-    if not len(pairs):
+    et al. 2012's clutter cue). Each scene point in the model's box grown by ``radius``
+    asks the model's KD-tree for its nearest model point."""
+    if not len(points) or not len(scene_pts):
         return 0
-    order = np.lexsort((pairs["v"], pairs["j"]))  # per scene point, nearest model first
-    pairs = pairs[order]
-    first = np.r_[True, pairs["j"][1:] != pairs["j"][:-1]]
-    idx, nearest = pairs["j"][first].astype(np.int64), pairs["i"][first].astype(np.int64)
-    beyond = pairs["v"][first] >= inlier
-    idx, nearest = idx[beyond], nearest[beyond]
+    low, high = points.min(0) - radius, points.max(0) + radius
+    near_box = np.flatnonzero(((scene_pts >= low) & (scene_pts <= high)).all(1))
+    if not len(near_box):
+        return 0
+    dist, nearest = cKDTree(points).query(scene_pts[near_box], distance_upper_bound=radius)
+    beyond = np.isfinite(dist) & (dist >= inlier)
+    idx, nearest = near_box[beyond], nearest[beyond]
     along = np.einsum("ij,ij->i", scene_normals[idx], normals[nearest]) > \
         np.cos(np.radians(max_angle))
     offset = np.abs(np.einsum("ij,ij->i", scene_pts[idx] - points[nearest],

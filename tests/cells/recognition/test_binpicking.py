@@ -158,8 +158,6 @@ def test_voting_without_parallel_normal_pairs_finds_a_part_lying_on_a_plane():
 
 
 def test_a_part_posed_on_a_larger_face_has_the_surface_going_on_past_its_outline():
-    from scipy.spatial import cKDTree
-
     from cells.recognition.verify import surface_beyond
     step = 0.003
     g = np.arange(-0.03, 0.03, step)
@@ -170,8 +168,8 @@ def test_a_part_posed_on_a_larger_face_has_the_surface_going_on_past_its_outline
     face = np.stack(np.meshgrid(big, big), -1).reshape(-1, 2)
     face = np.column_stack([face, np.full(len(face), 1.0)])
     on_face = surface_beyond(patch, up, face, np.tile([0.0, 0, -1], (len(face), 1)),
-                             cKDTree(face), 0.005, 0.015)
-    alone = surface_beyond(patch, up, patch, up, cKDTree(patch), 0.005, 0.015)
+                             0.005, 0.015)
+    alone = surface_beyond(patch, up, patch, up, 0.005, 0.015)
     assert alone == 0
     assert on_face > 0.5 * len(patch)  # a 1.5 cm band all around, minus the inlier
 
