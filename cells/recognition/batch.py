@@ -11,6 +11,7 @@ step, and is then scored against the depth image alone.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -54,23 +55,55 @@ def batch_icp(poses: np.ndarray, points: np.ndarray, normals: np.ndarray,
         src = _moved(rot, points) + shift[:, None]
         src_n = _moved(rot, normals)
         dist, idx = scene_tree.query(src.reshape(-1, 3), distance_upper_bound=reach)
-        idx = idx.reshape(h, m)
-        paired = np.isfinite(dist.reshape(h, m)) & ((src_n * src).sum(-1) < 0)
-        idx = np.where(paired, idx, 0)
-        target, target_n = scene_pts[idx], scene_normals[idx]
-        paired &= (target_n * src_n).sum(-1) > min_normal_cos
-        residual = ((src - target) * target_n).sum(-1)
-        jac = np.concatenate([np.cross(src, target_n), target_n], axis=2)  # (H, M, 6)
-        weighted = (jac * paired[..., None]).transpose(0, 2, 1)  # (H, 6, M)
-        lhs = weighted @ jac + 1e-9 * np.eye(6)
-        rhs = -(weighted @ residual[..., None])[..., 0]
-        enough = paired.sum(1) >= min_pairs
+        idx = np.where(np.isfinite(dist), idx, -1).reshape(h, m)
+        lhs, rhs, pairs = _normal_equations(src, src_n, idx, scene_pts, scene_normals,
+                                            min_normal_cos)
+        lhs += 1e-9 * np.eye(6)
+        enough = pairs >= min_pairs
         step = np.zeros((h, 6))
         step[enough] = np.linalg.solve(lhs[enough], rhs[enough][..., None])[..., 0]
         turn = _rotations(step[:, :3])
         poses[:, :3, :3] = turn @ rot
         poses[:, :3, 3] = np.einsum("hij,hj->hi", turn, shift) + step[:, 3:]
     return poses
+
+
+@numba.njit(cache=True, nogil=True)
+def _normal_equations(src: np.ndarray, src_n: np.ndarray, idx: np.ndarray,
+                      scene_pts: np.ndarray, scene_normals: np.ndarray,
+                      min_normal_cos: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Point-to-plane Gauss-Newton normal equations per hypothesis: JᵀJ (H, 6, 6), −Jᵀr
+    (H, 6) and the pair count (H,), with J = [s × n_t, n_t] and r = (s − t)·n_t over the
+    model points s (src (H, M, 3), normals src_n) facing the camera whose scene partner
+    t = scene_pts[idx] (idx −1: none within reach) has a normal n_t agreeing (cosine above
+    ``min_normal_cos``). Accumulated in place: the (H, M, 6) Jacobians never exist."""
+    h, m = idx.shape
+    lhs = np.zeros((h, 6, 6))
+    rhs = np.zeros((h, 6))
+    pairs = np.zeros(h, np.int64)
+    jac = np.empty(6)
+    for a in range(h):
+        for b in range(m):
+            k = idx[a, b]
+            if k < 0:
+                continue
+            s, sn = src[a, b], src_n[a, b]
+            if sn[0] * s[0] + sn[1] * s[1] + sn[2] * s[2] >= 0:
+                continue
+            t, tn = scene_pts[k], scene_normals[k]
+            if tn[0] * sn[0] + tn[1] * sn[1] + tn[2] * sn[2] <= min_normal_cos:
+                continue
+            r = (s[0] - t[0]) * tn[0] + (s[1] - t[1]) * tn[1] + (s[2] - t[2]) * tn[2]
+            jac[0] = s[1] * tn[2] - s[2] * tn[1]
+            jac[1] = s[2] * tn[0] - s[0] * tn[2]
+            jac[2] = s[0] * tn[1] - s[1] * tn[0]
+            jac[3], jac[4], jac[5] = tn[0], tn[1], tn[2]
+            for i in range(6):
+                rhs[a, i] -= jac[i] * r
+                for j in range(6):
+                    lhs[a, i, j] += jac[i] * jac[j]
+            pairs[a] += 1
+    return lhs, rhs, pairs
 
 
 def image_scores(poses: np.ndarray, points: np.ndarray, normals: np.ndarray,
