@@ -347,7 +347,7 @@ class PPFPoses(Cell):
                                       "outline, as a share of its facing points: voting "
                                       "proposes many poses of flat parts lying on other "
                                       "parts' faces.")
-        sampling: float = Field(0.08, gt=0, le=0.5, description="Point spacing for the "
+        sampling: float = Field(0.06, gt=0, le=0.5, description="Point spacing for the "
                                 "pairs, as a share of each model's diameter.")
         angle_step: float = Field(12.0, gt=0, le=90, description="Angle quantization, "
                                   "degrees.")
