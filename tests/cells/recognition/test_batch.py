@@ -125,3 +125,28 @@ def test_points_a_pose_hides_behind_itself_leave_its_image_score():
                               self_occlusion=False)
     assert with_it[0] > 0.9  # the hidden plate is not the sensor's to see
     assert 0.4 < without[0] < 0.6
+
+
+def test_the_normal_equations_are_those_of_the_stacked_jacobians():
+    """The one-pass accumulation equals JᵀJ and −Jᵀr of the point-to-plane Jacobians
+    J = [s × n_t, n_t] over the pairs that count: a partner within reach, the model point
+    facing the camera, the two normals agreeing."""
+    from cells.recognition.batch import _normal_equations
+    rng = np.random.default_rng(3)
+    h, m, n = 4, 50, 300
+    scene = rng.normal(0, 0.05, (n, 3)) + [0, 0, 1.0]
+    scene_n = rng.normal(size=(n, 3))
+    scene_n /= np.linalg.norm(scene_n, axis=1)[:, None]
+    src = rng.normal(0, 0.05, (h, m, 3)) + [0, 0, 1.0]
+    src_n = rng.normal(size=(h, m, 3))
+    src_n /= np.linalg.norm(src_n, axis=2)[..., None]
+    idx = rng.integers(-1, n, (h, m))  # −1: no partner within reach
+    lhs, rhs, pairs = _normal_equations(src, src_n, idx, scene, scene_n, 0.2)
+    t, tn = scene[idx], scene_n[idx]
+    use = (idx >= 0) & ((src_n * src).sum(-1) < 0) & ((tn * src_n).sum(-1) > 0.2)
+    jac = np.concatenate([np.cross(src, tn), tn], axis=2) * use[..., None]
+    residual = ((src - t) * tn).sum(-1)
+    assert (pairs == use.sum(1)).all() and 0 < pairs.min() < m
+    np.testing.assert_allclose(lhs, jac.transpose(0, 2, 1) @ jac, atol=1e-12)
+    np.testing.assert_allclose(rhs, -(jac.transpose(0, 2, 1) @ residual[..., None])[..., 0],
+                               atol=1e-12)

@@ -1,0 +1,50 @@
+"""Point-pair-feature voting's accumulator (cells/recognition/ppf.py)."""
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from cells.recognition import ppf
+
+
+def test_the_vote_kernel_counts_every_matching_table_entry():
+    """One pass over the scene pairs gives the accumulator that expanding every pair into
+    its table entries and counting them gives (the plain numpy reading of Drost et al.)."""
+    from cells.models.model import bin_part_models
+    model = bin_part_models()[0]
+    step = 0.08 * model.diameter
+    sub = np.arange(0, len(model.points), 7)
+    table = ppf.build_model(model.points[sub], model.normals[sub], step, np.radians(12),
+                            np.radians(25))
+    rng = np.random.default_rng(0)
+    scene = model.points[::5] + rng.normal(0, 0.001, (len(model.points[::5]), 3))
+    normals = model.normals[::5]
+    refs = np.arange(0, len(scene), 4)
+    bins = 30
+    pairs = cKDTree(scene[refs]).sparse_distance_matrix(cKDTree(scene), model.diameter,
+                                                        output_type="ndarray")
+    r_row, partner = pairs["i"].astype(np.int64), pairs["j"].astype(np.int64)
+    s_align = ppf._align(scene[refs], normals[refs])
+    width = len(table.points) * bins
+    nb = int(np.ceil(np.pi / table.angle_step)) + 1
+    acc = ppf._vote_pairs(r_row, partner, refs, scene, normals, s_align, table.starts,
+                          table.ref, table.alpha, table.dist_step, table.angle_step,
+                          table.dist_bins, nb, np.cos(table.min_normal_angle), bins, width)
+    # the reference: every pair expanded into its matching entries, then counted
+    ref_pt = refs[r_row]
+    keep = (partner != ref_pt) & (np.einsum("ij,ij->i", normals[ref_pt], normals[partner])
+                                  <= np.cos(table.min_normal_angle))
+    r_row, partner, ref_pt = r_row[keep], partner[keep], ref_pt[keep]
+    keys = ppf._key(*ppf._angles(scene[ref_pt], normals[ref_pt], scene[partner],
+                                 normals[partner]),
+                    table.dist_step, table.angle_step, table.dist_bins)
+    lo, count = table.lookup(keys)
+    rows = np.repeat(np.arange(len(r_row)), count)
+    entry = np.repeat(lo, count) + np.arange(len(rows)) - np.repeat(np.cumsum(count) - count,
+                                                                   count)
+    a_s = ppf._alpha(s_align[r_row], scene[partner])
+    alpha = table.alpha[entry] - a_s[rows]
+    a_bin = np.floor((alpha + np.pi) / (2 * np.pi) * bins).astype(np.int64) % bins
+    expected = np.bincount(r_row[rows] * width + table.ref[entry] * bins + a_bin,
+                           minlength=len(refs) * width).reshape(len(refs), width)
+    assert expected.sum() > 1000  # the scene is the model: many votes
+    assert (acc == expected).all()
