@@ -55,11 +55,16 @@ def _angles(p1: np.ndarray, n1: np.ndarray, p2: np.ndarray, n2: np.ndarray
     return dist, f2, f3, f4
 
 
+def _angle_bins(angle_step: float) -> int:
+    """Quantization bins of one feature angle in [0, π] (radians per bin ``angle_step``)."""
+    return int(np.ceil(np.pi / angle_step)) + 1
+
+
 def _key(dist: np.ndarray, f2: np.ndarray, f3: np.ndarray, f4: np.ndarray,
          dist_step: float, angle_step: float, dist_bins: int) -> np.ndarray:
     """Quantized feature → one integer in [0, dist_bins · nb³) (distances beyond the
     last bin are clipped into it)."""
-    nb = int(np.ceil(np.pi / angle_step)) + 1
+    nb = _angle_bins(angle_step)
     q_d = np.minimum(np.floor(dist / dist_step).astype(np.int64), dist_bins - 1)
     return (((q_d * nb + np.floor(f2 / angle_step).astype(np.int64)) * nb +
              np.floor(f3 / angle_step).astype(np.int64)) * nb +
@@ -115,7 +120,7 @@ def build_model(points: np.ndarray, normals: np.ndarray, dist_step: float,
     keys = _key(dist[keep], f2[keep], f3[keep], f4[keep], dist_step, angle_step, dist_bins)
     alpha = _alpha(align[i], points[j])
     order = np.argsort(keys, kind="stable")
-    nb = int(np.ceil(np.pi / angle_step)) + 1
+    nb = _angle_bins(angle_step)
     space = dist_bins * nb ** 3
     starts = np.zeros(space + 1, np.int64)
     np.cumsum(np.bincount(keys, minlength=space), out=starts[1:])
@@ -150,7 +155,7 @@ def _vote_chunk(model: PPFModel, scene_pts: np.ndarray, scene_nrm: np.ndarray,
     s_align = _align(scene_pts[refs], scene_nrm[refs])
     # a dense accumulator per reference: (model point, α bin) cells
     width = len(model.points) * angle_bins
-    nb = int(np.ceil(np.pi / model.angle_step)) + 1
+    nb = _angle_bins(model.angle_step)
     acc = _vote_pairs(r_row, partner, refs, scene_pts, scene_nrm, s_align, model.starts,
                       model.ref, model.alpha, model.dist_step, model.angle_step,
                       model.dist_bins, nb, np.cos(model.min_normal_angle), angle_bins,

@@ -25,7 +25,7 @@ def test_the_vote_kernel_counts_every_matching_table_entry():
     r_row, partner = pairs["i"].astype(np.int64), pairs["j"].astype(np.int64)
     s_align = ppf._align(scene[refs], normals[refs])
     width = len(table.points) * bins
-    nb = int(np.ceil(np.pi / table.angle_step)) + 1
+    nb = ppf._angle_bins(table.angle_step)
     acc = ppf._vote_pairs(r_row, partner, refs, scene, normals, s_align, table.starts,
                           table.ref, table.alpha, table.dist_step, table.angle_step,
                           table.dist_bins, nb, np.cos(table.min_normal_angle), bins, width)
