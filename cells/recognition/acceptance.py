@@ -4,9 +4,10 @@ hypothesis' verification counts, trained on simulated bins against their true po
 The verification score ``(explained − conflicts) / facing`` alone ranks a right pose of a
 half-hidden flat part below a wrong pose lying on another part's face about as often as
 not (ROC AUC 0.85 on 30 bins). The trees see the counts behind it separately — explained
-scene points, camera-facing model points, conflicts, the clutter cue, their shares, and
-the distance — and give the probability that the pose is within ADD-S 0.1 of the
-diameter of a true one (AUC 0.90 held out). They are model-agnostic (no part names), so
+scene points, camera-facing model points, conflicts, the clutter cue, their shares, the
+distance, and the pixel-level silhouette cues of ``silhouette.py`` (does the depth image
+jump at the posed part's outline?) — and give the probability that the pose is within
+ADD-S 0.1 of the diameter of a true one. They are model-agnostic (no part names), so
 they serve any model database. Trained once on bins of seeds from 7000 (disjoint from the
 ones ``tools/eval_poses.py`` scores), cached like the boundary classifier
 (``cells/model_cache.py``). scikit-learn's ``HistGradientBoostingClassifier``.
@@ -22,11 +23,12 @@ from typing import Any
 import numpy as np
 
 from cells import model_cache as cached
+from cells.recognition.silhouette import CUES
 from cells.recognition.verify import Hypothesis
 
 TRAIN_SEED = 7000
 FEATURES = ("score", "explained", "facing", "conflicts", "clutter", "conflict share",
-            "clutter share", "explained share", "distance (m)")
+            "clutter share", "explained share", "distance (m)", *CUES)
 GRAPH = Path(__file__).resolve().parents[2] / "graphs" / "bin_picking_ppf.yaml"
 
 
@@ -42,14 +44,17 @@ class AcceptanceSettings:
 
 
 def hypothesis_features(hyps: list[Hypothesis]) -> np.ndarray:
-    """(N, len(FEATURES)) float features of scored hypotheses (see ``FEATURES``)."""
+    """(N, len(FEATURES)) float features of scored hypotheses (see ``FEATURES``); the
+    silhouette cues are NaN (unknown to the trees) where a hypothesis has none."""
     rows = []
+    unknown = [np.nan] * len(CUES)
     for h in hyps:
         explained = len(h.explained) if h.explained is not None else 0
         facing = max(h.visible, 1)
         rows.append([h.score, explained, h.visible, h.conflicts, h.clutter,
                      h.conflicts / facing, h.clutter / facing, explained / facing,
-                     float(h.pose[2, 3])])
+                     float(h.pose[2, 3]),
+                     *(h.cues.tolist() if h.cues is not None else unknown)])
     return np.array(rows, float).reshape(len(rows), len(FEATURES))
 
 
@@ -100,6 +105,7 @@ def train(settings: AcceptanceSettings = AcceptanceSettings()) -> Any:
 
 _SOURCES = ("model_cache.py", "recognition/acceptance.py", "recognition/binpicking.py",
             "recognition/batch.py", "recognition/ppf.py", "recognition/verify.py",
+            "recognition/silhouette.py",
             "evaluation/pose_score.py", "sim/kinect_model.py", "sim/render.py",
             "sim/families.py", "sim/scene.py", "sim/meshes.py",
             "../graphs/bin_picking_ppf.yaml")

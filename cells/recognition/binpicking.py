@@ -357,7 +357,7 @@ class PPFPoses(Cell):
                                 "reference point.")
         hypotheses: int = Field(150, ge=1, description="Pose clusters per model, "
                                 "screened by a coarse score on the depth image.")
-        refine_top: int = Field(40, ge=1, description="Hypotheses (best coarse score "
+        refine_top: int = Field(80, ge=1, description="Hypotheses (best coarse score "
                                 "first, over all models) refined by ICP and scored again.")
         screen_overlap: float = Field(0.5, ge=0, le=1, description="A coarse hypothesis "
                                       "sharing more of its explained points with a better "
@@ -368,8 +368,9 @@ class PPFPoses(Cell):
                                   "cluster takes before screening, batched (0: none).")
         acceptance: Literal["learned", "score"] = Field(
             "learned", description="'learned': trees trained on simulated bins weigh "
-            "each refined hypothesis' verification counts (cells/recognition/"
-            "acceptance.py; trained once, cached); 'score': the score above min_score.")
+            "each refined hypothesis' verification counts and silhouette cues "
+            "(cells/recognition/acceptance.py, silhouette.py; trained once, cached); "
+            "'score': the score above min_score.")
         min_probability: float = Field(0.4, ge=0, le=1, description="Smallest accepted "
                                        "probability of a right pose ('learned').")
         consider_from: float = Field(0.3, description="Score from which the clutter cue "
@@ -436,8 +437,15 @@ class PPFPoses(Cell):
         # land on the same object), so the refined ones are as many objects as can be
         distinct = select(coarse, -np.inf, 1, p.screen_overlap)
         clutter_from = p.min_score if p.acceptance == "score" else p.consider_from
-        return refined_hypotheses(distinct[:p.refine_top], models, scene, scene_n, tree,
-                                  depth, intr, p, clutter_from)
+        refined = refined_hypotheses(distinct[:p.refine_top], models, scene, scene_n, tree,
+                                     depth, intr, p, clutter_from)
+        if p.acceptance == "learned" and depth is not None and intr is not None:
+            from cells.recognition.silhouette import silhouette_cues
+            for h in refined:
+                model = models.by_name(h.model)
+                h.cues = silhouette_cues(model.points, model.normals, h.pose, depth, intr,
+                                         p.inlier)
+        return refined
 
     def _screen(self, model: Any, poses: np.ndarray, scene: np.ndarray,
                 scene_n: np.ndarray, tree: cKDTree, depth: np.ndarray | None,

@@ -32,6 +32,7 @@ class Hypothesis:
     visible: int = 0
     conflicts: int = 0
     clutter: int = 0  # scene points continuing its surface past its outline
+    cues: np.ndarray | None = None  # silhouette.CUES against the depth image
 
 
 def score_hypothesis(h: Hypothesis, model_pts: np.ndarray, model_normals: np.ndarray,

@@ -26,7 +26,11 @@ def test_features_are_the_verification_counts_and_their_shares():
     h.pose[2, 3] = 1.1
     x = acceptance.hypothesis_features([h])
     assert x.shape == (1, len(acceptance.FEATURES))
-    assert x[0].tolist() == [0.7, 60, 100, 5, 10, 0.05, 0.1, 0.6, 1.1]
+    counts = len(acceptance.FEATURES) - len(acceptance.CUES)
+    assert x[0, :counts].tolist() == [0.7, 60, 100, 5, 10, 0.05, 0.1, 0.6, 1.1]
+    assert np.isnan(x[0, counts:]).all()  # no silhouette cues: unknown to the trees
+    h.cues = np.arange(len(acceptance.CUES), dtype=float)
+    assert acceptance.hypothesis_features([h])[0, counts:].tolist() == h.cues.tolist()
     assert acceptance.hypothesis_features([]).shape == (0, len(acceptance.FEATURES))
 
 
