@@ -285,7 +285,8 @@ def param_problems(node_id: str, cls: type[Cell], err: pydantic.ValidationError,
                    f"{cls.name})")
         elif e["type"] == "missing":
             doc = fields[name].description if name in fields else ""
-            msg = f"{label} needs param '{name}'{': ' + doc if doc else ''}"
+            msg = (f"param '{name}' of {label} lacks its item {sub}" if sub else
+                   f"{label} needs param '{name}'") + (f": {doc}" if doc else "")
         else:
             text = e["msg"]
             for old, new in (("Input should be", "must be"), ("Value error, ", ""),

@@ -1,9 +1,12 @@
 graph: bin_picking_ppf
 doc: >
   Bin picking by point-pair-feature voting (Drost et al. 2010) instead of keypoints and
-  local descriptors: the same scene filtering as bin_picking.yaml, then PPFPoses (votes,
-  pose clusters, ICP, verification against the depth image). Writes detections and
-  per-frame pose recall/precision as bin_picking.yaml does.
+  local descriptors. The scene is cropped to the bin's interior (CropBox in the world
+  frame: the simulator's bin, 0.40 x 0.30 m at the world origin, 5 mm in from its walls;
+  set crop.min / crop.max for another bin), its floor removed (RANSAC, 6 mm: a flat part
+  is 8 mm thick), thinned and cleaned as in bin_picking.yaml; then PPFPoses (votes, pose
+  clusters, ICP, verification against the depth image). Writes detections and per-frame
+  pose recall/precision as bin_picking.yaml does.
 args:
   models: {default: "sim:bin_parts", doc: "model database (graphkit models add …) or sim:bin_parts"}
 cells:
@@ -13,8 +16,12 @@ cells:
   library:
     cell: ModelLibrary
     params: {db: "${models}"}
+  crop:
+    cell: CropBox
+    params: {min: [-0.195, -0.145, -0.05], max: [0.195, 0.145, 0.3]}
   floor:
     cell: RemovePlane
+    params: {threshold: 0.006}
   voxel:
     cell: VoxelGrid
     params: {leaf: 0.003}
@@ -22,7 +29,7 @@ cells:
     cell: StatisticalOutlierRemoval
   normals:
     cell: Normals
-    params: {k: 15, radius: 0.01}
+    params: {k: 30, radius: 0.015}
   poses:
     cell: PPFPoses
   score:
@@ -34,8 +41,9 @@ cells:
     cell: JsonLinesWriter
     params: {file: scores.jsonl}
 connections:
-  - kinect.cloud -> floor.cloud
-  - kinect.frame -> [floor.frame, poses.frame]
+  - kinect.cloud -> crop.cloud
+  - crop.cloud -> floor.cloud
+  - kinect.frame -> [crop.frame, floor.frame, poses.frame]
   - floor.cloud -> voxel.cloud
   - voxel.cloud -> clean.cloud
   - clean.cloud -> normals.cloud

@@ -1,4 +1,5 @@
-"""Point-cloud filters: pass-through, organized down-sampling, voxel grid, outlier removal.
+"""Point-cloud filters: pass-through, crop box, organized down-sampling, voxel grid,
+outlier removal.
 
 Filters of organized clouds keep the image shape by turning removed points into NaN, so
 labels computed later still map onto the sensor's pixels.
@@ -12,7 +13,7 @@ import numpy as np
 import pydantic
 from pydantic import Field
 
-from cells.types import PointCloud
+from cells.types import PointCloud, RGBDFrame
 from graphkit import Cell, Input, Output, Params
 
 CLOUD_IN = Input("cloud", PointCloud, "organized (H, W, 3) or unorganized (N, 3), metres")
@@ -62,6 +63,46 @@ class PassThrough(Cell):
         v = cloud.points[..., "xyz".index(self.params.axis)]
         with np.errstate(invalid="ignore"):
             keep = (v >= self.params.min) & (v <= self.params.max)
+        return {"cloud": _with_mask(cloud, keep)}
+
+
+class CropBox(Cell):
+    """Keep the points inside an axis-aligned box (PCL's CropBox), in the camera frame or,
+    with the frame's camera pose, in the world frame: a bin's interior, a work cell. A
+    frame without a pose in ``world`` mode passes uncropped, with a warning."""
+
+    inputs = (CLOUD_IN,
+              Input("frame", RGBDFrame | None, "for the camera pose ('world')",
+                    default=None))
+    outputs = (Output("cloud", PointCloud, "same shape; removed points are NaN when "
+                      "organized"),)
+
+    class Params(Params):
+        min: tuple[float, float, float] = Field(description="Lower corner (x, y, z), "
+                                                "metres.")
+        max: tuple[float, float, float] = Field(description="Upper corner (x, y, z), "
+                                                "metres.")
+        frame: Literal["camera", "world"] = Field("world", description="Frame of the "
+                                                  "box.")
+
+        @pydantic.model_validator(mode="after")
+        def _order(self) -> Any:
+            if any(lo > hi for lo, hi in zip(self.min, self.max)):
+                raise ValueError(f"min {list(self.min)} must not exceed max "
+                                 f"{list(self.max)} on any axis")
+            return self
+
+    def process(self, cloud: PointCloud, frame: RGBDFrame | None) -> dict[str, Any]:
+        points = cloud.points
+        if self.params.frame == "world":
+            if frame is None or frame.pose is None:
+                self.warn("no camera pose: nothing cropped")
+                return {"cloud": cloud}
+            pose = np.asarray(frame.pose, float)
+            points = points @ pose[:3, :3].T + pose[:3, 3]
+        with np.errstate(invalid="ignore"):
+            keep = ((points >= np.array(self.params.min)) &
+                    (points <= np.array(self.params.max))).all(axis=-1)
         return {"cloud": _with_mask(cloud, keep)}
 
 

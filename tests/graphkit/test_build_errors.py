@@ -100,6 +100,16 @@ def test_unknown_param_suggests_the_close_one():
         load_graph(GRAPHS / "invalid_param.yaml")
 
 
+def test_a_list_param_short_of_items_names_the_missing_one(tmp_path):
+    f = tmp_path / "g.yaml"
+    f.write_text("cells:\n  crop:\n    cell: CropBox\n    params: {min: [0, 0], "
+                 "max: [1, 1, 1]}\n")
+    with pytest.raises(GraphCheckError, match=r"g.yaml:4:14: param 'min' of cell 'crop' "
+                                              r"\(CropBox\) lacks its item \[2\]: Lower "
+                                              r"corner \(x, y, z\), metres"):
+        load_graph(f)
+
+
 def test_duplicate_key_is_an_error(tmp_path):
     f = tmp_path / "dup.yaml"
     f.write_text("cells:\n  a:\n    cell: Counter\n  a:\n    cell: Print\n")
