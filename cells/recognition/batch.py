@@ -35,17 +35,62 @@ def _moved(rot: np.ndarray, points: np.ndarray) -> np.ndarray:
     return points @ rot.transpose(0, 2, 1)
 
 
+class ProjectiveAssociation:
+    """Scene partners by projection (KinectFusion's association, Newcombe et al. 2011):
+    a point's partner is the scene point seen at its pixel, or at the nearest pixel that
+    holds one within ``grow`` pixels. One image lookup per point instead of a KD-tree
+    query; for a pose a few millimetres off, the pixel's point is about as near as the
+    nearest one, and point-to-plane steps need no more.
+
+    points : (N, 3) scene, camera frame (m); the nearest one wins a shared pixel."""
+
+    def __init__(self, points: np.ndarray, intrinsics: Intrinsics, shape: tuple[int, int],
+                 grow: int = 2):
+        from scipy.ndimage import distance_transform_edt
+        self.points, self.intrinsics = points, intrinsics
+        z = points[:, 2]
+        ok = np.flatnonzero(z > 1e-6)
+        u = np.round(intrinsics.fx * points[ok, 0] / z[ok] + intrinsics.cx).astype(np.int64)
+        v = np.round(intrinsics.fy * points[ok, 1] / z[ok] + intrinsics.cy).astype(np.int64)
+        inside = (u >= 0) & (u < shape[1]) & (v >= 0) & (v < shape[0])
+        ok, u, v = ok[inside], u[inside], v[inside]
+        far_first = np.argsort(-z[ok], kind="stable")  # nearer points written last win
+        index = np.full(shape, -1, np.int64)
+        index[v[far_first], u[far_first]] = ok[far_first]
+        gap, (iy, ix) = distance_transform_edt(index < 0, return_indices=True)
+        self.index = np.where(gap <= grow, index[iy, ix], -1)
+
+    def __call__(self, src: np.ndarray, reach: float) -> np.ndarray:
+        """(K,) index of the partner of each point (K, 3), −1 where none lies within
+        ``reach`` (m)."""
+        rows, cols = self.index.shape
+        z = src[:, 2]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            u = np.round(self.intrinsics.fx * src[:, 0] / z + self.intrinsics.cx)
+            v = np.round(self.intrinsics.fy * src[:, 1] / z + self.intrinsics.cy)
+        inside = (z > 1e-6) & (u >= 0) & (u < cols) & (v >= 0) & (v < rows)
+        idx = np.full(len(src), -1, np.int64)
+        idx[inside] = self.index[v[inside].astype(np.int64), u[inside].astype(np.int64)]
+        found = idx >= 0
+        far = np.einsum("ij,ij->i", src[found] - self.points[idx[found]],
+                        src[found] - self.points[idx[found]]) > reach * reach
+        idx[np.flatnonzero(found)[far]] = -1
+        return idx
+
+
 def batch_icp(poses: np.ndarray, points: np.ndarray, normals: np.ndarray,
               scene_tree: cKDTree, scene_pts: np.ndarray, scene_normals: np.ndarray,
               distances: tuple[float, ...], min_pairs: int = 12,
-              min_normal_cos: float = 0.7) -> np.ndarray:
+              min_normal_cos: float = 0.7, workers: int = 1,
+              association: ProjectiveAssociation | None = None) -> np.ndarray:
     """(H, 4, 4) poses model → camera after one point-to-plane step per entry of
     ``distances`` (the correspondence distance of that step, m; shrink them).
 
     points, normals : (M, 3) model sample. Only model points facing the camera pair up,
-    with their nearest scene point within the distance whose normal agrees (cosine above
-    ``min_normal_cos``). A hypothesis with fewer than ``min_pairs`` pairs in a step keeps
-    its pose for that step."""
+    with their nearest scene point within the distance (or with ``association``, the
+    projective partner) whose normal agrees (cosine above ``min_normal_cos``). A
+    hypothesis with fewer than ``min_pairs`` pairs in a step keeps its pose for that
+    step. ``workers``: threads of the KD-tree queries."""
     poses = np.array(poses, dtype=float, copy=True)
     h, m = len(poses), len(points)
     if not h or not m:
@@ -54,8 +99,12 @@ def batch_icp(poses: np.ndarray, points: np.ndarray, normals: np.ndarray,
         rot, shift = poses[:, :3, :3], poses[:, :3, 3]
         src = _moved(rot, points) + shift[:, None]
         src_n = _moved(rot, normals)
-        dist, idx = scene_tree.query(src.reshape(-1, 3), distance_upper_bound=reach)
-        idx = np.where(np.isfinite(dist), idx, -1).reshape(h, m)
+        if association is not None:
+            idx = association(src.reshape(-1, 3), reach).reshape(h, m)
+        else:
+            dist, idx = scene_tree.query(src.reshape(-1, 3), distance_upper_bound=reach,
+                                         workers=workers)
+            idx = np.where(np.isfinite(dist), idx, -1).reshape(h, m)
         lhs, rhs, pairs = _normal_equations(src, src_n, idx, scene_pts, scene_normals,
                                             min_normal_cos)
         lhs += 1e-9 * np.eye(6)

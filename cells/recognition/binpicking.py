@@ -202,23 +202,26 @@ def accepted(hyps: list[Hypothesis], p: VerifyParams) -> list[Detection]:
 def refined_hypotheses(coarse: list[Hypothesis], models: ModelSet, scene: np.ndarray,
                        scene_normals: np.ndarray | None, tree: cKDTree,
                        depth: np.ndarray | None, intrinsics: Any, p: Any,
-                       clutter_from: float | None = None) -> list[Hypothesis]:
+                       clutter_from: float | None = None, threads: int = 1
+                       ) -> list[Hypothesis]:
     """Each coarse hypothesis refined by ICP (``p.icp_iterations``, ``p.icp_distance``)
     and scored again at the verification distance (the clutter cue from
-    ``clutter_from``, default ``p.min_score``)."""
-    hyps = []
-    for h in coarse:
+    ``clutter_from``, default ``p.min_score``), on ``threads`` threads (Open3D's ICP
+    releases the GIL)."""
+    from cells.parallel import thread_map
+
+    def one(h: Hypothesis) -> Hypothesis:
         model = models.by_name(h.model)
         pose = h.pose
         if p.icp_iterations:
             pose = refine(model, pose, scene, scene_normals, tree, p.icp_distance,
                           p.icp_iterations)
-        hyps.append(score_hypothesis(
+        return score_hypothesis(
             Hypothesis(h.model, pose), model.points, model.normals, scene, tree, depth,
             intrinsics, p.inlier, p.conflict_weight, scene_normals, p.clutter_weight,
             clutter_from=p.min_score if clutter_from is None else clutter_from,
-            self_occlusion=p.self_occlusion))
-    return hyps
+            self_occlusion=p.self_occlusion)
+    return thread_map(one, coarse, threads)
 
 
 def refined_detections(coarse: list[Hypothesis], models: ModelSet, scene: np.ndarray,
@@ -375,6 +378,13 @@ class PPFPoses(Cell):
                                        "probability of a right pose ('learned').")
         consider_from: float = Field(0.3, description="Score from which the clutter cue "
                                      "is computed for the learned acceptance.")
+        association: Literal["projective", "nearest"] = Field(
+            "projective", description="Partners of the batched point-to-plane steps: "
+            "the scene point at each model point's pixel ('projective', with the depth "
+            "image), or the nearest one (a KD-tree query).")
+        threads: int = Field(0, ge=0, description="Threads for voting, batched and final "
+                             "ICP (0: OMP_NUM_THREADS when set, else all cores); results "
+                             "do not depend on it.")
 
     def start(self) -> None:
         self._acceptance = None
@@ -400,9 +410,11 @@ class PPFPoses(Cell):
                    frame: RGBDFrame | None) -> list[Hypothesis]:
         """The refined, scored hypotheses the acceptance weighs (camera frame)."""
         from cells.features.local_cells import scene_arrays
+        from cells.parallel import thread_count
         from cells.recognition import ppf
-        from cells.recognition.batch import scene_mask
+        from cells.recognition.batch import ProjectiveAssociation, scene_mask
         p = self.params
+        threads = thread_count(p.threads)
         scene, scene_n = scene_arrays(cloud)
         if len(scene) < 10:
             return []
@@ -410,8 +422,11 @@ class PPFPoses(Cell):
         depth = frame.depth if frame is not None else None
         intr = frame.intrinsics if frame is not None else None
         angle = np.radians(p.angle_step)
-        mask = None if depth is None or intr is None else \
-            scene_mask(scene, intr, depth.shape)
+        mask = association = None
+        if depth is not None and intr is not None:
+            mask = scene_mask(scene, intr, depth.shape)
+            if p.association == "projective":
+                association = ProjectiveAssociation(scene, intr, depth.shape)
         coarse: list[Hypothesis] = []
         for model in models:
             step = p.sampling * model.diameter
@@ -427,18 +442,18 @@ class PPFPoses(Cell):
             s_idx = _thin(scene, step)
             refs = np.arange(0, len(s_idx), p.ref_stride)
             poses, votes = ppf.vote(table, scene[s_idx], scene_n[s_idx], refs,
-                                    model.diameter)
+                                    model.diameter, threads=threads)
             clusters = np.array(ppf.cluster_poses(poses, votes, 0.1 * model.diameter,
                                                   np.radians(15), p.hypotheses,
                                                   average=True)).reshape(-1, 4, 4)
             coarse += self._screen(model, clusters, scene, scene_n, tree, depth, intr,
-                                   mask)
+                                   mask, threads, association)
         # the best of each group of near-duplicates (clusters of neighbouring references
         # land on the same object), so the refined ones are as many objects as can be
         distinct = select(coarse, -np.inf, 1, p.screen_overlap)
         clutter_from = p.min_score if p.acceptance == "score" else p.consider_from
         refined = refined_hypotheses(distinct[:p.refine_top], models, scene, scene_n, tree,
-                                     depth, intr, p, clutter_from)
+                                     depth, intr, p, clutter_from, threads)
         if p.acceptance == "learned" and depth is not None and intr is not None:
             from cells.recognition.silhouette import silhouette_cues
             for h in refined:
@@ -449,7 +464,8 @@ class PPFPoses(Cell):
 
     def _screen(self, model: Any, poses: np.ndarray, scene: np.ndarray,
                 scene_n: np.ndarray, tree: cKDTree, depth: np.ndarray | None,
-                intr: Any, mask: np.ndarray | None) -> list[Hypothesis]:
+                intr: Any, mask: np.ndarray | None, threads: int = 1,
+                association: Any = None) -> list[Hypothesis]:
         """Coarse hypotheses of one model's pose clusters (H, 4, 4): each after a few
         batched point-to-plane steps when they explain more of the depth image than
         before, scored on the image (explained pixels as their ``explained``)."""
@@ -466,7 +482,7 @@ class PPFPoses(Cell):
             reach = tuple(np.geomspace(1.5 * p.icp_distance, 0.6 * p.inlier,
                                        p.coarse_steps))
             moved = batch_icp(poses, model.points[::8], model.normals[::8], tree, scene,
-                              scene_n, reach)
+                              scene_n, reach, workers=threads, association=association)
             score2, pixels2 = image_scores(moved, pts, nrm, depth, intr, 2 * p.inlier,
                                            p.conflict_weight, mask, p.self_occlusion)
             better = score2 > score

@@ -130,20 +130,22 @@ def build_model(points: np.ndarray, normals: np.ndarray, dist_step: float,
 
 def vote(model: PPFModel, scene_pts: np.ndarray, scene_nrm: np.ndarray,
          refs: np.ndarray, reach: float, angle_bins: int = 30, chunk: int = 256,
-         peaks: int = 1, tree: cKDTree | None = None) -> tuple[np.ndarray, np.ndarray]:
+         peaks: int = 1, tree: cKDTree | None = None, threads: int = 1
+         ) -> tuple[np.ndarray, np.ndarray]:
     """Pose candidates (P, 4, 4) model → scene and their votes (P,): the ``peaks`` best
     (model point, α) cells of each scene reference point; references are voted ``chunk``
-    at a time so memory stays bounded."""
+    at a time so memory stays bounded, the chunks on ``threads`` threads (the vote
+    kernel releases the GIL)."""
+    from cells.parallel import thread_map
     tree = tree if tree is not None else cKDTree(scene_pts)
-    poses, votes = [], []
-    for start in range(0, len(refs), chunk):
-        p, v = _vote_chunk(model, scene_pts, scene_nrm, refs[start:start + chunk], reach,
-                           angle_bins, tree, peaks)
-        poses.append(p)
-        votes.append(v)
-    if not poses:
+    chunks = thread_map(lambda start: _vote_chunk(model, scene_pts, scene_nrm,
+                                                  refs[start:start + chunk], reach,
+                                                  angle_bins, tree, peaks),
+                        range(0, len(refs), chunk), threads)
+    if not chunks:
         return np.zeros((0, 4, 4)), np.zeros(0)
-    return np.concatenate(poses), np.concatenate(votes)
+    return (np.concatenate([p for p, _ in chunks]),
+            np.concatenate([v for _, v in chunks]))
 
 
 def _vote_chunk(model: PPFModel, scene_pts: np.ndarray, scene_nrm: np.ndarray,

@@ -4,7 +4,12 @@ import numpy as np
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
-from cells.recognition.batch import batch_icp, image_scores, scene_mask
+from cells.recognition.batch import (
+    ProjectiveAssociation,
+    batch_icp,
+    image_scores,
+    scene_mask,
+)
 from cells.recognition.verify import Hypothesis, score_hypothesis
 from cells.types import Intrinsics
 
@@ -66,6 +71,35 @@ def test_batched_point_to_plane_steps_bring_every_hypothesis_home():
     assert np.median(angle) < 1 and np.median(shift) < 1
     assert (angle < angle0).mean() > 0.9
     assert np.allclose(moved[:, :3, :3] @ moved[:, :3, :3].transpose(0, 2, 1), np.eye(3))
+
+
+def test_projective_steps_bring_the_hypotheses_near_enough_for_the_final_icp():
+    """Partners by pixel instead of by KD-tree: coarser (about 1.7° and 0.5 mm left here,
+    against 0.6° and 0.2 mm), which the final ICP of the few refined ones takes up."""
+    model, truth, scene, normals = _posed_part()
+    start = _jittered(truth, 30, np.radians(3), 0.003)
+    association = ProjectiveAssociation(scene, K, (K.height, K.width))
+    moved = batch_icp(start, model.points[::8], model.normals[::8], cKDTree(scene), scene,
+                      normals, tuple(np.geomspace(0.012, 0.003, 5)),
+                      association=association)
+    angle0, shift0 = _errors(start, truth)
+    angle, shift = _errors(moved, truth)
+    assert np.median(angle) < 2.5 and np.median(shift) < 1  # degrees, mm
+    assert (angle < angle0).mean() > 0.8 and (shift < shift0).mean() > 0.9
+
+
+def test_the_projective_partner_is_the_point_at_the_pixel_within_reach():
+    k = Intrinsics(40, 30, 40.0, 40.0, 19.5, 14.5)
+    near = np.array([[0.0, 0.0, 1.0], [0.1, 0.0, 1.0]])
+    behind = np.array([[0.0, 0.0, 1.5]])  # on the same ray as near[0]: hidden by it
+    association = ProjectiveAssociation(np.vstack([near, behind]), k, (30, 40), grow=1)
+    probes = np.array([[0.0, 0.0, 1.002], [0.1, 0.0, 1.0], [0.0, 0.0, 1.3],
+                       [0.026, 0.0, 1.0], [0.2, 0.0, 1.0], [0.0, 0.0, -1.0]])
+    # its own pixel; the other point; the same pixel but 30 cm off; one pixel off (the
+    # gap is filled); 4 pixels from any point; behind the camera
+    assert association(probes, 0.03).tolist() == [0, 1, -1, 0, -1, -1]
+    assert association(probes[3:4], 0.02).tolist() == [-1]  # 2.6 cm from its partner
+    assert association(probes[2:3], 0.5).tolist() == [0]  # the nearer point wins its pixel
 
 
 def test_a_hypothesis_with_nothing_near_it_keeps_its_pose():

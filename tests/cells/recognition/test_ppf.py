@@ -48,3 +48,17 @@ def test_the_vote_kernel_counts_every_matching_table_entry():
                            minlength=len(refs) * width).reshape(len(refs), width)
     assert expected.sum() > 1000  # the scene is the model: many votes
     assert (acc == expected).all()
+
+
+def test_voting_on_threads_gives_the_same_candidates_in_the_same_order():
+    from cells.models.model import bin_part_models
+    model = bin_part_models()[1]
+    step = 0.08 * model.diameter
+    table = ppf.build_model(model.points[::6], model.normals[::6], step, np.radians(12),
+                            np.radians(25))
+    refs = np.arange(0, len(model.points[::3]), 2)
+    args = (table, model.points[::3], model.normals[::3], refs, model.diameter)
+    alone = ppf.vote(*args, chunk=16, threads=1)
+    spread = ppf.vote(*args, chunk=16, threads=3)
+    assert len(refs) > 3 * 16 and len(alone[0]) == len(refs)
+    assert np.array_equal(alone[0], spread[0]) and np.array_equal(alone[1], spread[1])

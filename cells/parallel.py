@@ -1,0 +1,36 @@
+"""Threads inside one cell's ``process``: for work that releases the GIL (Open3D's ICP,
+numba kernels compiled ``nogil``, scipy's KD-tree queries), spread over the cores.
+
+Results come back in the order of the items, so a cell stays deterministic however many
+threads it runs on.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from typing import TypeVar
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+
+def thread_count(requested: int = 0) -> int:
+    """``requested`` when positive, else ``OMP_NUM_THREADS`` when set (as Dask workers and
+    batch systems set it), else the cores of this machine."""
+    if requested > 0:
+        return requested
+    try:
+        budget = int(os.environ.get("OMP_NUM_THREADS", "0"))
+    except ValueError:
+        budget = 0
+    return budget if budget > 0 else (os.cpu_count() or 1)
+
+
+def thread_map(fn: Callable[[T], R], items: Sequence[T], threads: int) -> list[R]:
+    """``[fn(x) for x in items]`` on ``threads`` threads (1: in this thread)."""
+    if threads <= 1 or len(items) < 2:
+        return [fn(x) for x in items]
+    with ThreadPoolExecutor(min(threads, len(items))) as pool:
+        return list(pool.map(fn, items))
