@@ -42,15 +42,19 @@ def silhouette_cues(points: np.ndarray, normals: np.ndarray, pose: np.ndarray,
       there), within ``jump`` (a surface goes on past the outline), or nearer;
     - the mean |measured − model| depth of the explained pixels.
 
-    All zeros when fewer than 5 model points face the camera in front of it."""
+    Only the part of the silhouette inside the image counts. All zeros when fewer than 5
+    camera-facing model points project into the image."""
     r, t = pose[:3, :3], pose[:3, 3]
     p = points @ r.T + t
     facing = np.einsum("ij,ij->i", normals @ r.T, -p) > 0
     p = p[facing & (p[:, 2] > 1e-3)]
-    if len(p) < 5:
+    with np.errstate(over="ignore", invalid="ignore"):
+        u = np.round(intrinsics.fx * p[:, 0] / p[:, 2] + intrinsics.cx)
+        v = np.round(intrinsics.fy * p[:, 1] / p[:, 2] + intrinsics.cy)
+    in_view = (u >= 0) & (u < depth.shape[1]) & (v >= 0) & (v < depth.shape[0])
+    if in_view.sum() < 5:
         return np.zeros(len(CUES))
-    u = np.round(intrinsics.fx * p[:, 0] / p[:, 2] + intrinsics.cx).astype(np.int64)
-    v = np.round(intrinsics.fy * p[:, 1] / p[:, 2] + intrinsics.cy).astype(np.int64)
+    p, u, v = p[in_view], u[in_view].astype(np.int64), v[in_view].astype(np.int64)
     margin = 2 * ring
     u0, v0 = u.min() - margin, v.min() - margin
     shape = (v.max() - v0 + margin + 1, u.max() - u0 + margin + 1)

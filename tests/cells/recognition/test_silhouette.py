@@ -77,3 +77,16 @@ def test_pixels_without_depth_and_poses_facing_away():
     turned = np.diag([1.0, -1, -1, 1])  # the plate's normals now point away
     turned[2, 3] = 0.98
     assert not silhouette_cues(points, normals, turned, empty, K).any()
+
+
+def test_a_pose_at_the_camera_or_out_of_view_gives_cues_of_what_is_in_the_image():
+    """A wild hypothesis (a part 1 mm before the lens spans millions of pixels) must not
+    build a silhouette beyond the image."""
+    points, normals = _plate(0.03, 0.02)
+    depth = _depth([(-1, 1, -1, 1, 1.0)])
+    at_lens = silhouette_cues(points, normals, _at(0.002), depth, K)
+    assert at_lens[CUE["silhouette pixels"]] <= K.width * K.height
+    assert not silhouette_cues(points, normals, _at(1.0, x=5.0), depth, K).any()
+    half_out = silhouette_cues(points, normals, _at(1.0, x=-0.55), depth, K)
+    assert 0 < half_out[CUE["silhouette pixels"]] < silhouette_cues(
+        points, normals, _at(1.0), depth, K)[CUE["silhouette pixels"]]
