@@ -101,12 +101,12 @@ class MatchDescriptors(Cell):
 
 
 def refine(model: Any, pose: np.ndarray, scene: np.ndarray, scene_normals: np.ndarray,
-           tree: cKDTree, distance: float, iterations: int) -> np.ndarray:
-    """Point-to-point ICP of the model's camera-facing points to the scene near the
-    hypothesis, with the correspondence distance shrinking (d, d/2, 0.3 d) so a
-    neighbouring part cannot pull the pose over. Facing points only: the far side of a
-    thin part, never seen, would otherwise be pulled onto the near side. (Point-to-plane
-    slid along the flat faces of parts onto their neighbours in tests.)"""
+           tree: cKDTree, distance: float, iterations: int, stride: int = 1) -> np.ndarray:
+    """Point-to-point ICP of the model's camera-facing points (every ``stride``-th) to
+    the scene near the hypothesis, with the correspondence distance shrinking (d, d/2,
+    0.3 d) so a neighbouring part cannot pull the pose over. Facing points only: the far
+    side of a thin part, never seen, would otherwise be pulled onto the near side.
+    (Point-to-plane slid along the flat faces of parts onto their neighbours in tests.)"""
     for dist in (distance, distance / 2, distance * 0.3):
         r, t = pose[:3, :3], pose[:3, 3]
         moved = model.points @ r.T + t
@@ -115,7 +115,8 @@ def refine(model: Any, pose: np.ndarray, scene: np.ndarray, scene_normals: np.nd
                                      model.diameter * 0.75)
         if facing.sum() < 10 or len(near) < 10:
             break
-        pose, _ = cg.icp(model.points[facing], scene[near], None, pose, dist, iterations)
+        pose, _ = cg.icp(model.points[facing][::stride], scene[near], None, pose, dist,
+                         iterations)
     return pose
 
 
@@ -215,7 +216,7 @@ def refined_hypotheses(coarse: list[Hypothesis], models: ModelSet, scene: np.nda
         pose = h.pose
         if p.icp_iterations:
             pose = refine(model, pose, scene, scene_normals, tree, p.icp_distance,
-                          p.icp_iterations)
+                          p.icp_iterations, p.icp_stride)
         return score_hypothesis(
             Hypothesis(h.model, pose), model.points, model.normals, scene, tree, depth,
             intrinsics, p.inlier, p.conflict_weight, scene_normals, p.clutter_weight,
@@ -252,6 +253,8 @@ class EstimatePoses(Cell):
         icp_distance: float = Field(0.01, gt=0, description="ICP correspondence distance, m.")
         icp_iterations: int = Field(15, ge=0, description="ICP iterations per stage "
                                     "(0: no ICP).")
+        icp_stride: int = Field(1, ge=1, description="Every n-th camera-facing model "
+                                "point takes part in ICP.")
         max_groups: int = Field(30, ge=1, description="Groups kept per model, largest "
                                 "first.")
         refine_top: int = Field(40, ge=1, description="Hypotheses (best coarse score "
@@ -367,6 +370,9 @@ class PPFPoses(Cell):
                                       "one is a near-duplicate and not refined.")
         icp_distance: float = Field(0.008, gt=0, description="ICP correspondence distance, m.")
         icp_iterations: int = Field(8, ge=0, description="ICP iterations (0: none).")
+        icp_stride: int = Field(2, ge=1, description="Every n-th camera-facing model "
+                                "point takes part in the final ICP (the model is sampled "
+                                "finer than the scene's voxels).")
         coarse_steps: int = Field(5, ge=0, description="Point-to-plane steps every pose "
                                   "cluster takes before screening, batched (0: none).")
         acceptance: Literal["learned", "score"] = Field(
