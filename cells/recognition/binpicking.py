@@ -461,11 +461,15 @@ class PPFPoses(Cell):
         refined = refined_hypotheses(distinct[:p.refine_top], models, scene, scene_n, tree,
                                      depth, intr, p, clutter_from, threads)
         if p.acceptance == "learned" and depth is not None and intr is not None:
+            from cells.parallel import thread_map
             from cells.recognition.silhouette import silhouette_cues
-            for h in refined:
+
+            def cues(h: Hypothesis) -> np.ndarray:
                 model = models.by_name(h.model)
-                h.cues = silhouette_cues(model.points, model.normals, h.pose, depth, intr,
-                                         p.inlier)
+                return silhouette_cues(model.points, model.normals, h.pose, depth, intr,
+                                       p.inlier)
+            for h, c in zip(refined, thread_map(cues, refined, threads)):
+                h.cues = c
         return refined
 
     def _screen(self, model: Any, poses: np.ndarray, scene: np.ndarray,

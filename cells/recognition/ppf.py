@@ -155,19 +155,14 @@ def _vote_chunk(model: PPFModel, scene_pts: np.ndarray, scene_nrm: np.ndarray,
                                                             output_type="ndarray")
     r_row, partner = pairs["i"].astype(np.int64), pairs["j"].astype(np.int64)
     s_align = _align(scene_pts[refs], scene_nrm[refs])
-    # a dense accumulator per reference: (model point, α bin) cells
-    width = len(model.points) * angle_bins
-    nb = _angle_bins(model.angle_step)
-    acc = _vote_pairs(r_row, partner, refs, scene_pts, scene_nrm, s_align, model.starts,
-                      model.ref, model.alpha, model.dist_step, model.angle_step,
-                      model.dist_bins, nb, np.cos(model.min_normal_angle), angle_bins,
-                      width)
-    k = min(peaks, width)
-    best = np.argpartition(-acc, k - 1, axis=1)[:, :k] if k > 1 else \
-        acc.argmax(1)[:, None]
-    votes = np.take_along_axis(acc, best, 1).reshape(-1)
+    k = min(peaks, len(model.points) * angle_bins)
+    cells, votes = _vote_peaks(r_row, partner, refs, scene_pts, scene_nrm, s_align,
+                               model.starts, model.ref, model.alpha, model.dist_step,
+                               model.angle_step, model.dist_bins,
+                               _angle_bins(model.angle_step), np.cos(model.min_normal_angle),
+                               angle_bins, len(model.points), k)
     rr = np.repeat(np.arange(len(refs)), k)
-    c = best.reshape(-1)
+    c, votes = cells.reshape(-1), votes.reshape(-1)
     has = votes > 0
     c, rr, votes = c[has], rr[has], votes[has]
     a_bin = c % angle_bins
@@ -183,53 +178,85 @@ def _vote_chunk(model: PPFModel, scene_pts: np.ndarray, scene_nrm: np.ndarray,
 
 
 @numba.njit(cache=True, nogil=True)
-def _vote_pairs(r_row: np.ndarray, partner: np.ndarray, refs: np.ndarray,
+def _vote_peaks(r_row: np.ndarray, partner: np.ndarray, refs: np.ndarray,
                 scene_pts: np.ndarray, scene_nrm: np.ndarray, s_align: np.ndarray,
                 starts: np.ndarray, m_ref: np.ndarray, m_alpha: np.ndarray,
                 dist_step: float, angle_step: float, dist_bins: int, nb: int,
-                max_cos: float, angle_bins: int, width: int) -> np.ndarray:
-    """(len(refs), width) int32 votes of the scene pairs (reference refs[r_row[n]],
-    partner[n]): each pair whose normals differ enough (cosine at most ``max_cos``) is
-    described as ``_angles`` and ``_key`` do, looked up in the model table, and votes
-    once per matching entry for (model reference point, α bin), α = α_m − α_s
-    (``_alpha``). One pass over the pairs, none of the per-pair arrays (millions per
-    scene) that the same steps in numpy allocate."""
-    acc = np.zeros((len(refs), width), np.int32)
-    two_pi = 2 * np.pi
+                max_cos: float, angle_bins: int, model_points: int, peaks: int
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """The ``peaks`` best accumulator cells (model reference point · angle_bins + α bin)
+    of each reference and their votes, both (len(refs), peaks), most votes first (the
+    lowest cell among equals), from the scene pairs (reference refs[r_row[n]],
+    partner[n]).
+
+    Each pair whose normals differ enough (cosine at most ``max_cos``) is described as
+    ``_angles`` and ``_key`` do, looked up in the model table, and votes once per
+    matching entry for (model reference point, α = α_m − α_s, ``_alpha``). The pairs are
+    taken reference by reference into one accumulator row (model_points · angle_bins)
+    that stays in cache, with none of the per-pair arrays (millions per scene) the same
+    steps in numpy allocate."""
+    n_refs = len(refs)
+    width = model_points * angle_bins
+    # the pairs grouped by reference (a counting sort)
+    first = np.zeros(n_refs + 1, np.int64)
     for n in range(len(r_row)):
-        r, j = r_row[n], partner[n]
+        first[r_row[n] + 1] += 1
+    for r in range(n_refs):
+        first[r + 1] += first[r]
+    order = np.empty(len(r_row), np.int64)
+    fill = first[:-1].copy()
+    for n in range(len(r_row)):
+        order[fill[r_row[n]]] = n
+        fill[r_row[n]] += 1
+    cells = np.zeros((n_refs, peaks), np.int64)
+    votes = np.zeros((n_refs, peaks), np.int32)
+    acc = np.zeros(width, np.int32)
+    two_pi = 2 * np.pi
+    for r in range(n_refs):
         i = refs[r]
-        if i == j:
-            continue
-        n1, n2 = scene_nrm[i], scene_nrm[j]
-        c12 = n1[0] * n2[0] + n1[1] * n2[1] + n1[2] * n2[2]
-        if c12 > max_cos:
-            continue
-        d0 = scene_pts[j, 0] - scene_pts[i, 0]
-        d1 = scene_pts[j, 1] - scene_pts[i, 1]
-        d2 = scene_pts[j, 2] - scene_pts[i, 2]
-        dist = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-        inv = 1.0 / max(dist, 1e-12)
-        c1 = (n1[0] * d0 + n1[1] * d1 + n1[2] * d2) * inv
-        c2 = (n2[0] * d0 + n2[1] * d1 + n2[2] * d2) * inv
-        f2 = np.arccos(min(max(c1, -1.0), 1.0))
-        f3 = np.arccos(min(max(c2, -1.0), 1.0))
-        f4 = np.arccos(min(max(c12, -1.0), 1.0))
-        q_d = min(np.int64(np.floor(dist / dist_step)), dist_bins - 1)
-        key = ((q_d * nb + np.int64(np.floor(f2 / angle_step))) * nb +
-               np.int64(np.floor(f3 / angle_step))) * nb + np.int64(np.floor(f4 / angle_step))
-        lo, hi = starts[key], starts[key + 1]
-        if lo == hi:
-            continue
+        n1 = scene_nrm[i]
         t = s_align[r]
-        p = scene_pts[j]
-        y = t[1, 0] * p[0] + t[1, 1] * p[1] + t[1, 2] * p[2] + t[1, 3]
-        z = t[2, 0] * p[0] + t[2, 1] * p[1] + t[2, 2] * p[2] + t[2, 3]
-        a_s = np.arctan2(-z, y)
-        for e in range(lo, hi):
-            b = np.int64(np.floor((m_alpha[e] - a_s + np.pi) / two_pi * angle_bins))
-            acc[r, m_ref[e] * angle_bins + b % angle_bins] += 1
-    return acc
+        for o in range(first[r], first[r + 1]):
+            j = partner[order[o]]
+            if i == j:
+                continue
+            n2 = scene_nrm[j]
+            c12 = n1[0] * n2[0] + n1[1] * n2[1] + n1[2] * n2[2]
+            if c12 > max_cos:
+                continue
+            d0 = scene_pts[j, 0] - scene_pts[i, 0]
+            d1 = scene_pts[j, 1] - scene_pts[i, 1]
+            d2 = scene_pts[j, 2] - scene_pts[i, 2]
+            dist = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+            inv = 1.0 / max(dist, 1e-12)
+            c1 = (n1[0] * d0 + n1[1] * d1 + n1[2] * d2) * inv
+            c2 = (n2[0] * d0 + n2[1] * d1 + n2[2] * d2) * inv
+            f2 = np.arccos(min(max(c1, -1.0), 1.0))
+            f3 = np.arccos(min(max(c2, -1.0), 1.0))
+            f4 = np.arccos(min(max(c12, -1.0), 1.0))
+            q_d = min(np.int64(np.floor(dist / dist_step)), dist_bins - 1)
+            key = ((q_d * nb + np.int64(np.floor(f2 / angle_step))) * nb +
+                   np.int64(np.floor(f3 / angle_step))) * nb + \
+                np.int64(np.floor(f4 / angle_step))
+            lo, hi = starts[key], starts[key + 1]
+            if lo == hi:
+                continue
+            p = scene_pts[j]
+            y = t[1, 0] * p[0] + t[1, 1] * p[1] + t[1, 2] * p[2] + t[1, 3]
+            z = t[2, 0] * p[0] + t[2, 1] * p[1] + t[2, 2] * p[2] + t[2, 3]
+            a_s = np.arctan2(-z, y)
+            for e in range(lo, hi):
+                b = np.int64(np.floor((m_alpha[e] - a_s + np.pi) / two_pi * angle_bins))
+                acc[m_ref[e] * angle_bins + b % angle_bins] += 1
+        for k in range(peaks):
+            best = 0
+            for c in range(1, width):
+                if acc[c] > acc[best]:
+                    best = c
+            cells[r, k], votes[r, k] = best, acc[best]
+            acc[best] = -1  # taken; the row is cleared below
+        acc[:] = 0
+    return cells, votes
 
 
 def cluster_poses(poses: np.ndarray, votes: np.ndarray, max_shift: float,

@@ -6,9 +6,11 @@ from scipy.spatial import cKDTree
 from cells.recognition import ppf
 
 
-def test_the_vote_kernel_counts_every_matching_table_entry():
-    """One pass over the scene pairs gives the accumulator that expanding every pair into
-    its table entries and counting them gives (the plain numpy reading of Drost et al.)."""
+def test_the_vote_kernel_finds_the_peak_of_every_matching_table_entry_counted():
+    """One pass over the scene pairs gives, per reference, the peak of the accumulator
+    that expanding every pair into its table entries and counting them gives (the plain
+    numpy reading of Drost et al.): its cell (the lowest among equals) and its votes,
+    and the next peaks in order."""
     from cells.models.model import bin_part_models
     model = bin_part_models()[0]
     step = 0.08 * model.diameter
@@ -26,9 +28,12 @@ def test_the_vote_kernel_counts_every_matching_table_entry():
     s_align = ppf._align(scene[refs], normals[refs])
     width = len(table.points) * bins
     nb = ppf._angle_bins(table.angle_step)
-    acc = ppf._vote_pairs(r_row, partner, refs, scene, normals, s_align, table.starts,
-                          table.ref, table.alpha, table.dist_step, table.angle_step,
-                          table.dist_bins, nb, np.cos(table.min_normal_angle), bins, width)
+    shuffle = np.random.default_rng(1).permutation(len(r_row))  # any pair order
+    cells, votes = ppf._vote_peaks(r_row[shuffle], partner[shuffle], refs, scene, normals,
+                                   s_align, table.starts, table.ref, table.alpha,
+                                   table.dist_step, table.angle_step, table.dist_bins, nb,
+                                   np.cos(table.min_normal_angle), bins, len(table.points),
+                                   3)
     # the reference: every pair expanded into its matching entries, then counted
     ref_pt = refs[r_row]
     keep = (partner != ref_pt) & (np.einsum("ij,ij->i", normals[ref_pt], normals[partner])
@@ -47,7 +52,11 @@ def test_the_vote_kernel_counts_every_matching_table_entry():
     expected = np.bincount(r_row[rows] * width + table.ref[entry] * bins + a_bin,
                            minlength=len(refs) * width).reshape(len(refs), width)
     assert expected.sum() > 1000  # the scene is the model: many votes
-    assert (acc == expected).all()
+    assert (cells[:, 0] == expected.argmax(1)).all()
+    ranked = -np.sort(-expected, axis=1)[:, :3]
+    assert (votes == ranked).all()
+    assert (np.take_along_axis(expected, cells, 1) == votes).all()
+    assert (cells[:, 1] != cells[:, 0]).all()
 
 
 def test_voting_on_threads_gives_the_same_candidates_in_the_same_order():
