@@ -388,8 +388,9 @@ class PPFPoses(Cell):
             "projective", description="Partners of the batched point-to-plane steps: "
             "the scene point at each model point's pixel ('projective', with the depth "
             "image), or the nearest one (a KD-tree query).")
-        threads: int = Field(0, ge=0, description="Threads for voting, batched and final "
-                             "ICP (0: OMP_NUM_THREADS when set, else all cores); results "
+        threads: int = Field(0, ge=0, description="Threads for voting, the batched "
+                             "steps' KD-tree queries, the final ICP and the silhouette "
+                             "cues (0: OMP_NUM_THREADS when set, else all cores); results "
                              "do not depend on it.")
 
     def start(self) -> None:
