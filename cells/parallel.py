@@ -16,16 +16,21 @@ T = TypeVar("T")
 R = TypeVar("R")
 
 
+def omp_budget() -> int:
+    """``OMP_NUM_THREADS`` when set to a number (as Dask workers and batch systems set
+    it), else 0: no limit."""
+    try:
+        return max(0, int(os.environ.get("OMP_NUM_THREADS", "0")))
+    except ValueError:
+        return 0
+
+
 def thread_count(requested: int = 0) -> int:
-    """``requested`` when positive, else ``OMP_NUM_THREADS`` when set (as Dask workers and
-    batch systems set it), else the cores of this machine."""
+    """``requested`` when positive, else the ``omp_budget``, else the cores of this
+    machine."""
     if requested > 0:
         return requested
-    try:
-        budget = int(os.environ.get("OMP_NUM_THREADS", "0"))
-    except ValueError:
-        budget = 0
-    return budget if budget > 0 else (os.cpu_count() or 1)
+    return omp_budget() or os.cpu_count() or 1
 
 
 def thread_map(fn: Callable[[T], R], items: Sequence[T], threads: int) -> list[R]:

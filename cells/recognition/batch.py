@@ -48,13 +48,8 @@ class ProjectiveAssociation:
                  grow: int = 2):
         from scipy.ndimage import distance_transform_edt
         self.points, self.intrinsics = points, intrinsics
-        z = points[:, 2]
-        ok = np.flatnonzero(z > 1e-6)
-        u = np.round(intrinsics.fx * points[ok, 0] / z[ok] + intrinsics.cx).astype(np.int64)
-        v = np.round(intrinsics.fy * points[ok, 1] / z[ok] + intrinsics.cy).astype(np.int64)
-        inside = (u >= 0) & (u < shape[1]) & (v >= 0) & (v < shape[0])
-        ok, u, v = ok[inside], u[inside], v[inside]
-        far_first = np.argsort(-z[ok], kind="stable")  # nearer points written last win
+        ok, u, v = _pixels(points, intrinsics, shape)
+        far_first = np.argsort(-points[ok, 2], kind="stable")  # nearer ones written last win
         index = np.full(shape, -1, np.int64)
         index[v[far_first], u[far_first]] = ok[far_first]
         gap, (iy, ix) = distance_transform_edt(index < 0, return_indices=True)
@@ -220,10 +215,18 @@ def scene_mask(points: np.ndarray, intrinsics: Intrinsics, shape: tuple[int, int
     grown by ``grow`` pixels (a voxelized cloud is sparser than the pixels)."""
     from scipy.ndimage import binary_dilation
     mask = np.zeros(shape, bool)
+    _, u, v = _pixels(points, intrinsics, shape)
+    mask[v, u] = True
+    return binary_dilation(mask, iterations=grow) if grow else mask
+
+
+def _pixels(points: np.ndarray, intrinsics: Intrinsics, shape: tuple[int, int]
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(indices, u, v): the points (N, 3), camera frame, in front of the camera whose
+    nearest pixel (u column, v row) lies in an image of ``shape``, and those pixels."""
     z = points[:, 2]
-    ok = z > 1e-6
+    ok = np.flatnonzero(z > 1e-6)
     u = np.round(intrinsics.fx * points[ok, 0] / z[ok] + intrinsics.cx).astype(np.int64)
     v = np.round(intrinsics.fy * points[ok, 1] / z[ok] + intrinsics.cy).astype(np.int64)
     inside = (u >= 0) & (u < shape[1]) & (v >= 0) & (v < shape[0])
-    mask[v[inside], u[inside]] = True
-    return binary_dilation(mask, iterations=grow) if grow else mask
+    return ok[inside], u[inside], v[inside]

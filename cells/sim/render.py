@@ -11,7 +11,6 @@ angle and shading) and the object hit (ground-truth labels). Projector shadows u
 from __future__ import annotations
 
 import copy
-import os
 from typing import Any
 
 import numpy as np
@@ -35,12 +34,9 @@ SHADE_LEVELS = 64
 
 
 def thread_budget() -> int:
-    """Threads for Open3D ray casting: ``OMP_NUM_THREADS`` when set (as Dask workers and
-    batch systems set it), else 0 = all cores."""
-    try:
-        return max(0, int(os.environ.get("OMP_NUM_THREADS", "0")))
-    except ValueError:
-        return 0
+    """Threads for Open3D ray casting: ``OMP_NUM_THREADS`` when set, else 0 = all cores."""
+    from cells.parallel import omp_budget
+    return omp_budget()
 
 
 class SceneRenderer:
