@@ -58,19 +58,36 @@ class ProjectiveAssociation:
     def __call__(self, src: np.ndarray, reach: float) -> np.ndarray:
         """(K,) index of the partner of each point (K, 3), −1 where none lies within
         ``reach`` (m)."""
-        rows, cols = self.index.shape
-        z = src[:, 2]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            u = np.round(self.intrinsics.fx * src[:, 0] / z + self.intrinsics.cx)
-            v = np.round(self.intrinsics.fy * src[:, 1] / z + self.intrinsics.cy)
-        inside = (z > 1e-6) & (u >= 0) & (u < cols) & (v >= 0) & (v < rows)
-        idx = np.full(len(src), -1, np.int64)
-        idx[inside] = self.index[v[inside].astype(np.int64), u[inside].astype(np.int64)]
-        found = idx >= 0
-        far = np.einsum("ij,ij->i", src[found] - self.points[idx[found]],
-                        src[found] - self.points[idx[found]]) > reach * reach
-        idx[np.flatnonzero(found)[far]] = -1
-        return idx
+        k = self.intrinsics
+        return _projective_partners(np.ascontiguousarray(src, np.float64), self.index,
+                                    self.points, float(k.fx), float(k.fy), float(k.cx),
+                                    float(k.cy), float(reach))
+
+
+@numba.njit(cache=True, nogil=True)
+def _projective_partners(src: np.ndarray, index: np.ndarray, points: np.ndarray,
+                         fx: float, fy: float, cx: float, cy: float, reach: float
+                         ) -> np.ndarray:
+    """``ProjectiveAssociation.__call__``'s work: the scene point at each point's pixel
+    (``index``: scene point per pixel, −1 none) when within ``reach``, else −1."""
+    rows, cols = index.shape
+    out = np.full(len(src), -1, np.int64)
+    reach2 = reach * reach
+    for n in range(len(src)):
+        z = src[n, 2]
+        if not z > 1e-6:
+            continue
+        u = np.rint(fx * src[n, 0] / z + cx)
+        v = np.rint(fy * src[n, 1] / z + cy)
+        if u < 0 or u >= cols or v < 0 or v >= rows:
+            continue
+        j = index[np.int64(v), np.int64(u)]
+        if j < 0:
+            continue
+        d0, d1, d2 = src[n, 0] - points[j, 0], src[n, 1] - points[j, 1], z - points[j, 2]
+        if d0 * d0 + d1 * d1 + d2 * d2 <= reach2:
+            out[n] = j
+    return out
 
 
 def batch_icp(poses: np.ndarray, points: np.ndarray, normals: np.ndarray,
@@ -156,57 +173,97 @@ def image_scores(poses: np.ndarray, points: np.ndarray, normals: np.ndarray,
                  self_occlusion: bool = True, block: int = 3,
                  depth_margin: float = 0.01) -> tuple[np.ndarray, list[np.ndarray]]:
     """Score (H,) of each pose (H, 4, 4) and the flat indices of the depth pixels it
-    explains, from the depth image (H_img, W_img, metres) alone: the model points
-    (M, 3) facing the camera are projected; one whose pixel's depth is within ``inlier``
-    is explained (when ``scene_mask``, bool (H_img, W_img), holds that pixel: the
-    floor and the outliers removed from the scene explain nothing), one the sensor saw
-    through (depth farther by more) is a conflict.
+    explains (sorted, unique), from the depth image (H_img, W_img, metres) alone: the
+    model points (M, 3) facing the camera are projected; one whose pixel's depth is
+    within ``inlier`` is explained (when ``scene_mask``, bool (H_img, W_img), holds that
+    pixel: the floor and the outliers removed from the scene explain nothing), one the
+    sensor saw through (depth farther by more) is a conflict.
     score = (explained − conflict_weight · conflicts) / facing points, as
     ``verify.score_hypothesis`` without its KD-tree. With ``self_occlusion``, facing
     points the posed model hides itself (farther by ``depth_margin`` than its nearest
     point in the same ``block`` × ``block`` pixels) leave the count, as
-    ``verify.hidden_by_itself``."""
-    rot, shift = poses[:, :3, :3], poses[:, :3, 3]
-    p = _moved(rot, points) + shift[:, None]
-    facing = (_moved(rot, normals) * p).sum(-1) < 0
-    z = p[..., 2]
+    ``verify.hidden_by_itself``. One numba pass per pose (a few microseconds each)."""
+    mask = (scene_mask if scene_mask is not None else np.ones((1, 1), bool)).reshape(-1)
+    k = intrinsics
+    score, first, pixels = _image_scores(
+        np.ascontiguousarray(poses, np.float64), np.ascontiguousarray(points, np.float64),
+        np.ascontiguousarray(normals, np.float64), np.ascontiguousarray(depth, np.float64),
+        float(k.fx), float(k.fy), float(k.cx), float(k.cy), float(inlier),
+        float(conflict_weight), mask, scene_mask is not None, bool(self_occlusion),
+        int(block), float(depth_margin))
+    return score, [pixels[first[h]:first[h + 1]] for h in range(len(poses))]
+
+
+@numba.njit(cache=True, nogil=True)
+def _image_scores(poses: np.ndarray, points: np.ndarray, normals: np.ndarray,
+                  depth: np.ndarray, fx: float, fy: float, cx: float, cy: float,
+                  inlier: float, conflict_weight: float, mask: np.ndarray,
+                  use_mask: bool, self_occlusion: bool, block: int, depth_margin: float
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``image_scores``' work: scores (H,), and the explained pixels of pose h as
+    ``pixels[first[h]:first[h + 1]]``."""
+    n_poses, n_pts = len(poses), len(points)
     rows, cols = depth.shape
-    with np.errstate(invalid="ignore", divide="ignore"):
-        u = np.round(intrinsics.fx * p[..., 0] / z + intrinsics.cx)
-        v = np.round(intrinsics.fy * p[..., 1] / z + intrinsics.cy)
-    inside = facing & (z > 0) & (u >= 0) & (u < cols) & (v >= 0) & (v < rows)
-    if self_occlusion:
-        hidden = _hidden_by_itself(z, u, v, inside, cols, block, depth_margin)
-        facing &= ~hidden
-        inside &= ~hidden
-    pixel = np.where(inside, v * cols + u, 0).astype(np.int64)
-    seen = np.where(inside, depth.reshape(-1)[pixel], np.nan)
-    with np.errstate(invalid="ignore"):
-        explained = np.abs(seen - z) < inlier
-        conflict = seen > z + inlier
-    if scene_mask is not None:
-        explained &= scene_mask.reshape(-1)[pixel]
-    score = (explained.sum(1) - conflict_weight * conflict.sum(1)) / \
-        np.maximum(facing.sum(1), 1)
-    return score, [np.unique(pixel[k][explained[k]]) for k in range(len(poses))]
-
-
-def _hidden_by_itself(z: np.ndarray, u: np.ndarray, v: np.ndarray, inside: np.ndarray,
-                      cols: int, block: int, depth_margin: float) -> np.ndarray:
-    """bool (H, M): projected points (pixel u, v, depth z, all (H, M)) farther than their
-    own pose's nearest point in the same block of pixels by ``depth_margin``."""
-    h, m = z.shape
+    flat_depth = depth.reshape(-1)
     blocks = -(-cols // block)
-    cell = (v // block) * blocks + u // block
-    key = np.where(inside, np.arange(h)[:, None] * (blocks * blocks * 4) + cell, -1)
-    flat = key.reshape(-1).astype(np.int64)
-    keep = flat >= 0
-    keys, which = np.unique(flat[keep], return_inverse=True)
-    nearest = np.full(len(keys), np.inf)
-    np.minimum.at(nearest, which, z.reshape(-1)[keep])
-    hidden = np.zeros(h * m, bool)
-    hidden[np.flatnonzero(keep)] = z.reshape(-1)[keep] > nearest[which] + depth_margin
-    return hidden.reshape(h, m)
+    nearest = np.full(blocks * (-(-rows // block)), np.inf)
+    z = np.empty(n_pts)
+    pixel = np.empty(n_pts, np.int64)
+    cell = np.empty(n_pts, np.int64)
+    inside = np.zeros(n_pts, np.bool_)
+    score = np.zeros(n_poses)
+    first = np.zeros(n_poses + 1, np.int64)
+    pixels = np.empty(n_poses * n_pts, np.int64)
+    hit = np.empty(n_pts, np.int64)
+    for h in range(n_poses):
+        r = poses[h]
+        facing = 0
+        for m in range(n_pts):
+            x, y, w = points[m, 0], points[m, 1], points[m, 2]
+            px = r[0, 0] * x + r[0, 1] * y + r[0, 2] * w + r[0, 3]
+            py = r[1, 0] * x + r[1, 1] * y + r[1, 2] * w + r[1, 3]
+            pz = r[2, 0] * x + r[2, 1] * y + r[2, 2] * w + r[2, 3]
+            nx, ny, nz = normals[m, 0], normals[m, 1], normals[m, 2]
+            dot = ((r[0, 0] * nx + r[0, 1] * ny + r[0, 2] * nz) * px +
+                   (r[1, 0] * nx + r[1, 1] * ny + r[1, 2] * nz) * py +
+                   (r[2, 0] * nx + r[2, 1] * ny + r[2, 2] * nz) * pz)
+            inside[m] = False
+            if not dot < 0:
+                continue
+            facing += 1
+            if not pz > 0:
+                continue
+            u = np.rint(fx * px / pz + cx)
+            v = np.rint(fy * py / pz + cy)
+            if u < 0 or u >= cols or v < 0 or v >= rows:
+                continue
+            iu, iv = np.int64(u), np.int64(v)
+            inside[m] = True
+            z[m] = pz
+            pixel[m] = iv * cols + iu
+            cell[m] = (iv // block) * blocks + iu // block
+            nearest[cell[m]] = min(nearest[cell[m]], pz)
+        explained = conflicts = 0
+        for m in range(n_pts):
+            if not inside[m]:
+                continue
+            if self_occlusion and z[m] > nearest[cell[m]] + depth_margin:
+                facing -= 1  # hidden by the pose itself: not the sensor's to see
+                continue
+            seen = flat_depth[pixel[m]]
+            if abs(seen - z[m]) < inlier and (not use_mask or mask[pixel[m]]):
+                hit[explained] = pixel[m]
+                explained += 1
+            elif seen > z[m] + inlier:
+                conflicts += 1
+        for m in range(n_pts):
+            if inside[m]:
+                nearest[cell[m]] = np.inf
+        score[h] = (explained - conflict_weight * conflicts) / max(facing, 1)
+        unique = np.unique(hit[:explained])
+        first[h + 1] = first[h] + len(unique)
+        pixels[first[h]:first[h + 1]] = unique
+    return score, first, pixels[:first[n_poses]]
 
 
 def scene_mask(points: np.ndarray, intrinsics: Intrinsics, shape: tuple[int, int],

@@ -104,20 +104,17 @@ def refine(model: Any, pose: np.ndarray, scene: np.ndarray, scene_normals: np.nd
            tree: cKDTree, distance: float, iterations: int, stride: int = 1) -> np.ndarray:
     """Point-to-point ICP of the model's camera-facing points (every ``stride``-th) to
     the scene near the hypothesis, with the correspondence distance shrinking (d, d/2,
-    0.3 d) so a neighbouring part cannot pull the pose over. Facing points only: the far
-    side of a thin part, never seen, would otherwise be pulled onto the near side.
-    (Point-to-plane slid along the flat faces of parts onto their neighbours in tests.)"""
-    for dist in (distance, distance / 2, distance * 0.3):
-        r, t = pose[:3, :3], pose[:3, 3]
-        moved = model.points @ r.T + t
-        facing = np.einsum("ij,ij->i", model.normals @ r.T, -moved) > 0
-        near = tree.query_ball_point(r @ model.points.mean(axis=0) + t,
-                                     model.diameter * 0.75)
-        if facing.sum() < 10 or len(near) < 10:
-            break
-        pose, _ = cg.icp(model.points[facing][::stride], scene[near], None, pose, dist,
-                         iterations)
-    return pose
+    0.3 d) so a neighbouring part cannot pull the pose over (``grid_icp.icp_stages``).
+    Facing points only: the far side of a thin part, never seen, would otherwise be
+    pulled onto the near side. (Point-to-plane slid along the flat faces of parts onto
+    their neighbours in tests.)"""
+    from cells.recognition.grid_icp import icp_stages
+    near = tree.query_ball_point(pose[:3, :3] @ model.points.mean(axis=0) + pose[:3, 3],
+                                 model.diameter * 0.75)
+    if len(near) < 10:
+        return pose
+    return icp_stages(model.points, model.normals, scene[near], pose,
+                      (distance, distance / 2, distance * 0.3), iterations, stride)
 
 
 class GroupingCell(Cell):
@@ -359,6 +356,9 @@ class PPFPoses(Cell):
                                   "degrees.")
         min_normal_angle: float = Field(25.0, ge=0, lt=180, description="Pairs whose "
                                         "normals differ by less are not voted, degrees.")
+        max_key_entries: int = Field(0, ge=0, description="Model pairs kept per "
+                                     "feature key, weighted to keep their votes' sum "
+                                     "(0: all; ppf.build_model).")
         ref_stride: int = Field(4, ge=1, description="Every n-th scene point is a "
                                 "reference point.")
         hypotheses: int = Field(150, ge=1, description="Pose clusters per model, "
@@ -445,7 +445,8 @@ class PPFPoses(Cell):
 
             sub = models.cached(model.name, recipe, build)["index"]
             table = self._table(model.name, models, model.points[sub], model.normals[sub],
-                                step, angle, np.radians(p.min_normal_angle))
+                                step, angle, np.radians(p.min_normal_angle),
+                                p.max_key_entries)
             s_idx = _thin(scene, step)
             refs = np.arange(0, len(s_idx), p.ref_stride)
             poses, votes = ppf.vote(table, scene[s_idx], scene_n[s_idx], refs,
@@ -504,12 +505,12 @@ class PPFPoses(Cell):
                 for pose, s, e in zip(poses, score, pixels)]
 
     def _table(self, name: str, models: ModelSet, pts: np.ndarray, nrm: np.ndarray,
-               step: float, angle: float, min_normal: float) -> Any:
+               step: float, angle: float, min_normal: float, max_entries: int = 0) -> Any:
         from cells.recognition import ppf
-        key = (name, "ppf-table", step, angle, min_normal)
+        key = (name, "ppf-table", step, angle, min_normal, max_entries)
         table = models.memory.get(key)  # type: ignore[call-overload]
         if table is None:
-            table = ppf.build_model(pts, nrm, step, angle, min_normal)
+            table = ppf.build_model(pts, nrm, step, angle, min_normal, max_entries)
             models.memory[key] = table  # type: ignore[index]
         return table
 

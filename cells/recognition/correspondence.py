@@ -8,8 +8,8 @@
 - Hough 3D voting: Tombari & Di Stefano, "Object Recognition in 3D Scenes with Occlusions
   and Clutter by Hough Voting", PSIVT 2010 — each correspondence votes, through the two
   local reference frames, for where the model's reference point lies in the scene;
-- pose: Kabsch/Umeyama SVD inside RANSAC on each group, then ICP (Open3D) and hypothesis
-  verification against the organized depth image.
+- pose: Kabsch/Umeyama SVD inside RANSAC on each group, then ICP (``grid_icp.py``) and
+  hypothesis verification against the organized depth image.
 """
 
 from __future__ import annotations
@@ -173,20 +173,3 @@ def ransac_pose(src: np.ndarray, dst: np.ndarray, inlier: float, iterations: int
     if best.sum() < 3:
         return np.eye(4), best
     return kabsch(src[best], dst[best]), best
-
-
-def icp(model_pts: np.ndarray, scene_pts: np.ndarray, scene_normals: np.ndarray | None,
-        init: np.ndarray, max_dist: float, iterations: int = 30) -> tuple[np.ndarray, float]:
-    """Refine ``init`` (model → scene) with Open3D ICP (point-to-plane when normals are
-    given); returns (pose, fitness)."""
-    from cells.o3d import open3d as o3d
-    reg = o3d.pipelines.registration
-    src = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(model_pts.astype(np.float64)))
-    dst = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(scene_pts.astype(np.float64)))
-    method = reg.TransformationEstimationPointToPoint()
-    if scene_normals is not None:
-        dst.normals = o3d.utility.Vector3dVector(scene_normals.astype(np.float64))
-        method = reg.TransformationEstimationPointToPlane()
-    result = reg.registration_icp(src, dst, max_dist, init, method,
-                                  reg.ICPConvergenceCriteria(max_iteration=iterations))
-    return np.asarray(result.transformation), float(result.fitness)

@@ -93,6 +93,7 @@ class PPFModel:
     min_normal_angle: float = 0.0
     starts: np.ndarray | None = None
     dist_bins: int = 0
+    weight: np.ndarray | None = None  # votes per entry (float32; 1 unless thinned)
 
     def lookup(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(first entry, count) of each key."""
@@ -101,13 +102,19 @@ class PPFModel:
 
 
 def build_model(points: np.ndarray, normals: np.ndarray, dist_step: float,
-                angle_step: float, min_normal_angle: float = 0.0) -> PPFModel:
+                angle_step: float, min_normal_angle: float = 0.0,
+                max_entries: int = 0) -> PPFModel:
     """The model's hash table of point pair features (all ordered pairs whose normals
     differ by at least ``min_normal_angle`` radians).
 
     Pairs of (near-)parallel normals are left out when asked: on flat-faced parts they are
     most of the pairs, every face matches every other alike, and they flood the votes
-    (and the time) without telling poses apart; pairs across edges carry the pose."""
+    (and the time) without telling poses apart; pairs across edges carry the pose.
+
+    A key with more than ``max_entries`` entries (0: no limit) keeps that many, evenly
+    spread over its entries, each weighing the share it stands for: a repetitive part
+    (the stair of a step) has keys of hundreds of entries, most of the voting's work, and
+    their votes keep their expected sum."""
     n = len(points)
     i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
     keep = i != j
@@ -120,12 +127,30 @@ def build_model(points: np.ndarray, normals: np.ndarray, dist_step: float,
     keys = _key(dist[keep], f2[keep], f3[keep], f4[keep], dist_step, angle_step, dist_bins)
     alpha = _alpha(align[i], points[j])
     order = np.argsort(keys, kind="stable")
+    keys, ref, alpha = keys[order], i[order], alpha[order]
     nb = _angle_bins(angle_step)
     space = dist_bins * nb ** 3
+    weight = np.ones(len(keys), np.float32)
+    if max_entries:
+        keys, ref, alpha, weight = _thin_keys(keys, ref, alpha, space, max_entries)
     starts = np.zeros(space + 1, np.int64)
     np.cumsum(np.bincount(keys, minlength=space), out=starts[1:])
-    return PPFModel(points, normals, align, keys[order], i[order], alpha[order], dist_step,
-                    angle_step, min_normal_angle, starts, dist_bins)
+    return PPFModel(points, normals, align, keys, ref, alpha, dist_step, angle_step,
+                    min_normal_angle, starts, dist_bins, weight)
+
+
+def _thin_keys(keys: np.ndarray, ref: np.ndarray, alpha: np.ndarray, space: int,
+               most: int) -> tuple[np.ndarray, ...]:
+    """Sorted table entries with at most ``most`` per key: of a key's c > most entries the
+    ones at ranks ⌊k·c / most⌋, each weighing c / most."""
+    count = np.bincount(keys, minlength=space)
+    first = np.cumsum(count) - count
+    c = count[keys]
+    rank = np.arange(len(keys)) - first[keys]
+    keep = (c <= most) | ((rank * most) // np.maximum(c, 1) !=
+                          ((rank - 1) * most) // np.maximum(c, 1)) | (rank == 0)
+    weight = np.where(c > most, c / most, 1.0).astype(np.float32)
+    return keys[keep], ref[keep], alpha[keep], weight[keep]
 
 
 def vote(model: PPFModel, scene_pts: np.ndarray, scene_nrm: np.ndarray,
@@ -148,6 +173,13 @@ def vote(model: PPFModel, scene_pts: np.ndarray, scene_nrm: np.ndarray,
             np.concatenate([v for _, v in chunks]))
 
 
+def _weights(model: PPFModel) -> np.ndarray:
+    """Votes per table entry (tables built before weights vote 1 each)."""
+    if model.weight is None:
+        return np.ones(len(model.keys), np.float32)
+    return model.weight
+
+
 def _vote_chunk(model: PPFModel, scene_pts: np.ndarray, scene_nrm: np.ndarray,
                 refs: np.ndarray, reach: float, angle_bins: int, tree: cKDTree,
                 peaks: int) -> tuple[np.ndarray, np.ndarray]:
@@ -157,7 +189,8 @@ def _vote_chunk(model: PPFModel, scene_pts: np.ndarray, scene_nrm: np.ndarray,
     s_align = _align(scene_pts[refs], scene_nrm[refs])
     k = min(peaks, len(model.points) * angle_bins)
     cells, votes = _vote_peaks(r_row, partner, refs, scene_pts, scene_nrm, s_align,
-                               model.starts, model.ref, model.alpha, model.dist_step,
+                               model.starts, model.ref, model.alpha, _weights(model),
+                               model.dist_step,
                                model.angle_step, model.dist_bins,
                                _angle_bins(model.angle_step), np.cos(model.min_normal_angle),
                                angle_bins, len(model.points), k)
@@ -181,7 +214,7 @@ def _vote_chunk(model: PPFModel, scene_pts: np.ndarray, scene_nrm: np.ndarray,
 def _vote_peaks(r_row: np.ndarray, partner: np.ndarray, refs: np.ndarray,
                 scene_pts: np.ndarray, scene_nrm: np.ndarray, s_align: np.ndarray,
                 starts: np.ndarray, m_ref: np.ndarray, m_alpha: np.ndarray,
-                dist_step: float, angle_step: float, dist_bins: int, nb: int,
+                m_weight: np.ndarray, dist_step: float, angle_step: float, dist_bins: int, nb: int,
                 max_cos: float, angle_bins: int, model_points: int, peaks: int
                 ) -> tuple[np.ndarray, np.ndarray]:
     """The ``peaks`` best accumulator cells (model reference point · angle_bins + α bin)
@@ -209,9 +242,10 @@ def _vote_peaks(r_row: np.ndarray, partner: np.ndarray, refs: np.ndarray,
         order[fill[r_row[n]]] = n
         fill[r_row[n]] += 1
     cells = np.zeros((n_refs, peaks), np.int64)
-    votes = np.zeros((n_refs, peaks), np.int32)
-    acc = np.zeros(width, np.int32)
-    two_pi = 2 * np.pi
+    votes = np.zeros((n_refs, peaks), np.float32)
+    acc = np.zeros(width, np.float32)
+    per_radian = angle_bins / (2 * np.pi)
+    top, top_cell = np.float32(0), 0  # the row's peak so far (peaks == 1)
     for r in range(n_refs):
         i = refs[r]
         n1 = scene_nrm[i]
@@ -244,18 +278,27 @@ def _vote_peaks(r_row: np.ndarray, partner: np.ndarray, refs: np.ndarray,
             p = scene_pts[j]
             y = t[1, 0] * p[0] + t[1, 1] * p[1] + t[1, 2] * p[2] + t[1, 3]
             z = t[2, 0] * p[0] + t[2, 1] * p[1] + t[2, 2] * p[2] + t[2, 3]
-            a_s = np.arctan2(-z, y)
+            # α bin of α_m − α_s, a turn added so the sum is positive and truncates down
+            a_s = (3 * np.pi - np.arctan2(-z, y)) * per_radian
             for e in range(lo, hi):
-                b = np.int64(np.floor((m_alpha[e] - a_s + np.pi) / two_pi * angle_bins))
-                acc[m_ref[e] * angle_bins + b % angle_bins] += 1
-        for k in range(peaks):
-            best = 0
-            for c in range(1, width):
-                if acc[c] > acc[best]:
-                    best = c
-            cells[r, k], votes[r, k] = best, acc[best]
-            acc[best] = -1  # taken; the row is cleared below
+                b = np.int64(m_alpha[e] * per_radian + a_s)
+                c = m_ref[e] * angle_bins + b % angle_bins
+                acc[c] += m_weight[e]
+                # votes only grow: the running best is the row's peak at the end
+                if acc[c] > top or (acc[c] == top and c < top_cell):
+                    top, top_cell = acc[c], c
+        if peaks == 1:
+            cells[r, 0], votes[r, 0] = top_cell, top
+        else:
+            for k in range(peaks):
+                best = 0
+                for c in range(1, width):
+                    if acc[c] > acc[best]:
+                        best = c
+                cells[r, k], votes[r, k] = best, acc[best]
+                acc[best] = -1  # taken; the row is cleared below
         acc[:] = 0
+        top, top_cell = np.float32(0), 0
     return cells, votes
 
 
@@ -276,21 +319,33 @@ def cluster_poses(poses: np.ndarray, votes: np.ndarray, max_shift: float,
     flat = rot.reshape(len(rot), 9)
     near = (flat @ flat.T > cos_limit) & (cdist(shift, shift) < max_shift)
     taken = np.zeros(len(poses), bool)
-    clusters: list[tuple[float, np.ndarray]] = []
+    label = np.full(len(poses), -1)
+    leaders: list[int] = []
     for i in range(len(poses)):
         if taken[i]:
             continue
         member = near[i] & ~taken
         taken |= member
-        pose = poses[i]
-        if average and member.sum() > 1:
-            w = votes[member]
-            u, _, vt = np.linalg.svd(np.einsum("n,nij->ij", w, rot[member]))
-            pose = np.eye(4)
-            pose[:3, :3] = u @ np.diag([1, 1, np.sign(np.linalg.det(u @ vt))]) @ vt
-            pose[:3, 3] = w @ shift[member] / w.sum()
-        clusters.append((float(votes[member].sum()), pose))
-        if len(clusters) >= 4 * top:
+        label[member] = len(leaders)
+        leaders.append(i)
+        if len(leaders) >= 4 * top:
             break
-    clusters.sort(key=lambda c: -c[0])
-    return [p for _, p in clusters[:top]]
+    n = len(leaders)
+    ok = label >= 0
+    lab, w = label[ok], votes[ok]
+    total = np.bincount(lab, w, n)
+    out = poses[leaders].copy()
+    if average:
+        # the vote-weighted sums of every cluster's rotations and shifts, one SVD each
+        r_sum = np.stack([np.bincount(lab, w * rot[ok, a, b], n)
+                          for a in range(3) for b in range(3)], 1).reshape(n, 3, 3)
+        t_mean = np.stack([np.bincount(lab, w * shift[ok, a], n) for a in range(3)],
+                          1) / total[:, None]
+        u, _, vt = np.linalg.svd(r_sum)
+        fix = np.ones((n, 3))
+        fix[:, 2] = np.sign(np.linalg.det(u @ vt))
+        several = np.bincount(lab, minlength=n) > 1
+        out[several, :3, :3] = (u * fix[:, None, :] @ vt)[several]
+        out[several, :3, 3] = t_mean[several]
+    order = np.argsort(-total, kind="stable")[:top]
+    return list(out[order])

@@ -135,6 +135,54 @@ def test_image_scores_rank_like_the_kd_tree_score():
     assert len(pixels[0]) > 10 * max(len(pixels[1]), 1)
 
 
+def _numpy_image_scores(poses, points, normals, depth, intrinsics, inlier, weight, mask,
+                        block=3, margin=0.01):
+    """The plain numpy reading of ``image_scores`` (all poses' points at once)."""
+    rot, shift = poses[:, :3, :3], poses[:, :3, 3]
+    p = points @ rot.transpose(0, 2, 1) + shift[:, None]
+    facing = ((normals @ rot.transpose(0, 2, 1)) * p).sum(-1) < 0
+    z = p[..., 2]
+    rows, cols = depth.shape
+    u = np.rint(intrinsics.fx * p[..., 0] / z + intrinsics.cx)
+    v = np.rint(intrinsics.fy * p[..., 1] / z + intrinsics.cy)
+    inside = facing & (z > 0) & (u >= 0) & (u < cols) & (v >= 0) & (v < rows)
+    blocks = -(-cols // block)
+    cell = np.where(inside, (v // block) * blocks + u // block, -1).astype(np.int64)
+    hidden = np.zeros_like(inside)
+    for h in range(len(poses)):
+        near = {}
+        for c, depth_h in zip(cell[h][inside[h]], z[h][inside[h]]):
+            near[c] = min(near.get(c, np.inf), depth_h)
+        hidden[h][inside[h]] = [d > near[c] + margin for c, d in
+                                zip(cell[h][inside[h]], z[h][inside[h]])]
+    facing &= ~hidden
+    inside &= ~hidden
+    pixel = np.where(inside, v * cols + u, 0).astype(np.int64)
+    seen = np.where(inside, depth.reshape(-1)[pixel], np.nan)
+    explained = (np.abs(seen - z) < inlier) & mask.reshape(-1)[pixel]
+    conflict = (seen > z + inlier) & ~explained
+    score = (explained.sum(1) - weight * conflict.sum(1)) / np.maximum(facing.sum(1), 1)
+    return score, [np.unique(pixel[h][explained[h]]) for h in range(len(poses))]
+
+
+def test_image_scores_are_those_of_the_plain_numpy_reading():
+    """The numba pass gives every pose the score and explained pixels that projecting
+    all poses' points at once in numpy gives: poses near and far from the truth, some
+    partly out of the image, one behind the camera."""
+    model, truth, scene, _ = _posed_part()
+    depth = _depth_image(scene)
+    poses = np.concatenate([_jittered(truth, 30, 0.05, 0.004),
+                            _jittered(truth, 10, 0.5, 0.3, seed=2)])
+    poses[-1, 2, 3] = -0.5  # behind the camera
+    pts, nrm = model.points[::3], model.normals[::3]
+    mask = scene_mask(scene, K, depth.shape)
+    score, pixels = image_scores(poses, pts, nrm, depth, K, 0.006, 1.0, mask)
+    want, want_pixels = _numpy_image_scores(poses, pts, nrm, depth, K, 0.006, 1.0, mask)
+    assert np.allclose(score, want, atol=1e-9)
+    assert all(np.array_equal(a, b) for a, b in zip(pixels, want_pixels))
+    assert (score > 0.5).sum() >= 10 and (score < 0.1).sum() >= 5  # both kinds
+
+
 def test_the_floor_explains_nothing_outside_the_scene_mask():
     model, truth, scene, _ = _posed_part()
     depth = _depth_image(scene)

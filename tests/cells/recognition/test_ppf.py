@@ -6,17 +6,17 @@ from scipy.spatial import cKDTree
 from cells.recognition import ppf
 
 
-def test_the_vote_kernel_finds_the_peak_of_every_matching_table_entry_counted():
-    """One pass over the scene pairs gives, per reference, the peak of the accumulator
-    that expanding every pair into its table entries and counting them gives (the plain
-    numpy reading of Drost et al.): its cell (the lowest among equals) and its votes,
-    and the next peaks in order."""
+def _kernel_and_expanded_count(max_entries: int, peaks: int
+                               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, object]:
+    """The kernel's (cells, votes) of a noisy copy of a part seen as the scene, and the
+    accumulator that expanding every scene pair into its matching table entries and
+    summing their weights gives (the plain numpy reading of Drost et al.)."""
     from cells.models.model import bin_part_models
     model = bin_part_models()[0]
     step = 0.08 * model.diameter
     sub = np.arange(0, len(model.points), 7)
     table = ppf.build_model(model.points[sub], model.normals[sub], step, np.radians(12),
-                            np.radians(25))
+                            np.radians(25), max_entries)
     rng = np.random.default_rng(0)
     scene = model.points[::5] + rng.normal(0, 0.001, (len(model.points[::5]), 3))
     normals = model.normals[::5]
@@ -31,10 +31,9 @@ def test_the_vote_kernel_finds_the_peak_of_every_matching_table_entry_counted():
     shuffle = np.random.default_rng(1).permutation(len(r_row))  # any pair order
     cells, votes = ppf._vote_peaks(r_row[shuffle], partner[shuffle], refs, scene, normals,
                                    s_align, table.starts, table.ref, table.alpha,
-                                   table.dist_step, table.angle_step, table.dist_bins, nb,
-                                   np.cos(table.min_normal_angle), bins, len(table.points),
-                                   3)
-    # the reference: every pair expanded into its matching entries, then counted
+                                   table.weight, table.dist_step, table.angle_step,
+                                   table.dist_bins, nb, np.cos(table.min_normal_angle),
+                                   bins, len(table.points), peaks)
     ref_pt = refs[r_row]
     keep = (partner != ref_pt) & (np.einsum("ij,ij->i", normals[ref_pt], normals[partner])
                                   <= np.cos(table.min_normal_angle))
@@ -50,13 +49,38 @@ def test_the_vote_kernel_finds_the_peak_of_every_matching_table_entry_counted():
     alpha = table.alpha[entry] - a_s[rows]
     a_bin = np.floor((alpha + np.pi) / (2 * np.pi) * bins).astype(np.int64) % bins
     expected = np.bincount(r_row[rows] * width + table.ref[entry] * bins + a_bin,
+                           weights=table.weight[entry],
                            minlength=len(refs) * width).reshape(len(refs), width)
+    return cells, votes, expected, table
+
+
+def test_the_vote_kernel_finds_the_peak_of_every_matching_table_entry_counted():
+    """Per reference, the kernel's peaks are those of the expanded count: its cell (the
+    lowest among equals) and its votes, and the next peaks in order."""
+    cells, votes, expected, _ = _kernel_and_expanded_count(0, 3)
     assert expected.sum() > 1000  # the scene is the model: many votes
     assert (cells[:, 0] == expected.argmax(1)).all()
     ranked = -np.sort(-expected, axis=1)[:, :3]
     assert (votes == ranked).all()
     assert (np.take_along_axis(expected, cells, 1) == votes).all()
     assert (cells[:, 1] != cells[:, 0]).all()
+    # one peak (the running best, no scan of the row): the same first peak
+    one_cells, one_votes, _, _ = _kernel_and_expanded_count(0, 1)
+    assert (one_cells[:, 0] == cells[:, 0]).all() and (one_votes[:, 0] == votes[:, 0]).all()
+
+
+def test_a_thinned_table_keeps_the_votes_sum_of_its_crowded_keys():
+    """Keys with more entries than asked keep that many, evenly spread and weighted: the
+    table shrinks, each key's total weight is its original count, and the kernel sums
+    the weights as the expanded count does."""
+    full = _kernel_and_expanded_count(0, 1)[3]
+    cells, votes, expected, thin = _kernel_and_expanded_count(20, 1)
+    assert len(thin.keys) < 0.8 * len(full.keys)
+    assert np.diff(thin.starts).max() == 20
+    weight_per_key = np.bincount(thin.keys, weights=thin.weight, minlength=len(thin.starts) - 1)
+    assert np.allclose(weight_per_key, np.diff(full.starts), rtol=1e-5)
+    assert np.allclose(votes[:, 0], expected.max(1), rtol=1e-5)
+    assert np.allclose(np.take_along_axis(expected, cells, 1)[:, 0], votes[:, 0], rtol=1e-5)
 
 
 def test_voting_on_threads_gives_the_same_candidates_in_the_same_order():
