@@ -105,7 +105,7 @@ def train(settings: AcceptanceSettings = AcceptanceSettings()) -> Any:
 
 _SOURCES = ("model_cache.py", "recognition/acceptance.py", "recognition/binpicking.py",
             "recognition/batch.py", "recognition/ppf.py", "recognition/verify.py",
-            "recognition/silhouette.py",
+            "recognition/silhouette.py", "recognition/grid_icp.py",
             "evaluation/pose_score.py", "sim/kinect_model.py", "sim/render.py",
             "sim/families.py", "sim/scene.py", "sim/meshes.py",
             "../graphs/bin_picking_ppf.yaml")
