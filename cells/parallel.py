@@ -1,5 +1,5 @@
-"""Threads inside one cell's ``process``: for work that releases the GIL (Open3D's ICP,
-numba kernels compiled ``nogil``, scipy's KD-tree queries), spread over the cores.
+"""Threads inside one cell's ``process``: for work that releases the GIL (numba kernels
+compiled ``nogil``, Open3D, scipy's KD-tree queries), spread over the cores.
 
 Results come back in the order of the items, so a cell stays deterministic however many
 threads it runs on.

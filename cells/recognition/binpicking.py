@@ -204,7 +204,7 @@ def refined_hypotheses(coarse: list[Hypothesis], models: ModelSet, scene: np.nda
                        ) -> list[Hypothesis]:
     """Each coarse hypothesis refined by ICP (``p.icp_iterations``, ``p.icp_distance``)
     and scored again at the verification distance (the clutter cue from
-    ``clutter_from``, default ``p.min_score``), on ``threads`` threads (Open3D's ICP
+    ``clutter_from``, default ``p.min_score``), on ``threads`` threads (the numba ICP
     releases the GIL)."""
     from cells.parallel import thread_map
 
