@@ -93,7 +93,7 @@ class PPFModel:
     min_normal_angle: float = 0.0
     starts: np.ndarray | None = None
     dist_bins: int = 0
-    weight: np.ndarray | None = None  # votes per entry (float32; 1 unless thinned)
+    weight: np.ndarray | None = None  # (entries,) float32 votes per entry: 1 unless thinned
 
     def lookup(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(first entry, count) of each key."""
@@ -147,8 +147,7 @@ def _thin_keys(keys: np.ndarray, ref: np.ndarray, alpha: np.ndarray, space: int,
     first = np.cumsum(count) - count
     c = count[keys]
     rank = np.arange(len(keys)) - first[keys]
-    keep = (c <= most) | ((rank * most) // np.maximum(c, 1) !=
-                          ((rank - 1) * most) // np.maximum(c, 1)) | (rank == 0)
+    keep = (c <= most) | ((rank * most) // c != ((rank - 1) * most) // c)
     weight = np.where(c > most, c / most, 1.0).astype(np.float32)
     return keys[keep], ref[keep], alpha[keep], weight[keep]
 
@@ -173,13 +172,6 @@ def vote(model: PPFModel, scene_pts: np.ndarray, scene_nrm: np.ndarray,
             np.concatenate([v for _, v in chunks]))
 
 
-def _weights(model: PPFModel) -> np.ndarray:
-    """Votes per table entry (tables built before weights vote 1 each)."""
-    if model.weight is None:
-        return np.ones(len(model.keys), np.float32)
-    return model.weight
-
-
 def _vote_chunk(model: PPFModel, scene_pts: np.ndarray, scene_nrm: np.ndarray,
                 refs: np.ndarray, reach: float, angle_bins: int, tree: cKDTree,
                 peaks: int) -> tuple[np.ndarray, np.ndarray]:
@@ -189,9 +181,8 @@ def _vote_chunk(model: PPFModel, scene_pts: np.ndarray, scene_nrm: np.ndarray,
     s_align = _align(scene_pts[refs], scene_nrm[refs])
     k = min(peaks, len(model.points) * angle_bins)
     cells, votes = _vote_peaks(r_row, partner, refs, scene_pts, scene_nrm, s_align,
-                               model.starts, model.ref, model.alpha, _weights(model),
-                               model.dist_step,
-                               model.angle_step, model.dist_bins,
+                               model.starts, model.ref, model.alpha, model.weight,
+                               model.dist_step, model.angle_step, model.dist_bins,
                                _angle_bins(model.angle_step), np.cos(model.min_normal_angle),
                                angle_bins, len(model.points), k)
     rr = np.repeat(np.arange(len(refs)), k)
@@ -214,20 +205,21 @@ def _vote_chunk(model: PPFModel, scene_pts: np.ndarray, scene_nrm: np.ndarray,
 def _vote_peaks(r_row: np.ndarray, partner: np.ndarray, refs: np.ndarray,
                 scene_pts: np.ndarray, scene_nrm: np.ndarray, s_align: np.ndarray,
                 starts: np.ndarray, m_ref: np.ndarray, m_alpha: np.ndarray,
-                m_weight: np.ndarray, dist_step: float, angle_step: float, dist_bins: int, nb: int,
-                max_cos: float, angle_bins: int, model_points: int, peaks: int
-                ) -> tuple[np.ndarray, np.ndarray]:
+                m_weight: np.ndarray, dist_step: float, angle_step: float,
+                dist_bins: int, nb: int, max_cos: float, angle_bins: int,
+                model_points: int, peaks: int) -> tuple[np.ndarray, np.ndarray]:
     """The ``peaks`` best accumulator cells (model reference point · angle_bins + α bin)
     of each reference and their votes, both (len(refs), peaks), most votes first (the
     lowest cell among equals), from the scene pairs (reference refs[r_row[n]],
     partner[n]).
 
     Each pair whose normals differ enough (cosine at most ``max_cos``) is described as
-    ``_angles`` and ``_key`` do, looked up in the model table, and votes once per
-    matching entry for (model reference point, α = α_m − α_s, ``_alpha``). The pairs are
-    taken reference by reference into one accumulator row (model_points · angle_bins)
-    that stays in cache, with none of the per-pair arrays (millions per scene) the same
-    steps in numpy allocate."""
+    ``_angles`` and ``_key`` do, looked up in the model table, and adds each matching
+    entry's weight ``m_weight`` (1 unless the table is thinned) to (model reference point,
+    α = α_m − α_s, ``_alpha``). The pairs are taken reference by reference into one
+    accumulator row (model_points · angle_bins) that stays in cache, with none of the
+    per-pair arrays (millions per scene) the same steps in numpy allocate; for one peak
+    the row's running best is kept as it fills, with no scan of the row."""
     n_refs = len(refs)
     width = model_points * angle_bins
     # the pairs grouped by reference (a counting sort)
