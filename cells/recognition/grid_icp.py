@@ -18,6 +18,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+MAX_CELLS = 1 << 20  # grid cells at most (8 MiB of cell starts)
+
 
 def icp_stages(model_pts: np.ndarray, model_normals: np.ndarray, scene_pts: np.ndarray,
                init: np.ndarray, distances: tuple[float, ...], iterations: int,
@@ -43,13 +45,18 @@ def icp_stages(model_pts: np.ndarray, model_normals: np.ndarray, scene_pts: np.n
 def _icp_stages(points: np.ndarray, normals: np.ndarray, scene: np.ndarray,
                 pose: np.ndarray, distances: np.ndarray, iterations: int, stride: int,
                 min_points: int) -> np.ndarray:
-    # one grid for all stages, cells as large as the widest distance
-    cell = distances.max()
+    # one grid for all stages, cells as large as the widest distance, or larger where
+    # that would take more than MAX_CELLS cells (a wide scene, a short distance)
     lo = np.empty(3)
-    dims = np.empty(3, np.int64)
+    span = np.empty(3)
     for a in range(3):
         lo[a] = scene[:, a].min()
-        dims[a] = np.int64((scene[:, a].max() - lo[a]) / cell) + 1
+        span[a] = scene[:, a].max() - lo[a]
+    cell = max(distances.max(), ((span[0] + 1e-9) * (span[1] + 1e-9) * (span[2] + 1e-9) /
+                                 MAX_CELLS) ** (1 / 3))
+    dims = np.empty(3, np.int64)
+    for a in range(3):
+        dims[a] = np.int64(span[a] / cell) + 1
     key = np.empty(len(scene), np.int64)
     for n in range(len(scene)):
         key[n] = _cell_of(scene[n], lo, cell, dims)

@@ -73,3 +73,17 @@ def test_too_few_facing_points_or_no_scene_keep_the_pose():
     far = scene + [0.5, 0, 0]  # nothing within reach: nothing pairs up
     assert np.array_equal(icp_stages(model.points, model.normals, far, start, (0.01,), 5),
                           start)
+
+
+def test_a_short_distance_over_a_wide_scene_keeps_the_grid_bounded():
+    """Cells of 0.1 mm over a scene 2 m wide would be 10¹³: the grid grows its cells
+    instead, and the nearest partners (and so the pose) are the same."""
+    model, truth, scene = _part_in_view()
+    wide = np.vstack([scene, [[-1.0, -1.0, 0.5], [1.0, 1.0, 1.5]]])  # two far points
+    start = truth.copy()
+    start[:3, 3] += [0.0004, 0, 0]
+    near = icp_stages(model.points, model.normals, scene, start, (0.003, 0.001), 5)
+    far = icp_stages(model.points, model.normals, wide, start, (0.003, 0.001), 5)
+    tiny = icp_stages(model.points, model.normals, wide, start, (0.0001,), 5)
+    assert np.allclose(near, far, atol=1e-9)
+    assert _off(tiny, truth)[1] <= _off(start, truth)[1] + 1e-6
