@@ -65,6 +65,18 @@ class ProjectiveAssociation:
 
 
 @numba.njit(cache=True, nogil=True)
+def _pixel_of(x: float, y: float, z: float, fx: float, fy: float, cx: float, cy: float,
+              rows: int, cols: int) -> tuple[int, int]:
+    """(column, row) of the nearest pixel of a camera-frame point with depth z > 0 (the
+    caller's test), or (−1, −1) when it falls outside the image."""
+    u = np.rint(fx * x / z + cx)
+    v = np.rint(fy * y / z + cy)
+    if u < 0 or u >= cols or v < 0 or v >= rows:
+        return -1, -1
+    return np.int64(u), np.int64(v)
+
+
+@numba.njit(cache=True, nogil=True)
 def _projective_partners(src: np.ndarray, index: np.ndarray, points: np.ndarray,
                          fx: float, fy: float, cx: float, cy: float, reach: float
                          ) -> np.ndarray:
@@ -77,11 +89,10 @@ def _projective_partners(src: np.ndarray, index: np.ndarray, points: np.ndarray,
         z = src[n, 2]
         if not z > 1e-6:
             continue
-        u = np.rint(fx * src[n, 0] / z + cx)
-        v = np.rint(fy * src[n, 1] / z + cy)
-        if u < 0 or u >= cols or v < 0 or v >= rows:
+        u, v = _pixel_of(src[n, 0], src[n, 1], z, fx, fy, cx, cy, rows, cols)
+        if u < 0:
             continue
-        j = index[np.int64(v), np.int64(u)]
+        j = index[v, u]
         if j < 0:
             continue
         d0, d1, d2 = src[n, 0] - points[j, 0], src[n, 1] - points[j, 1], z - points[j, 2]
@@ -233,11 +244,9 @@ def _image_scores(poses: np.ndarray, points: np.ndarray, normals: np.ndarray,
             facing += 1
             if not pz > 0:
                 continue
-            u = np.rint(fx * px / pz + cx)
-            v = np.rint(fy * py / pz + cy)
-            if u < 0 or u >= cols or v < 0 or v >= rows:
+            iu, iv = _pixel_of(px, py, pz, fx, fy, cx, cy, rows, cols)
+            if iu < 0:
                 continue
-            iu, iv = np.int64(u), np.int64(v)
             inside[m] = True
             z[m] = pz
             pixel[m] = iv * cols + iu

@@ -73,8 +73,9 @@ def test_a_thinned_table_keeps_the_votes_sum_of_its_crowded_keys():
     """Keys with more entries than asked keep that many, evenly spread and weighted: the
     table shrinks, each key's total weight is its original count, and the kernel sums
     the weights as the expanded count does."""
-    full = _kernel_and_expanded_count(0, 1)[3]
     cells, votes, expected, thin = _kernel_and_expanded_count(20, 1)
+    full = ppf.build_model(thin.points, thin.normals, thin.dist_step, thin.angle_step,
+                           thin.min_normal_angle)
     assert len(thin.keys) < 0.8 * len(full.keys)
     assert np.diff(thin.starts).max() == 20
     weight_per_key = np.bincount(thin.keys, weights=thin.weight, minlength=len(thin.starts) - 1)
