@@ -11,6 +11,13 @@ ADD-S 0.1 of the diameter of a true one. They are model-agnostic (no part names)
 they serve any model database. Trained once on bins of seeds from 7000 (disjoint from the
 ones ``tools/eval_poses.py`` scores), cached like the boundary classifier
 (``cells/model_cache.py``). scikit-learn's ``HistGradientBoostingClassifier``.
+
+A second stage weighs each hypothesis against the rest of its scene: its first-stage
+probability and how its colour agrees with the confident hypotheses of its own model and
+of the others (``colour.consistency_features``: parts of one kind look alike in a bin).
+Its training sees first-stage probabilities of bins the first stage was not fitted on
+(``folds``-fold by scene), as it will on new bins. Scenes without colour get the first
+stage alone.
 """
 
 from __future__ import annotations
@@ -23,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from cells import model_cache as cached
+from cells.recognition.colour import consistency_features
 from cells.recognition.silhouette import CUES
 from cells.recognition.verify import Hypothesis
 
@@ -36,11 +44,35 @@ GRAPH = Path(__file__).resolve().parents[2] / "graphs" / "bin_picking_ppf.yaml"
 class AcceptanceSettings:
     """What the acceptance is trained on and how (part of the cache key)."""
 
-    scenes: int = 30
+    scenes: int = 90
     seed: int = TRAIN_SEED
     iterations: int = 200
     leaves: int = 15
     learning_rate: float = 0.05
+    folds: int = 5
+    reference: float = 0.5  # first-stage probability of a colour reference
+
+
+@dataclass
+class Acceptance:
+    """The trained stages: ``first`` on ``FEATURES``, ``second`` on ``FEATURES`` and
+    ``colour.CONSISTENCY``."""
+
+    first: Any
+    second: Any
+    reference: float
+
+
+@dataclass
+class SceneSamples:
+    """One training bin: the features of its refined hypotheses and what they need for
+    the second stage."""
+
+    x: np.ndarray  # (N, len(FEATURES))
+    y: np.ndarray  # (N,) right pose or not
+    models: list[str]
+    colours: np.ndarray  # (N, 3) chromaticity
+    explained: list[np.ndarray | None]
 
 
 def hypothesis_features(hyps: list[Hypothesis]) -> np.ndarray:
@@ -58,16 +90,38 @@ def hypothesis_features(hyps: list[Hypothesis]) -> np.ndarray:
     return np.array(rows, float).reshape(len(rows), len(FEATURES))
 
 
-def probabilities(model: Any, hyps: list[Hypothesis]) -> np.ndarray:
-    """(N,) probability that each hypothesis is a right pose."""
+def hypothesis_colours(hyps: list[Hypothesis]) -> np.ndarray:
+    """(N, 3) chromaticity of each hypothesis' explained points (NaN: none known)."""
+    unknown = np.full(3, np.nan)
+    return np.array([h.colour if h.colour is not None else unknown for h in hyps],
+                    float).reshape(len(hyps), 3)
+
+
+def second_stage_features(x: np.ndarray, first: np.ndarray, models: list[str],
+                          colours: np.ndarray, explained: list[np.ndarray | None],
+                          reference: float) -> np.ndarray:
+    """(N, len(FEATURES) + len(CONSISTENCY)): the features and the scene consistency."""
+    return np.column_stack([x, consistency_features(models, colours, explained, first,
+                                                    reference)])
+
+
+def probabilities(acceptance: Acceptance, hyps: list[Hypothesis]) -> np.ndarray:
+    """(N,) probability that each hypothesis (all of one scene) is a right pose."""
     if not hyps:
         return np.zeros(0)
-    return model.predict_proba(hypothesis_features(hyps))[:, 1]
+    x = hypothesis_features(hyps)
+    first = acceptance.first.predict_proba(x)[:, 1]
+    colours = hypothesis_colours(hyps)
+    if not np.isfinite(colours).all(axis=1).any():
+        return first
+    return acceptance.second.predict_proba(second_stage_features(
+        x, first, [h.model for h in hyps], colours, [h.explained for h in hyps],
+        acceptance.reference))[:, 1]
 
 
-def training_data(settings: AcceptanceSettings) -> tuple[np.ndarray, np.ndarray]:
+def training_data(settings: AcceptanceSettings) -> list[SceneSamples]:
     """Features and labels (right pose or not) of every refined hypothesis ``PPFPoses``
-    weighs on ``settings.scenes`` simulated bins."""
+    weighs on ``settings.scenes`` simulated bins, bin by bin."""
     from cells.evaluation.pose_score import add_s
     from cells.recognition.binpicking import PPFPoses
     from graphkit import RunContext, load_graph
@@ -82,37 +136,57 @@ def training_data(settings: AcceptanceSettings) -> tuple[np.ndarray, np.ndarray]
                                         collect=ports)
     models = run.collected["library.models"][0]
     cell = PPFPoses()
-    x, y = [], []
+    samples = []
     for cloud, frame, truth in zip(*(run.collected[p] for p in ports[:3])):
         if cloud is ABSENT:
             continue
         hyps = cell.hypotheses(cloud, models, frame)
-        x.append(hypothesis_features(hyps))
+        right = []
         for h in hyps:
             model = models.by_name(h.model)
             errors = [add_s(model.points[::8], h.pose, o.pose) for o in truth.objects
                       if o.model == h.model]
-            y.append(min(errors, default=np.inf) < 0.1 * model.diameter)
-    return np.concatenate(x), np.array(y, bool)
+            right.append(min(errors, default=np.inf) < 0.1 * model.diameter)
+        samples.append(SceneSamples(hypothesis_features(hyps), np.array(right, bool),
+                                    [h.model for h in hyps], hypothesis_colours(hyps),
+                                    [h.explained for h in hyps]))
+    return samples
 
 
-def train(settings: AcceptanceSettings = AcceptanceSettings()) -> Any:
-    """Fit the acceptance on freshly simulated bins (a few minutes)."""
-    x, y = training_data(settings)
-    return cached.fit_trees(x, y, settings.iterations, settings.leaves,
-                            settings.learning_rate)
+def train(settings: AcceptanceSettings = AcceptanceSettings()) -> Acceptance:
+    """Fit both stages on freshly simulated bins (a few minutes)."""
+    samples = training_data(settings)
+
+    def fit(part: list[SceneSamples], second: list[np.ndarray] | None = None) -> Any:
+        x = np.concatenate(second if second is not None else [s.x for s in part])
+        return cached.fit_trees(x, np.concatenate([s.y for s in part]),
+                                settings.iterations, settings.leaves,
+                                settings.learning_rate)
+
+    # first-stage probabilities of each bin from trees fitted on the other folds
+    held_out: list[np.ndarray] = [np.zeros(0)] * len(samples)
+    for fold in range(settings.folds):
+        trees = fit([s for i, s in enumerate(samples) if i % settings.folds != fold])
+        for i in range(fold, len(samples), settings.folds):
+            held_out[i] = trees.predict_proba(samples[i].x)[:, 1] if len(samples[i].y) \
+                else np.zeros(0)
+    second = fit(samples, [second_stage_features(s.x, p, s.models, s.colours, s.explained,
+                                                 settings.reference)
+                           for s, p in zip(samples, held_out)])
+    return Acceptance(fit(samples), second, settings.reference)
 
 
 _SOURCES = ("model_cache.py", "recognition/acceptance.py", "recognition/binpicking.py",
             "recognition/batch.py", "recognition/ppf.py", "recognition/verify.py",
             "recognition/silhouette.py", "recognition/grid_icp.py",
+            "recognition/colour.py",
             "evaluation/pose_score.py", "sim/kinect_model.py", "sim/render.py",
             "sim/families.py", "sim/scene.py", "sim/meshes.py",
             "../graphs/bin_picking_ppf.yaml")
 
 
 def load_model(settings: AcceptanceSettings = AcceptanceSettings(),
-               quiet: bool = False) -> Any:
+               quiet: bool = False) -> Acceptance:
     """The trained acceptance: from this process, the cache, or trained now."""
     key = cached.model_key(sorted(asdict(settings).items()), _SOURCES)
     return cached.cached_model(

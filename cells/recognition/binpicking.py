@@ -361,9 +361,13 @@ class PPFPoses(Cell):
                                      "(0: all; ppf.build_model).")
         ref_stride: int = Field(4, ge=1, description="Every n-th scene point is a "
                                 "reference point.")
-        hypotheses: int = Field(150, ge=1, description="Pose clusters per model, "
+        colour_gate: float = Field(0.05, ge=0, description="Scene pairs whose "
+                                   "chromaticities differ by more (L1) span two objects "
+                                   "and are not voted (cells/recognition/colour.py; 0: "
+                                   "every pair, as without colour).")
+        hypotheses: int = Field(300, ge=1, description="Pose clusters per model, "
                                 "screened by a coarse score on the depth image.")
-        refine_top: int = Field(80, ge=1, description="Hypotheses (best coarse score "
+        refine_top: int = Field(120, ge=1, description="Hypotheses (best coarse score "
                                 "first, over all models) refined by ICP and scored again.")
         screen_overlap: float = Field(0.5, ge=0, le=1, description="A coarse hypothesis "
                                       "sharing more of its explained points with a better "
@@ -377,9 +381,10 @@ class PPFPoses(Cell):
                                   "cluster takes before screening, batched (0: none).")
         acceptance: Literal["learned", "score"] = Field(
             "learned", description="'learned': trees trained on simulated bins weigh "
-            "each refined hypothesis' verification counts and silhouette cues "
-            "(cells/recognition/acceptance.py, silhouette.py; trained once, cached); "
-            "'score': the score above min_score.")
+            "each refined hypothesis' verification counts and silhouette cues, then "
+            "its colour against the scene's confident hypotheses "
+            "(cells/recognition/acceptance.py, silhouette.py, colour.py; trained once, "
+            "cached); 'score': the score above min_score.")
         min_probability: float = Field(0.4, ge=0, le=1, description="Smallest accepted "
                                        "probability of a right pose ('learned').")
         consider_from: float = Field(0.3, description="Score from which the clutter cue "
@@ -420,11 +425,14 @@ class PPFPoses(Cell):
         from cells.parallel import thread_count
         from cells.recognition import ppf
         from cells.recognition.batch import ProjectiveAssociation, scene_mask
+        from cells.recognition.colour import region_colour, scene_chromaticity
         p = self.params
         threads = thread_count(p.threads)
         scene, scene_n = scene_arrays(cloud)
         if len(scene) < 10:
             return []
+        chroma = scene_chromaticity(cloud)
+        gate = p.colour_gate if p.colour_gate > 0 and chroma is not None else np.inf
         tree = cKDTree(scene)
         depth = frame.depth if frame is not None else None
         intr = frame.intrinsics if frame is not None else None
@@ -450,7 +458,9 @@ class PPFPoses(Cell):
             s_idx = _thin(scene, step)
             refs = np.arange(0, len(s_idx), p.ref_stride)
             poses, votes = ppf.vote(table, scene[s_idx], scene_n[s_idx], refs,
-                                    model.diameter, threads=threads)
+                                    model.diameter, threads=threads,
+                                    chroma=None if chroma is None else chroma[s_idx],
+                                    max_chroma_difference=gate)
             clusters = np.array(ppf.cluster_poses(poses, votes, 0.1 * model.diameter,
                                                   np.radians(15), p.hypotheses,
                                                   average=True)).reshape(-1, 4, 4)
@@ -472,6 +482,9 @@ class PPFPoses(Cell):
                                        p.inlier)
             for h, c in zip(refined, thread_map(cues, refined, threads)):
                 h.cues = c
+        if chroma is not None:
+            for h in refined:
+                h.colour = region_colour(chroma, h.explained)
         return refined
 
     def _screen(self, model: Any, poses: np.ndarray, scene: np.ndarray,

@@ -154,17 +154,21 @@ def _thin_keys(keys: np.ndarray, ref: np.ndarray, alpha: np.ndarray, space: int,
 
 def vote(model: PPFModel, scene_pts: np.ndarray, scene_nrm: np.ndarray,
          refs: np.ndarray, reach: float, angle_bins: int = 30, chunk: int = 256,
-         peaks: int = 1, tree: cKDTree | None = None, threads: int = 1
+         peaks: int = 1, tree: cKDTree | None = None, threads: int = 1,
+         chroma: np.ndarray | None = None, max_chroma_difference: float = np.inf
          ) -> tuple[np.ndarray, np.ndarray]:
     """Pose candidates (P, 4, 4) model → scene and their votes (P,): the ``peaks`` best
     (model point, α) cells of each scene reference point; references are voted ``chunk``
     at a time so memory stays bounded, the chunks on ``threads`` threads (the vote
-    kernel releases the GIL)."""
+    kernel releases the GIL). With ``chroma`` (N, 3), the scene points' chromaticity
+    (``colour.chromaticity``), only pairs whose colours differ by at most
+    ``max_chroma_difference`` (L1) vote: the others span two objects."""
     from cells.parallel import thread_map
     tree = tree if tree is not None else cKDTree(scene_pts)
     chunks = thread_map(lambda start: _vote_chunk(model, scene_pts, scene_nrm,
                                                   refs[start:start + chunk], reach,
-                                                  angle_bins, tree, peaks),
+                                                  angle_bins, tree, peaks, chroma,
+                                                  max_chroma_difference),
                         range(0, len(refs), chunk), threads)
     if not chunks:
         return np.zeros((0, 4, 4)), np.zeros(0)
@@ -174,10 +178,17 @@ def vote(model: PPFModel, scene_pts: np.ndarray, scene_nrm: np.ndarray,
 
 def _vote_chunk(model: PPFModel, scene_pts: np.ndarray, scene_nrm: np.ndarray,
                 refs: np.ndarray, reach: float, angle_bins: int, tree: cKDTree,
-                peaks: int) -> tuple[np.ndarray, np.ndarray]:
+                peaks: int, chroma: np.ndarray | None = None,
+                max_chroma_difference: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
     pairs = cKDTree(scene_pts[refs]).sparse_distance_matrix(tree, reach,
                                                             output_type="ndarray")
     r_row, partner = pairs["i"].astype(np.int64), pairs["j"].astype(np.int64)
+    if chroma is not None and np.isfinite(max_chroma_difference):
+        # a pair of unlike colours spans two objects (NaN, an unknown colour, passes)
+        with np.errstate(invalid="ignore"):
+            unlike = np.abs(chroma[refs[r_row]] - chroma[partner]).sum(axis=1) > \
+                max_chroma_difference
+        r_row, partner = r_row[~unlike], partner[~unlike]
     s_align = _align(scene_pts[refs], scene_nrm[refs])
     k = min(peaks, len(model.points) * angle_bins)
     cells, votes = _vote_peaks(r_row, partner, refs, scene_pts, scene_nrm, s_align,

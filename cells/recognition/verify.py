@@ -33,6 +33,7 @@ class Hypothesis:
     conflicts: int = 0
     clutter: int = 0  # scene points continuing its surface past its outline
     cues: np.ndarray | None = None  # silhouette.CUES against the depth image
+    colour: np.ndarray | None = None  # (3,) chromaticity of its explained points
 
 
 def score_hypothesis(h: Hypothesis, model_pts: np.ndarray, model_normals: np.ndarray,
