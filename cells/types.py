@@ -295,8 +295,8 @@ class RGBDFrame:
         with np.load(path, allow_pickle=False) as z:
             w, h, fx, fy, cx, cy = z["intrinsics"].tolist()
             return cls(z["depth"], Intrinsics(int(w), int(h), fx, fy, cx, cy),
-                       z["color"] if "color" in z else None,
-                       z["pose"] if "pose" in z else None, float(z["timestamp"]),
+                       z.get("color", None),
+                       z.get("pose", None), float(z["timestamp"]),
                        int(z["index"]))
 
     def __graphkit_preview__(self) -> dict[str, Any]:
@@ -476,9 +476,9 @@ class GroundTruth:
                                    else float("nan"), o["pixels"])
                        for o in json.loads(str(z["objects"]))]
             return cls(z["labels"], objects,
-                       z["ideal_depth"] if "ideal_depth" in z else None,
+                       z.get("ideal_depth", None),
                        json.loads(str(z["scene"])),
-                       z["camera_pose"] if "camera_pose" in z else None)
+                       z.get("camera_pose", None))
 
     def __graphkit_preview__(self) -> dict[str, Any]:
         """The true labels as an image and the objects as text, for the HTML report."""

@@ -17,8 +17,12 @@ def uniform_keypoints(points: np.ndarray, radius: float) -> np.ndarray:
     points = np.asarray(points, np.float64)
     if len(points) == 0:
         return np.zeros(0, np.int64)
-    keys = np.floor(points / radius).astype(np.int64)
-    _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+    cells = np.floor(points / radius).astype(np.int64)
+    cells -= cells.min(axis=0)
+    span = cells.max(axis=0) + 1
+    # one integer per voxel: a 1-D unique is several times faster than unique rows
+    keys = (cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2]
+    _, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
     inverse = inverse.reshape(-1)
     centroids = np.zeros((len(counts), 3))
     np.add.at(centroids, inverse, points)

@@ -119,9 +119,9 @@ def load_model_file(name: str, path: str | Path, units: str = "m",
 
 def bin_part_models(resolution: float = 0.003) -> list[Model]:
     """The simulator's bin-picking parts as models (their meshes sampled)."""
+    from cells.o3d import open3d as o3d
     from cells.sim.families import _part_models
     from cells.sim.meshes import part_mesh
-    from cells.o3d import open3d as o3d
     out = []
     for name, parts in sorted(_part_models().items()):
         mesh = o3d.geometry.TriangleMesh()

@@ -83,17 +83,14 @@ def consistency_features(models: Sequence[str], colours: np.ndarray,
     names = np.asarray(models)
     sets = [np.asarray(e if e is not None else [], np.int64) for e in explained]
     sizes = np.array([len(s) for s in sets])
-    confident = np.flatnonzero((first >= reference) & (sizes > 0)
-                               & np.isfinite(colours).all(axis=1))
-    for i in range(n):
-        if not sizes[i] or not np.isfinite(colours[i]).all():
+    shared = _shared_points(sets)
+    known = np.isfinite(colours).all(axis=1) & (sizes > 0)
+    confident = np.flatnonzero((first >= reference) & known)
+    for i in np.flatnonzero(known):
+        refs = confident[(confident != i) & (shared[i, confident] <= max_shared *
+                                             np.minimum(sizes[i], sizes[confident]))]
+        if not len(refs):
             continue
-        refs = [j for j in confident if j != i and
-                len(np.intersect1d(sets[i], sets[j], assume_unique=True))
-                <= max_shared * min(sizes[i], sizes[j])]
-        if not refs:
-            continue
-        refs = np.array(refs)
         dist = np.abs(colours[refs] - colours[i]).sum(axis=1)
         own = names[refs] == names[i]
         if own.any():
@@ -103,3 +100,14 @@ def consistency_features(models: Sequence[str], colours: np.ndarray,
             out[i, 3] = dist[~own].min()
         out[i, 4] = out[i, 3] - out[i, 1]
     return out
+
+
+def _shared_points(sets: list[np.ndarray]) -> np.ndarray:
+    """(N, N) how many scene points each two of N index sets share (one sparse product)."""
+    from scipy.sparse import csr_matrix
+    rows = np.repeat(np.arange(len(sets)), [len(s) for s in sets])
+    cols = np.concatenate(sets) if sets else np.zeros(0, np.int64)
+    width = int(cols.max()) + 1 if len(cols) else 1
+    incidence = csr_matrix((np.ones(len(cols), np.float32), (rows, cols)),
+                           shape=(len(sets), width))
+    return (incidence @ incidence.T).toarray()

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-MAX_CELLS = 1 << 20  # grid cells at most (8 MiB of cell starts)
+from cells.recognition.grid import build_grid, nearest_within
 
 
 def icp_stages(model_pts: np.ndarray, model_normals: np.ndarray, scene_pts: np.ndarray,
@@ -45,27 +45,8 @@ def icp_stages(model_pts: np.ndarray, model_normals: np.ndarray, scene_pts: np.n
 def _icp_stages(points: np.ndarray, normals: np.ndarray, scene: np.ndarray,
                 pose: np.ndarray, distances: np.ndarray, iterations: int, stride: int,
                 min_points: int) -> np.ndarray:
-    # one grid for all stages, cells as large as the widest distance, or larger where
-    # that would take more than MAX_CELLS cells (a wide scene, a short distance)
-    lo = np.empty(3)
-    span = np.empty(3)
-    for a in range(3):
-        lo[a] = scene[:, a].min()
-        span[a] = scene[:, a].max() - lo[a]
-    cell = max(distances.max(), ((span[0] + 1e-9) * (span[1] + 1e-9) * (span[2] + 1e-9) /
-                                 MAX_CELLS) ** (1 / 3))
-    dims = np.empty(3, np.int64)
-    for a in range(3):
-        dims[a] = np.int64(span[a] / cell) + 1
-    key = np.empty(len(scene), np.int64)
-    for n in range(len(scene)):
-        key[n] = _cell_of(scene[n], lo, cell, dims)
-    order = np.argsort(key)
-    starts = np.zeros(dims[0] * dims[1] * dims[2] + 1, np.int64)
-    for n in range(len(scene)):
-        starts[key[n] + 1] += 1
-    for c in range(len(starts) - 1):
-        starts[c + 1] += starts[c]
+    # one grid for all stages, cells as large as the widest distance (or larger: grid)
+    lo, cell, dims, starts, order = build_grid(scene, distances.max())
     sorted_pts = scene[order]
     for d in distances:
         model = _facing(points, normals, pose, stride)
@@ -80,8 +61,8 @@ def _icp_stages(points: np.ndarray, normals: np.ndarray, scene: np.ndarray,
                 for a in range(3):
                     moved[m, a] = (r[a, 0] * model[m, 0] + r[a, 1] * model[m, 1] +
                                    r[a, 2] * model[m, 2] + t[a])
-            pairs, sq = _nearest_partners(moved, sorted_pts, starts, lo, cell, dims, d,
-                                          partner)
+            pairs, sq = nearest_within(moved, sorted_pts, starts, lo, cell, dims, d,
+                                       partner)
             fit = pairs / len(model)
             rmse = np.sqrt(sq / pairs) if pairs else 0.0
             if it == iterations or pairs < 3 or (
@@ -106,50 +87,6 @@ def _facing(points: np.ndarray, normals: np.ndarray, pose: np.ndarray, stride: i
             dot -= nrm * (p + t[a])
         keep[m] = dot > 0
     return points[np.flatnonzero(keep)[::stride]]
-
-
-@numba.njit(cache=True, nogil=True)
-def _cell_of(p: np.ndarray, lo: np.ndarray, cell: float, dims: np.ndarray) -> np.int64:
-    i = min(max(np.int64((p[0] - lo[0]) / cell), 0), dims[0] - 1)
-    j = min(max(np.int64((p[1] - lo[1]) / cell), 0), dims[1] - 1)
-    k = min(max(np.int64((p[2] - lo[2]) / cell), 0), dims[2] - 1)
-    return (i * dims[1] + j) * dims[2] + k
-
-
-@numba.njit(cache=True, nogil=True)
-def _nearest_partners(moved: np.ndarray, pts: np.ndarray, starts: np.ndarray,
-                      lo: np.ndarray, cell: float, dims: np.ndarray, reach: float,
-                      partner: np.ndarray) -> tuple[int, float]:
-    """Each moved point's nearest grid point within ``reach`` (−1: none) into
-    ``partner``; returns (pairs, sum of their squared distances)."""
-    pairs, total = 0, 0.0
-    reach2 = reach * reach
-    for m in range(len(moved)):
-        best, best_d = -1, reach2
-        # the cells the ball of ``reach`` around the point touches (2 per axis when the
-        # cells are as large as the reach)
-        i0 = max(np.int64(np.floor((moved[m, 0] - reach - lo[0]) / cell)), 0)
-        j0 = max(np.int64(np.floor((moved[m, 1] - reach - lo[1]) / cell)), 0)
-        k0 = max(np.int64(np.floor((moved[m, 2] - reach - lo[2]) / cell)), 0)
-        i1 = min(np.int64(np.floor((moved[m, 0] + reach - lo[0]) / cell)), dims[0] - 1)
-        j1 = min(np.int64(np.floor((moved[m, 1] + reach - lo[1]) / cell)), dims[1] - 1)
-        k1 = min(np.int64(np.floor((moved[m, 2] + reach - lo[2]) / cell)), dims[2] - 1)
-        for i in range(i0, i1 + 1):
-            for j in range(j0, j1 + 1):
-                for k in range(k0, k1 + 1):
-                    c = (i * dims[1] + j) * dims[2] + k
-                    for n in range(starts[c], starts[c + 1]):
-                        d0 = pts[n, 0] - moved[m, 0]
-                        d1 = pts[n, 1] - moved[m, 1]
-                        d2 = pts[n, 2] - moved[m, 2]
-                        dd = d0 * d0 + d1 * d1 + d2 * d2
-                        if dd < best_d:
-                            best, best_d = n, dd
-        partner[m] = best
-        if best >= 0:
-            pairs += 1
-            total += best_d
-    return pairs, total
 
 
 @numba.njit(cache=True, nogil=True)

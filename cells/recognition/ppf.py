@@ -15,8 +15,9 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
-from scipy.spatial import cKDTree
 from scipy.spatial.distance import cdist
+
+from cells.recognition.grid import build_grid, cell_range
 
 
 def _align(points: np.ndarray, normals: np.ndarray) -> np.ndarray:
@@ -153,22 +154,25 @@ def _thin_keys(keys: np.ndarray, ref: np.ndarray, alpha: np.ndarray, space: int,
 
 
 def vote(model: PPFModel, scene_pts: np.ndarray, scene_nrm: np.ndarray,
-         refs: np.ndarray, reach: float, angle_bins: int = 30, chunk: int = 256,
-         peaks: int = 1, tree: cKDTree | None = None, threads: int = 1,
-         chroma: np.ndarray | None = None, max_chroma_difference: float = np.inf
-         ) -> tuple[np.ndarray, np.ndarray]:
+         refs: np.ndarray, reach: float, angle_bins: int = 30, chunk: int = 64,
+         peaks: int = 1, threads: int = 1, chroma: np.ndarray | None = None,
+         max_chroma_difference: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
     """Pose candidates (P, 4, 4) model → scene and their votes (P,): the ``peaks`` best
-    (model point, α) cells of each scene reference point; references are voted ``chunk``
-    at a time so memory stays bounded, the chunks on ``threads`` threads (the vote
-    kernel releases the GIL). With ``chroma`` (N, 3), the scene points' chromaticity
-    (``colour.chromaticity``), only pairs whose colours differ by at most
-    ``max_chroma_difference`` (L1) vote: the others span two objects."""
+    (model point, α) cells of each scene reference point, paired with every scene point
+    within ``reach`` (m) of it; references are voted ``chunk`` at a time so memory stays
+    bounded, the chunks on ``threads`` threads (the kernels release the GIL). With
+    ``chroma`` (N, 3), the scene points' chromaticity (``colour.chromaticity``), only
+    pairs whose colours differ by at most ``max_chroma_difference`` (L1) vote: the others
+    span two objects (an unknown, NaN, colour pairs with any)."""
     from cells.parallel import thread_map
-    tree = tree if tree is not None else cKDTree(scene_pts)
-    chunks = thread_map(lambda start: _vote_chunk(model, scene_pts, scene_nrm,
+    pts = np.ascontiguousarray(scene_pts, np.float64)
+    gate = np.isfinite(max_chroma_difference) and chroma is not None
+    colours = np.ascontiguousarray(chroma if gate else np.zeros((0, 3)), np.float64)
+    grid = build_grid(pts, float(reach))
+    chunks = thread_map(lambda start: _vote_chunk(model, pts, scene_nrm,
                                                   refs[start:start + chunk], reach,
-                                                  angle_bins, tree, peaks, chroma,
-                                                  max_chroma_difference),
+                                                  angle_bins, grid, peaks, colours,
+                                                  float(max_chroma_difference)),
                         range(0, len(refs), chunk), threads)
     if not chunks:
         return np.zeros((0, 4, 4)), np.zeros(0)
@@ -177,21 +181,14 @@ def vote(model: PPFModel, scene_pts: np.ndarray, scene_nrm: np.ndarray,
 
 
 def _vote_chunk(model: PPFModel, scene_pts: np.ndarray, scene_nrm: np.ndarray,
-                refs: np.ndarray, reach: float, angle_bins: int, tree: cKDTree,
-                peaks: int, chroma: np.ndarray | None = None,
-                max_chroma_difference: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
-    pairs = cKDTree(scene_pts[refs]).sparse_distance_matrix(tree, reach,
-                                                            output_type="ndarray")
-    r_row, partner = pairs["i"].astype(np.int64), pairs["j"].astype(np.int64)
-    if chroma is not None and np.isfinite(max_chroma_difference):
-        # a pair of unlike colours spans two objects (NaN, an unknown colour, passes)
-        with np.errstate(invalid="ignore"):
-            unlike = np.abs(chroma[refs[r_row]] - chroma[partner]).sum(axis=1) > \
-                max_chroma_difference
-        r_row, partner = r_row[~unlike], partner[~unlike]
+                refs: np.ndarray, reach: float, angle_bins: int,
+                grid: tuple[np.ndarray, ...], peaks: int, chroma: np.ndarray,
+                max_chroma_difference: float) -> tuple[np.ndarray, np.ndarray]:
+    first, partner = _pairs_in_reach(scene_pts, np.asarray(refs, np.int64), reach, *grid,
+                                     chroma, max_chroma_difference)
     s_align = _align(scene_pts[refs], scene_nrm[refs])
     k = min(peaks, len(model.points) * angle_bins)
-    cells, votes = _vote_peaks(r_row, partner, refs, scene_pts, scene_nrm, s_align,
+    cells, votes = _vote_peaks(first, partner, refs, scene_pts, scene_nrm, s_align,
                                model.starts, model.ref, model.alpha, model.weight,
                                model.dist_step, model.angle_step, model.dist_bins,
                                _angle_bins(model.angle_step), np.cos(model.min_normal_angle),
@@ -213,7 +210,57 @@ def _vote_chunk(model: PPFModel, scene_pts: np.ndarray, scene_nrm: np.ndarray,
 
 
 @numba.njit(cache=True, nogil=True)
-def _vote_peaks(r_row: np.ndarray, partner: np.ndarray, refs: np.ndarray,
+def _pairs_in_reach(points: np.ndarray, refs: np.ndarray, reach: float, lo: np.ndarray,
+                    cell: float, dims: np.ndarray, starts: np.ndarray, order: np.ndarray,
+                    chroma: np.ndarray, max_chroma_difference: float
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Every point within ``reach`` of each reference (the reference itself included),
+    from the cells of ``grid.build_grid`` the ball of ``reach`` around it touches: the partners
+    of refs[r] are partner[first[r]:first[r + 1]]. With ``chroma`` (N, 3) non-empty, a
+    partner whose chromaticity differs from the reference's by more than
+    ``max_chroma_difference`` (L1) is left out (NaN differences are not)."""
+    n_refs = len(refs)
+    first = np.zeros(n_refs + 1, np.int64)
+    gate = len(chroma) > 0
+    reach2 = reach * reach
+    for sweep in range(2):  # count, then fill
+        if sweep == 1:
+            for r in range(n_refs):
+                first[r + 1] += first[r]
+            partner = np.empty(first[n_refs], np.int64)
+        else:
+            partner = np.empty(0, np.int64)
+        for r in range(n_refs):
+            i = refs[r]
+            p = points[i]
+            at = first[r]
+            i0, i1, j0, j1, k0, k1 = cell_range(p, reach, lo, cell, dims)
+            for x in range(i0, i1 + 1):
+                for y in range(j0, j1 + 1):
+                    for z in range(k0, k1 + 1):
+                        c = (x * dims[1] + y) * dims[2] + z
+                        for o in range(starts[c], starts[c + 1]):
+                            j = order[o]
+                            d0 = points[j, 0] - p[0]
+                            d1 = points[j, 1] - p[1]
+                            d2 = points[j, 2] - p[2]
+                            if d0 * d0 + d1 * d1 + d2 * d2 > reach2:
+                                continue
+                            if gate and (abs(chroma[j, 0] - chroma[i, 0]) +
+                                         abs(chroma[j, 1] - chroma[i, 1]) +
+                                         abs(chroma[j, 2] - chroma[i, 2]) >
+                                         max_chroma_difference):
+                                continue
+                            if sweep == 0:
+                                first[r + 1] += 1
+                            else:
+                                partner[at] = j
+                                at += 1
+    return first, partner
+
+
+@numba.njit(cache=True, nogil=True)
+def _vote_peaks(first: np.ndarray, partner: np.ndarray, refs: np.ndarray,
                 scene_pts: np.ndarray, scene_nrm: np.ndarray, s_align: np.ndarray,
                 starts: np.ndarray, m_ref: np.ndarray, m_alpha: np.ndarray,
                 m_weight: np.ndarray, dist_step: float, angle_step: float,
@@ -221,8 +268,8 @@ def _vote_peaks(r_row: np.ndarray, partner: np.ndarray, refs: np.ndarray,
                 model_points: int, peaks: int) -> tuple[np.ndarray, np.ndarray]:
     """The ``peaks`` best accumulator cells (model reference point · angle_bins + α bin)
     of each reference and their votes, both (len(refs), peaks), most votes first (the
-    lowest cell among equals), from the scene pairs (reference refs[r_row[n]],
-    partner[n]).
+    lowest cell among equals), from the scene pairs (reference refs[r], partner[o]) for o
+    in first[r]:first[r + 1] (``_pairs_in_reach``).
 
     Each pair whose normals differ enough (cosine at most ``max_cos``) is described as
     ``_angles`` and ``_key`` do, looked up in the model table, and adds each matching
@@ -233,17 +280,6 @@ def _vote_peaks(r_row: np.ndarray, partner: np.ndarray, refs: np.ndarray,
     the row's running best is kept as it fills, with no scan of the row."""
     n_refs = len(refs)
     width = model_points * angle_bins
-    # the pairs grouped by reference (a counting sort)
-    first = np.zeros(n_refs + 1, np.int64)
-    for n in range(len(r_row)):
-        first[r_row[n] + 1] += 1
-    for r in range(n_refs):
-        first[r + 1] += first[r]
-    order = np.empty(len(r_row), np.int64)
-    fill = first[:-1].copy()
-    for n in range(len(r_row)):
-        order[fill[r_row[n]]] = n
-        fill[r_row[n]] += 1
     cells = np.zeros((n_refs, peaks), np.int64)
     votes = np.zeros((n_refs, peaks), np.float32)
     acc = np.zeros(width, np.float32)
@@ -254,7 +290,7 @@ def _vote_peaks(r_row: np.ndarray, partner: np.ndarray, refs: np.ndarray,
         n1 = scene_nrm[i]
         t = s_align[r]
         for o in range(first[r], first[r + 1]):
-            j = partner[order[o]]
+            j = partner[o]
             if i == j:
                 continue
             n2 = scene_nrm[j]

@@ -117,15 +117,18 @@ def surface_beyond(points: np.ndarray, normals: np.ndarray, scene_pts: np.ndarra
     within ``max_offset`` of its tangent plane. A part posed on a larger face of another
     one has the face going on all around it; a part really there has its edges (Aldoma
     et al. 2012's clutter cue). Each scene point in the model's box grown by ``radius``
-    asks the model's KD-tree for its nearest model point."""
+    looks for its nearest model point in a grid of them (``grid.py``)."""
     if not len(points) or not len(scene_pts):
         return 0
     low, high = points.min(0) - radius, points.max(0) + radius
     near_box = np.flatnonzero(((scene_pts >= low) & (scene_pts <= high)).all(1))
     if not len(near_box):
         return 0
-    dist, nearest = cKDTree(points).query(scene_pts[near_box], distance_upper_bound=radius)
-    beyond = np.isfinite(dist) & (dist >= inlier)
+    nearest = _nearest_model_points(points, scene_pts[near_box], radius)
+    found = nearest >= 0
+    dist = np.full(len(near_box), np.inf)
+    dist[found] = np.linalg.norm(scene_pts[near_box[found]] - points[nearest[found]], axis=1)
+    beyond = found & (dist >= inlier)
     idx, nearest = near_box[beyond], nearest[beyond]
     along = np.einsum("ij,ij->i", scene_normals[idx], normals[nearest]) > \
         np.cos(np.radians(max_angle))
@@ -134,17 +137,29 @@ def surface_beyond(points: np.ndarray, normals: np.ndarray, scene_pts: np.ndarra
     return int((along & (offset < max_offset)).sum())
 
 
+def _nearest_model_points(points: np.ndarray, queries: np.ndarray, radius: float
+                          ) -> np.ndarray:
+    """(Q,) the row of points (M, 3) nearest each query (Q, 3) within ``radius``; −1: none."""
+    from cells.recognition.grid import build_grid, nearest_within
+    lo, cell, dims, starts, order = build_grid(points, radius)
+    partner = np.empty(len(queries), np.int64)
+    nearest_within(np.ascontiguousarray(queries, np.float64), points[order], starts, lo, cell,
+                   dims, radius, partner)
+    return np.where(partner >= 0, order[np.maximum(partner, 0)], -1)
+
+
 def select(hyps: list[Hypothesis], min_score: float, min_explained: int,
            max_overlap: float) -> list[Hypothesis]:
     """Greedy choice of consistent hypotheses, best score first."""
     chosen: list[Hypothesis] = []
-    taken: set[int] = set()
+    known = [h.explained for h in hyps if h.explained is not None and len(h.explained)]
+    taken = np.zeros(max((int(e.max()) + 1 for e in known), default=0), bool)
     for h in sorted(hyps, key=lambda h: -h.score):
         if h.score < min_score or h.explained is None or len(h.explained) < min_explained:
             continue
-        shared = sum(1 for i in h.explained.tolist() if i in taken)
+        shared = int(np.count_nonzero(taken[h.explained]))
         if shared > max_overlap * len(h.explained):
             continue
         chosen.append(h)
-        taken.update(h.explained.tolist())
+        taken[h.explained] = True
     return chosen

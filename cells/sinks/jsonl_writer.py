@@ -7,9 +7,9 @@ from typing import Any, TextIO
 
 from pydantic import Field, field_validator
 
-from graphkit.jsonable import to_jsonable
 from cells.sinks.paths import check_prefix
 from graphkit import Cell, Input, Params
+from graphkit.jsonable import to_jsonable
 
 
 class JsonLinesWriter(Cell):

@@ -36,13 +36,30 @@ def test_features_are_the_verification_counts_and_their_shares():
 
 def test_right_poses_are_more_probable_on_a_bin_it_was_not_trained_on(trained):
     model, _ = trained
-    x, y = acceptance.training_data(acceptance.AcceptanceSettings(scenes=2, seed=6100))
+    samples = acceptance.training_data(acceptance.AcceptanceSettings(scenes=2, seed=6100))
+    x, y = np.concatenate([s.x for s in samples]), np.concatenate([s.y for s in samples])
     assert y.any() and (~y).any()
-    prob = model.predict_proba(x)[:, 1]
-    assert prob[y].mean() > prob[~y].mean() + 0.3
-    # the trees tell them apart better than the score alone (ROC AUC)
     from sklearn.metrics import roc_auc_score
-    assert roc_auc_score(y, prob) > roc_auc_score(y, x[:, 0]) - 0.02
+    first = model.first.predict_proba(x)[:, 1]
+    both = np.concatenate([model.second.predict_proba(acceptance.second_stage_features(
+        s.x, model.first.predict_proba(s.x)[:, 1], s.models, s.colours, s.explained,
+        model.reference))[:, 1] for s in samples])
+    for prob in (first, both):
+        assert prob[y].mean() > prob[~y].mean() + 0.3
+        # the trees tell them apart better than the score alone (ROC AUC)
+        assert roc_auc_score(y, prob) > roc_auc_score(y, x[:, 0]) - 0.02
+
+
+def test_hypotheses_without_colour_get_the_first_stage_alone(trained):
+    model, _ = trained
+    hyps = [Hypothesis("part", np.eye(4), score=s, explained=np.arange(60), visible=100)
+            for s in (0.3, 0.8)]
+    first = model.first.predict_proba(acceptance.hypothesis_features(hyps))[:, 1]
+    assert np.array_equal(acceptance.probabilities(model, hyps), first)
+    for h, c in zip(hyps, ([0.5, 0.3, 0.2], [0.2, 0.3, 0.5])):
+        h.colour = np.array(c)
+    assert acceptance.probabilities(model, hyps).shape == (2,)
+    assert acceptance.probabilities(model, []).shape == (0,)
 
 
 def test_the_model_is_cached_and_not_trained_again(trained, monkeypatch):

@@ -28,8 +28,11 @@ def _kernel_and_expanded_count(max_entries: int, peaks: int
     s_align = ppf._align(scene[refs], normals[refs])
     width = len(table.points) * bins
     nb = ppf._angle_bins(table.angle_step)
-    shuffle = np.random.default_rng(1).permutation(len(r_row))  # any pair order
-    cells, votes = ppf._vote_peaks(r_row[shuffle], partner[shuffle], refs, scene, normals,
+    # the pairs grouped by reference, in any order within each
+    shuffle = np.random.default_rng(1).permutation(len(r_row))
+    grouped = shuffle[np.argsort(r_row[shuffle], kind="stable")]
+    first = np.concatenate([[0], np.cumsum(np.bincount(r_row, minlength=len(refs)))])
+    cells, votes = ppf._vote_peaks(first, partner[grouped], refs, scene, normals,
                                    s_align, table.starts, table.ref, table.alpha,
                                    table.weight, table.dist_step, table.angle_step,
                                    table.dist_bins, nb, np.cos(table.min_normal_angle),
@@ -96,3 +99,29 @@ def test_voting_on_threads_gives_the_same_candidates_in_the_same_order():
     spread = ppf.vote(*args, chunk=16, threads=3)
     assert len(refs) > 3 * 16 and len(alone[0]) == len(refs)
     assert np.array_equal(alone[0], spread[0]) and np.array_equal(alone[1], spread[1])
+
+
+def test_the_pair_search_finds_every_point_in_reach_and_gates_by_colour():
+    """The grid search's partners of each reference are the KD-tree's points within
+    reach; with colours, those of unlike chromaticity are left out, unknown ones kept."""
+    from cells.recognition.grid import build_grid
+    rng = np.random.default_rng(3)
+    points = rng.uniform(-0.1, 0.1, (3000, 3)) * [2, 1.5, 0.5]
+    refs = np.arange(0, len(points), 9)
+    reach = 0.04
+    tree = cKDTree(points)
+    none = np.zeros((0, 3))
+    first, partner = ppf._pairs_in_reach(points, refs, reach, *build_grid(points, reach),
+                                         none, np.inf)
+    for r, i in enumerate(refs):
+        assert sorted(partner[first[r]:first[r + 1]]) == sorted(
+            tree.query_ball_point(points[i], reach))
+    chroma = rng.dirichlet([5, 5, 5], len(points))
+    chroma[::7] = np.nan
+    first, partner = ppf._pairs_in_reach(points, refs, reach, *build_grid(points, reach),
+                                         chroma, 0.1)
+    for r, i in enumerate(refs[:40]):
+        near = np.array(tree.query_ball_point(points[i], reach))
+        with np.errstate(invalid="ignore"):
+            unlike = np.abs(chroma[near] - chroma[i]).sum(axis=1) > 0.1
+        assert sorted(partner[first[r]:first[r + 1]]) == sorted(near[~unlike])
