@@ -365,9 +365,9 @@ class PPFPoses(Cell):
                                    "chromaticities differ by more (L1) span two objects "
                                    "and are not voted (cells/recognition/colour.py; 0: "
                                    "every pair, as without colour).")
-        hypotheses: int = Field(300, ge=1, description="Pose clusters per model, "
+        hypotheses: int = Field(250, ge=1, description="Pose clusters per model, "
                                 "screened by a coarse score on the depth image.")
-        refine_top: int = Field(120, ge=1, description="Hypotheses (best coarse score "
+        refine_top: int = Field(100, ge=1, description="Hypotheses (best coarse score "
                                 "first, over all models) refined by ICP and scored again.")
         screen_overlap: float = Field(0.5, ge=0, le=1, description="A coarse hypothesis "
                                       "sharing more of its explained points with a better "
@@ -389,14 +389,18 @@ class PPFPoses(Cell):
                                        "probability of a right pose ('learned').")
         consider_from: float = Field(0.3, description="Score from which the clutter cue "
                                      "is computed for the learned acceptance.")
+        cues_from: float = Field(0.2, description="Score from which the silhouette cues "
+                                 "are computed for the learned acceptance (below, they are "
+                                 "unknown to it: a third of the refined hypotheses, few "
+                                 "of them right).")
         association: Literal["projective", "nearest"] = Field(
             "projective", description="Partners of the batched point-to-plane steps: "
             "the scene point at each model point's pixel ('projective', with the depth "
             "image), or the nearest one (a KD-tree query).")
         threads: int = Field(0, ge=0, description="Threads for voting, the batched "
-                             "steps' KD-tree queries, the final ICP and the silhouette "
-                             "cues (0: OMP_NUM_THREADS when set, else all cores); results "
-                             "do not depend on it.")
+                             "steps' KD-tree queries and the final ICP (0: "
+                             "OMP_NUM_THREADS when set, else all cores); results do not "
+                             "depend on it.")
 
     def start(self) -> None:
         self._acceptance = None
@@ -473,15 +477,17 @@ class PPFPoses(Cell):
         refined = refined_hypotheses(distinct[:p.refine_top], models, scene, scene_n, tree,
                                      depth, intr, p, clutter_from, threads)
         if p.acceptance == "learned" and depth is not None and intr is not None:
-            from cells.parallel import thread_map
             from cells.recognition.silhouette import silhouette_cues
 
             def cues(h: Hypothesis) -> np.ndarray:
                 model = models.by_name(h.model)
                 return silhouette_cues(model.points, model.normals, h.pose, depth, intr,
                                        p.inlier)
-            for h, c in zip(refined, thread_map(cues, refined, threads)):
-                h.cues = c
+            # on one thread: the cues are many small numpy and ndimage steps, slower
+            # on two that contend for the GIL (100 against 145 ms per frame)
+            for h in refined:
+                if h.score >= p.cues_from:
+                    h.cues = cues(h)
         if chroma is not None:
             for h in refined:
                 h.colour = region_colour(chroma, h.explained)
