@@ -105,14 +105,16 @@ def second_stage_features(x: np.ndarray, first: np.ndarray, models: list[str],
                                                     reference)])
 
 
-def probabilities(acceptance: Acceptance, hyps: list[Hypothesis]) -> np.ndarray:
-    """(N,) probability that each hypothesis (all of one scene) is a right pose."""
+def probabilities(acceptance: Acceptance, hyps: list[Hypothesis],
+                  colour: bool = True) -> np.ndarray:
+    """(N,) probability that each hypothesis (all of one scene) is a right pose: the
+    second stage's, or the first's alone without ``colour`` or any known colour."""
     if not hyps:
         return np.zeros(0)
     x = hypothesis_features(hyps)
     first = acceptance.first.predict_proba(x)[:, 1]
     colours = hypothesis_colours(hyps)
-    if not np.isfinite(colours).all(axis=1).any():
+    if not colour or not np.isfinite(colours).all(axis=1).any():
         return first
     return acceptance.second.predict_proba(second_stage_features(
         x, first, [h.model for h in hyps], colours, [h.explained for h in hyps],

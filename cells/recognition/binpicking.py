@@ -387,6 +387,10 @@ class PPFPoses(Cell):
             "cached); 'score': the score above min_score.")
         min_probability: float = Field(0.4, ge=0, le=1, description="Smallest accepted "
                                        "probability of a right pose ('learned').")
+        colour_consistency: bool = Field(True, description="The learned acceptance also "
+                                         "weighs how each hypothesis' colour agrees with "
+                                         "the scene's confident ones (parts of one model "
+                                         "look alike); off where they do not.")
         consider_from: float = Field(0.3, description="Score from which the clutter cue "
                                      "is computed for the learned acceptance.")
         cues_from: float = Field(0.2, description="Score from which the silhouette cues "
@@ -417,7 +421,8 @@ class PPFPoses(Cell):
         from cells.recognition.acceptance import probabilities
         if getattr(self, "_acceptance", None) is None:
             self.start()
-        for h, prob in zip(hyps, probabilities(self._acceptance, hyps)):
+        for h, prob in zip(hyps, probabilities(self._acceptance, hyps,
+                                               p.colour_consistency)):
             h.score = float(prob)
         chosen = select(hyps, p.min_probability, p.min_explained, p.max_overlap)
         return {"detections": [Detection(h.model, h.pose, h.score) for h in chosen]}

@@ -59,6 +59,7 @@ def test_hypotheses_without_colour_get_the_first_stage_alone(trained):
     for h, c in zip(hyps, ([0.5, 0.3, 0.2], [0.2, 0.3, 0.5])):
         h.colour = np.array(c)
     assert acceptance.probabilities(model, hyps).shape == (2,)
+    assert np.array_equal(acceptance.probabilities(model, hyps, colour=False), first)
     assert acceptance.probabilities(model, []).shape == (0,)
 
 
