@@ -22,14 +22,20 @@ FEATURES_DOC = "scene points, normals and keypoint indices (descriptors once des
 MODEL_FEATURES_DOC = "model name -> the same for each model"
 
 
-def scene_arrays(cloud: PointCloud) -> tuple[np.ndarray, np.ndarray]:
-    """The finite points with finite normals of a cloud, (N, 3) float64 each."""
+def scene_rows(cloud: PointCloud) -> np.ndarray:
+    """bool (rows · cols,): the points of a cloud with a finite point and normal."""
     if cloud.normals is None:
         raise ValueError("the cloud has no normals: put a Normals cell before this one")
-    pts = cloud.points.reshape(-1, 3)
-    nrm = cloud.normals.reshape(-1, 3)
-    ok = np.isfinite(pts).all(axis=1) & np.isfinite(nrm).all(axis=1)
-    return pts[ok].astype(np.float64), nrm[ok].astype(np.float64)
+    return (np.isfinite(cloud.points.reshape(-1, 3)).all(axis=1)
+            & np.isfinite(cloud.normals.reshape(-1, 3)).all(axis=1))
+
+
+def scene_arrays(cloud: PointCloud) -> tuple[np.ndarray, np.ndarray]:
+    """The finite points with finite normals of a cloud (``scene_rows``), (N, 3) float64
+    each."""
+    ok = scene_rows(cloud)
+    return (cloud.points.reshape(-1, 3)[ok].astype(np.float64),
+            cloud.normals.reshape(-1, 3)[ok].astype(np.float64))
 
 
 class KeypointCell(Cell):

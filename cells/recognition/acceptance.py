@@ -159,23 +159,23 @@ def train(settings: AcceptanceSettings = AcceptanceSettings()) -> Acceptance:
     """Fit both stages on freshly simulated bins (a few minutes)."""
     samples = training_data(settings)
 
-    def fit(part: list[SceneSamples], second: list[np.ndarray] | None = None) -> Any:
-        x = np.concatenate(second if second is not None else [s.x for s in part])
-        return cached.fit_trees(x, np.concatenate([s.y for s in part]),
+    def fit(xs: list[np.ndarray], part: list[SceneSamples]) -> Any:
+        return cached.fit_trees(np.concatenate(xs), np.concatenate([s.y for s in part]),
                                 settings.iterations, settings.leaves,
                                 settings.learning_rate)
 
     # first-stage probabilities of each bin from trees fitted on the other folds
     held_out: list[np.ndarray] = [np.zeros(0)] * len(samples)
     for fold in range(settings.folds):
-        trees = fit([s for i, s in enumerate(samples) if i % settings.folds != fold])
+        rest = [s for i, s in enumerate(samples) if i % settings.folds != fold]
+        trees = fit([s.x for s in rest], rest)
         for i in range(fold, len(samples), settings.folds):
-            held_out[i] = trees.predict_proba(samples[i].x)[:, 1] if len(samples[i].y) \
-                else np.zeros(0)
-    second = fit(samples, [second_stage_features(s.x, p, s.models, s.colours, s.explained,
-                                                 settings.reference)
-                           for s, p in zip(samples, held_out)])
-    return Acceptance(fit(samples), second, settings.reference)
+            if len(samples[i].y):
+                held_out[i] = trees.predict_proba(samples[i].x)[:, 1]
+    second = fit([second_stage_features(s.x, p, s.models, s.colours, s.explained,
+                                        settings.reference)
+                  for s, p in zip(samples, held_out)], samples)
+    return Acceptance(fit([s.x for s in samples], samples), second, settings.reference)
 
 
 _SOURCES = ("model_cache.py", "recognition/acceptance.py", "recognition/binpicking.py",

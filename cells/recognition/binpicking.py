@@ -493,8 +493,8 @@ class PPFPoses(Cell):
             for h in refined:
                 if h.score >= p.cues_from:
                     h.cues = cues(h)
-        if chroma is not None:
-            for h in refined:
+        if chroma is not None and p.acceptance == "learned" and p.colour_consistency:
+            for h in refined:  # for the acceptance's second stage alone
                 h.colour = region_colour(chroma, h.explained)
         return refined
 

@@ -45,12 +45,10 @@ def chromaticity(colors: np.ndarray) -> np.ndarray:
 def scene_chromaticity(cloud: PointCloud) -> np.ndarray | None:
     """(N, 3) chromaticity of the points ``features.local_cells.scene_arrays`` keeps
     (finite point and normal), or None when the cloud has no colours."""
+    from cells.features.local_cells import scene_rows
     if cloud.colors is None or cloud.normals is None:
         return None
-    pts = cloud.points.reshape(-1, 3)
-    nrm = cloud.normals.reshape(-1, 3)
-    ok = np.isfinite(pts).all(axis=1) & np.isfinite(nrm).all(axis=1)
-    return chromaticity(cloud.colors.reshape(-1, 3)[ok])
+    return chromaticity(cloud.colors.reshape(-1, 3)[scene_rows(cloud)])
 
 
 def region_colour(chroma: np.ndarray, index: np.ndarray | None) -> np.ndarray:
