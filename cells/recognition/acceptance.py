@@ -44,7 +44,7 @@ GRAPH = Path(__file__).resolve().parents[2] / "graphs" / "bin_picking_ppf.yaml"
 class AcceptanceSettings:
     """What the acceptance is trained on and how (part of the cache key)."""
 
-    scenes: int = 90
+    scenes: int = 180
     seed: int = TRAIN_SEED
     iterations: int = 200
     leaves: int = 15

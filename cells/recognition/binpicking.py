@@ -367,7 +367,12 @@ class PPFPoses(Cell):
                                    "every pair, as without colour).")
         hypotheses: int = Field(250, ge=1, description="Pose clusters per model, "
                                 "screened by a coarse score on the depth image.")
-        refine_top: int = Field(100, ge=1, description="Hypotheses (best coarse score "
+        spread: float = Field(0.3, ge=0, description="Pose clusters are spread over "
+                              "the scene: those that no better one puts the model within "
+                              "this share of its diameter of come first, so objects "
+                              "that few pairs see get some (0: most votes first; "
+                              "ppf.cluster_poses).")
+        refine_top: int = Field(150, ge=1, description="Hypotheses (best coarse score "
                                 "first, over all models) refined by ICP and scored again.")
         screen_overlap: float = Field(0.5, ge=0, le=1, description="A coarse hypothesis "
                                       "sharing more of its explained points with a better "
@@ -432,7 +437,6 @@ class PPFPoses(Cell):
         """The refined, scored hypotheses the acceptance weighs (camera frame)."""
         from cells.features.local_cells import scene_arrays
         from cells.parallel import thread_count
-        from cells.recognition import ppf
         from cells.recognition.batch import ProjectiveAssociation, scene_mask
         from cells.recognition.colour import region_colour, scene_chromaticity
         p = self.params
@@ -445,36 +449,13 @@ class PPFPoses(Cell):
         tree = cKDTree(scene)
         depth = frame.depth if frame is not None else None
         intr = frame.intrinsics if frame is not None else None
-        angle = np.radians(p.angle_step)
         mask = association = None
         if depth is not None and intr is not None:
             mask = scene_mask(scene, intr, depth.shape)
             if p.association == "projective":
                 association = ProjectiveAssociation(scene, intr, depth.shape)
-        coarse: list[Hypothesis] = []
-        for model in models:
-            step = p.sampling * model.diameter
-            recipe = {"ppf": "PPFPoses", "sampling": p.sampling}
-
-            def build(model: Any = model, step: float = step) -> dict[str, np.ndarray]:
-                from cells.features.keypoints import uniform_keypoints
-                return {"index": uniform_keypoints(model.points, step)}
-
-            sub = models.cached(model.name, recipe, build)["index"]
-            table = self._table(model.name, models, model.points[sub], model.normals[sub],
-                                step, angle, np.radians(p.min_normal_angle),
-                                p.max_key_entries)
-            s_idx = _thin(scene, step)
-            refs = np.arange(0, len(s_idx), p.ref_stride)
-            poses, votes = ppf.vote(table, scene[s_idx], scene_n[s_idx], refs,
-                                    model.diameter, threads=threads,
-                                    chroma=None if chroma is None else chroma[s_idx],
-                                    max_chroma_difference=gate)
-            clusters = np.array(ppf.cluster_poses(poses, votes, 0.1 * model.diameter,
-                                                  np.radians(15), p.hypotheses,
-                                                  average=True)).reshape(-1, 4, 4)
-            coarse += self._screen(model, clusters, scene, scene_n, tree, depth, intr,
-                                   mask, threads, association)
+        coarse = self._candidates(models, scene, scene_n, chroma, gate, tree, depth, intr,
+                                  mask, threads, association)
         # the best of each group of near-duplicates (clusters of neighbouring references
         # land on the same object), so the refined ones are as many objects as can be
         distinct = select(coarse, -np.inf, 1, p.screen_overlap)
@@ -497,6 +478,41 @@ class PPFPoses(Cell):
             for h in refined:  # for the acceptance's second stage alone
                 h.colour = region_colour(chroma, h.explained)
         return refined
+
+    def _candidates(self, models: ModelSet, scene: np.ndarray, scene_n: np.ndarray,
+                    chroma: np.ndarray | None, gate: float, tree: cKDTree,
+                    depth: np.ndarray | None, intr: Any, mask: np.ndarray | None,
+                    threads: int, association: Any) -> list[Hypothesis]:
+        """Every model's pose clusters (``p.hypotheses``), screened."""
+        from cells.recognition import ppf
+        p = self.params
+        angle = np.radians(p.angle_step)
+        coarse: list[Hypothesis] = []
+        for model in models:
+            step = p.sampling * model.diameter
+            recipe = {"ppf": "PPFPoses", "sampling": p.sampling}
+
+            def build(model: Any = model, step: float = step) -> dict[str, np.ndarray]:
+                from cells.features.keypoints import uniform_keypoints
+                return {"index": uniform_keypoints(model.points, step)}
+
+            sub = models.cached(model.name, recipe, build)["index"]
+            table = self._table(model.name, models, model.points[sub], model.normals[sub],
+                                step, angle, np.radians(p.min_normal_angle),
+                                p.max_key_entries)
+            s_idx = _thin(scene, step)
+            refs = np.arange(0, len(s_idx), p.ref_stride)
+            poses, votes = ppf.vote(table, scene[s_idx], scene_n[s_idx], refs,
+                                    model.diameter, threads=threads,
+                                    chroma=None if chroma is None else chroma[s_idx],
+                                    max_chroma_difference=gate)
+            found = np.array(ppf.cluster_poses(
+                poses, votes, 0.1 * model.diameter, np.radians(15), p.hypotheses,
+                average=True, centre=model.points.mean(0), spread=p.spread * model.diameter)
+            ).reshape(-1, 4, 4)
+            coarse += self._screen(model, found, scene, scene_n, tree, depth, intr,
+                                   mask, threads, association)
+        return coarse
 
     def _screen(self, model: Any, poses: np.ndarray, scene: np.ndarray,
                 scene_n: np.ndarray, tree: cKDTree, depth: np.ndarray | None,

@@ -11,10 +11,11 @@ T = T_s⁻¹ R_x(α) T_m, which are clustered and averaged.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numba
 import numpy as np
+from scipy.spatial import cKDTree
 from scipy.spatial.distance import cdist
 
 from cells.recognition.grid import build_grid, cell_range
@@ -95,6 +96,15 @@ class PPFModel:
     starts: np.ndarray | None = None
     dist_bins: int = 0
     weight: np.ndarray | None = None  # (entries,) float32 votes per entry: 1 unless thinned
+    _voting: dict = field(default_factory=dict, repr=False)
+
+    def voting_entries(self, angle_bins: int) -> tuple[np.ndarray, np.ndarray]:
+        """Per table entry, for ``angle_bins`` α bins: its accumulator row's first cell
+        (model reference point · angle_bins) and α_m in bins (kept once computed)."""
+        if angle_bins not in self._voting:
+            self._voting[angle_bins] = ((self.ref * angle_bins).astype(np.int32),
+                                        self.alpha * (angle_bins / (2 * np.pi)))
+        return self._voting[angle_bins]
 
     def lookup(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(first entry, count) of each key."""
@@ -188,8 +198,9 @@ def _vote_chunk(model: PPFModel, scene_pts: np.ndarray, scene_nrm: np.ndarray,
                                      chroma, max_chroma_difference)
     s_align = _align(scene_pts[refs], scene_nrm[refs])
     k = min(peaks, len(model.points) * angle_bins)
+    row_start, alpha_bins = model.voting_entries(angle_bins)
     cells, votes = _vote_peaks(first, partner, refs, scene_pts, scene_nrm, s_align,
-                               model.starts, model.ref, model.alpha, model.weight,
+                               model.starts, row_start, alpha_bins, model.weight,
                                model.dist_step, model.angle_step, model.dist_bins,
                                _angle_bins(model.angle_step), np.cos(model.min_normal_angle),
                                angle_bins, len(model.points), k)
@@ -262,7 +273,7 @@ def _pairs_in_reach(points: np.ndarray, refs: np.ndarray, reach: float, lo: np.n
 @numba.njit(cache=True, nogil=True)
 def _vote_peaks(first: np.ndarray, partner: np.ndarray, refs: np.ndarray,
                 scene_pts: np.ndarray, scene_nrm: np.ndarray, s_align: np.ndarray,
-                starts: np.ndarray, m_ref: np.ndarray, m_alpha: np.ndarray,
+                starts: np.ndarray, m_row: np.ndarray, m_alpha_bins: np.ndarray,
                 m_weight: np.ndarray, dist_step: float, angle_step: float,
                 dist_bins: int, nb: int, max_cos: float, angle_bins: int,
                 model_points: int, peaks: int) -> tuple[np.ndarray, np.ndarray]:
@@ -274,8 +285,9 @@ def _vote_peaks(first: np.ndarray, partner: np.ndarray, refs: np.ndarray,
     Each pair whose normals differ enough (cosine at most ``max_cos``) is described as
     ``_angles`` and ``_key`` do, looked up in the model table, and adds each matching
     entry's weight ``m_weight`` (1 unless the table is thinned) to (model reference point,
-    α = α_m − α_s, ``_alpha``). The pairs are taken reference by reference into one
-    accumulator row (model_points · angle_bins) that stays in cache, with none of the
+    α = α_m − α_s, ``_alpha``): ``m_row`` is the entry's reference point · angle_bins,
+    ``m_alpha_bins`` its α_m in bins (``PPFModel.voting_entries``). The pairs are taken
+    reference by reference into one accumulator row (model_points · angle_bins) that stays in cache, with none of the
     per-pair arrays (millions per scene) the same steps in numpy allocate; for one peak
     the row's running best is kept as it fills, with no scan of the row."""
     n_refs = len(refs)
@@ -284,6 +296,8 @@ def _vote_peaks(first: np.ndarray, partner: np.ndarray, refs: np.ndarray,
     votes = np.zeros((n_refs, peaks), np.float32)
     acc = np.zeros(width, np.float32)
     per_radian = angle_bins / (2 * np.pi)
+    # the α bins summed below lie in [0, 3 · angle_bins]: their remainders, looked up
+    wrap = np.arange(4 * angle_bins) % angle_bins
     top, top_cell = np.float32(0), 0  # the row's peak so far (peaks == 1)
     for r in range(n_refs):
         i = refs[r]
@@ -320,8 +334,7 @@ def _vote_peaks(first: np.ndarray, partner: np.ndarray, refs: np.ndarray,
             # α bin of α_m − α_s, a turn added so the sum is positive and truncates down
             a_s = (3 * np.pi - np.arctan2(-z, y)) * per_radian
             for e in range(lo, hi):
-                b = np.int64(m_alpha[e] * per_radian + a_s)
-                c = m_ref[e] * angle_bins + b % angle_bins
+                c = m_row[e] + wrap[np.int64(m_alpha_bins[e] + a_s)]
                 acc[c] += m_weight[e]
                 # votes only grow: the running best is the row's peak at the end
                 if acc[c] > top or (acc[c] == top and c < top_cell):
@@ -342,12 +355,21 @@ def _vote_peaks(first: np.ndarray, partner: np.ndarray, refs: np.ndarray,
 
 
 def cluster_poses(poses: np.ndarray, votes: np.ndarray, max_shift: float,
-                  max_angle: float, top: int, average: bool = False) -> list[np.ndarray]:
+                  max_angle: float, top: int, average: bool = False,
+                  centre: np.ndarray | None = None, spread: float = 0.0
+                  ) -> list[np.ndarray]:
     """Greedy clustering of pose candidates (most votes first): each unclustered
     candidate takes every unclustered one within ``max_shift`` (m) and ``max_angle``
     (radians) of it. A cluster's pose is its best member's, or with ``average`` the
     vote-weighted mean of its members (rotation: the nearest rotation to the weighted
-    sum, by SVD), as Drost et al. do. Returns up to ``top`` poses, most votes first."""
+    sum, by SVD), as Drost et al. do. Returns up to ``top`` poses, most votes first.
+
+    With ``spread`` (m) > 0 the ``top`` are spread over the scene: of the 10 · ``top``
+    most voted, the clusters come first that no better one puts the model point
+    ``centre`` (3,) within ``spread`` of, then those with one better such neighbour, and
+    so on (most votes first among equals). A well-seen object gathers hundreds of
+    clusters of nearby poses, each with more votes than the one right pose of an object
+    that few pairs see."""
     if not len(poses):
         return []
     order = np.argsort(-votes, kind="stable")
@@ -367,7 +389,7 @@ def cluster_poses(poses: np.ndarray, votes: np.ndarray, max_shift: float,
         taken |= member
         label[member] = len(leaders)
         leaders.append(i)
-        if len(leaders) >= 4 * top:
+        if len(leaders) >= (40 if spread > 0 else 4) * top:
             break
     n = len(leaders)
     ok = label >= 0
@@ -386,5 +408,11 @@ def cluster_poses(poses: np.ndarray, votes: np.ndarray, max_shift: float,
         several = np.bincount(lab, minlength=n) > 1
         out[several, :3, :3] = (u * fix[:, None, :] @ vt)[several]
         out[several, :3, 3] = t_mean[several]
-    order = np.argsort(-total, kind="stable")[:top]
-    return list(out[order])
+    order = np.argsort(-total, kind="stable")
+    if spread > 0:  # among the 10 · top most voted
+        order = order[:10 * top]
+        at = out[order, :3, :3] @ np.asarray(centre, float) + out[order, :3, 3]
+        pairs = cKDTree(at).query_pairs(spread, output_type="ndarray")
+        better_near = np.bincount(pairs[:, 1], minlength=len(at))  # pairs are (i < j)
+        order = order[np.lexsort((np.arange(len(order)), better_near))]
+    return list(out[order[:top]])

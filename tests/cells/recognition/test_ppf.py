@@ -32,8 +32,9 @@ def _kernel_and_expanded_count(max_entries: int, peaks: int
     shuffle = np.random.default_rng(1).permutation(len(r_row))
     grouped = shuffle[np.argsort(r_row[shuffle], kind="stable")]
     first = np.concatenate([[0], np.cumsum(np.bincount(r_row, minlength=len(refs)))])
+    row_start, alpha_bins = table.voting_entries(bins)
     cells, votes = ppf._vote_peaks(first, partner[grouped], refs, scene, normals,
-                                   s_align, table.starts, table.ref, table.alpha,
+                                   s_align, table.starts, row_start, alpha_bins,
                                    table.weight, table.dist_step, table.angle_step,
                                    table.dist_bins, nb, np.cos(table.min_normal_angle),
                                    bins, len(table.points), peaks)
@@ -125,3 +126,29 @@ def test_the_pair_search_finds_every_point_in_reach_and_gates_by_colour():
         with np.errstate(invalid="ignore"):
             unlike = np.abs(chroma[near] - chroma[i]).sum(axis=1) > 0.1
         assert sorted(partner[first[r]:first[r + 1]]) == sorted(near[~unlike])
+
+
+def _turned(angle: float, shift: np.ndarray) -> np.ndarray:
+    pose = np.eye(4)
+    pose[:2, :2] = [[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]]
+    pose[:3, 3] = shift
+    return pose
+
+
+def test_spread_clusters_give_a_weakly_voted_object_its_turn():
+    """Twenty clusters of rival poses on a well-seen object (turned 30° apart, many votes
+    each) outvote the one pose of an object few pairs see; ranked by votes the top five
+    are all on the first, spread over the scene the second object's pose comes second."""
+    strong = [_turned(np.radians(30 * k), np.array([0.0, 0, 0.5])) for k in range(12)]
+    strong += [_turned(np.radians(30 * k), np.array([0.01, 0, 0.5])) for k in range(8)]
+    weak = _turned(0.3, np.array([0.2, 0, 0.5]))
+    poses = np.array([*strong, weak])
+    votes = np.array([50.0 - k for k in range(20)] + [5.0])
+    args = (poses, votes, 0.005, np.radians(15), 5)
+    by_votes = ppf.cluster_poses(*args)
+    assert not any(np.allclose(p, weak) for p in by_votes)
+    spread = ppf.cluster_poses(*args, centre=np.zeros(3), spread=0.05)
+    assert len(spread) == 5 and np.allclose(spread[0], strong[0])
+    assert np.allclose(spread[1], weak)
+    # after each place's best, the rest in order of votes
+    assert [np.allclose(p, q) for p, q in zip(spread[2:], strong[1:4])] == [True] * 3
