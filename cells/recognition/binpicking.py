@@ -14,7 +14,7 @@ from scipy.spatial import cKDTree
 
 from cells.recognition import correspondence as cg
 from cells.recognition.modelset import Features, ModelSet
-from cells.recognition.verify import Hypothesis, score_hypothesis, select
+from cells.recognition.verify import Hypothesis, distinct, score_hypothesis, select
 from cells.types import Detection, PointCloud, RGBDFrame
 from graphkit import Cell, Input, Output, Params
 
@@ -377,6 +377,11 @@ class PPFPoses(Cell):
         screen_overlap: float = Field(0.5, ge=0, le=1, description="A coarse hypothesis "
                                       "sharing more of its explained points with a better "
                                       "one is a near-duplicate and not refined.")
+        screen_tiers: int = Field(1, ge=1, description="Tiers of near-duplicates: a "
+                                  "coarse hypothesis whose points more than "
+                                  "screen_overlap of are covered by fewer than k better "
+                                  "ones is refined in tier k, after the tiers before "
+                                  "(verify.distinct; 1: one, the best of each group).")
         icp_distance: float = Field(0.008, gt=0, description="ICP correspondence distance, m.")
         icp_iterations: int = Field(8, ge=0, description="ICP iterations (0: none).")
         icp_stride: int = Field(2, ge=1, description="Every n-th camera-facing model "
@@ -457,10 +462,11 @@ class PPFPoses(Cell):
         coarse = self._candidates(models, scene, scene_n, chroma, gate, tree, depth, intr,
                                   mask, threads, association)
         # the best of each group of near-duplicates (clusters of neighbouring references
-        # land on the same object), so the refined ones are as many objects as can be
-        distinct = select(coarse, -np.inf, 1, p.screen_overlap)
+        # land on the same object) first, so the refined ones are as many objects as can
+        # be; then the second best
+        screened = distinct(coarse, p.screen_overlap, p.screen_tiers)
         clutter_from = p.min_score if p.acceptance == "score" else p.consider_from
-        refined = refined_hypotheses(distinct[:p.refine_top], models, scene, scene_n, tree,
+        refined = refined_hypotheses(screened[:p.refine_top], models, scene, scene_n, tree,
                                      depth, intr, p, clutter_from, threads)
         if p.acceptance == "learned" and depth is not None and intr is not None:
             from cells.recognition.silhouette import silhouette_cues

@@ -163,3 +163,27 @@ def select(hyps: list[Hypothesis], min_score: float, min_explained: int,
         chosen.append(h)
         taken[h.explained] = True
     return chosen
+
+
+def distinct(hyps: list[Hypothesis], max_overlap: float, tiers: int = 1
+             ) -> list[Hypothesis]:
+    """Hypotheses that are not near-duplicates of better ones, in ``tiers`` tiers, the
+    first tier first (best score first within each). A hypothesis joins tier k when more
+    than ``max_overlap`` of its explained points are covered by fewer than k of the
+    better hypotheses kept (tier 1 is ``select``'s choice); past the last tier it is
+    dropped. Coarse poses explain sparse samples of a part, so a right pose can find its
+    points covered by the union of a few wrong, better-scored ones on the same part:
+    tier 2 gives it a second chance."""
+    known = [h.explained for h in hyps if h.explained is not None and len(h.explained)]
+    covered = np.zeros(max((int(e.max()) + 1 for e in known), default=0), np.int32)
+    out: list[list[Hypothesis]] = [[] for _ in range(tiers)]
+    for h in sorted(hyps, key=lambda h: -h.score):
+        if h.explained is None or not len(h.explained):
+            continue
+        c = covered[h.explained]
+        for k in range(tiers):
+            if np.count_nonzero(c > k) <= max_overlap * len(h.explained):
+                out[k].append(h)
+                covered[h.explained] += 1
+                break
+    return [h for tier in out for h in tier]
