@@ -377,11 +377,11 @@ class PPFPoses(Cell):
         screen_overlap: float = Field(0.5, ge=0, le=1, description="A coarse hypothesis "
                                       "sharing more of its explained points with a better "
                                       "one is a near-duplicate and not refined.")
-        screen_tiers: int = Field(1, ge=1, description="Tiers of near-duplicates: a "
-                                  "coarse hypothesis whose points more than "
-                                  "screen_overlap of are covered by fewer than k better "
-                                  "ones is refined in tier k, after the tiers before "
-                                  "(verify.distinct; 1: one, the best of each group).")
+        screen_tiers: int = Field(1, ge=1, description="Tiers of the screened: tier k "
+                                  "holds the coarse hypotheses with at most "
+                                  "screen_overlap of their points covered k or more "
+                                  "times by better ones, refined after the tiers before "
+                                  "(verify.distinct; 1: the best of each group alone).")
         icp_distance: float = Field(0.008, gt=0, description="ICP correspondence distance, m.")
         icp_iterations: int = Field(8, ge=0, description="ICP iterations (0: none).")
         icp_stride: int = Field(2, ge=1, description="Every n-th camera-facing model "
@@ -463,7 +463,7 @@ class PPFPoses(Cell):
                                   mask, threads, association)
         # the best of each group of near-duplicates (clusters of neighbouring references
         # land on the same object) first, so the refined ones are as many objects as can
-        # be; then the second best
+        # be; then the further tiers
         screened = distinct(coarse, p.screen_overlap, p.screen_tiers)
         clutter_from = p.min_score if p.acceptance == "score" else p.consider_from
         refined = refined_hypotheses(screened[:p.refine_top], models, scene, scene_n, tree,

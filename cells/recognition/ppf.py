@@ -287,9 +287,10 @@ def _vote_peaks(first: np.ndarray, partner: np.ndarray, refs: np.ndarray,
     entry's weight ``m_weight`` (1 unless the table is thinned) to (model reference point,
     α = α_m − α_s, ``_alpha``): ``m_row`` is the entry's reference point · angle_bins,
     ``m_alpha_bins`` its α_m in bins (``PPFModel.voting_entries``). The pairs are taken
-    reference by reference into one accumulator row (model_points · angle_bins) that stays in cache, with none of the
-    per-pair arrays (millions per scene) the same steps in numpy allocate; for one peak
-    the row's running best is kept as it fills, with no scan of the row."""
+    reference by reference into one accumulator row (model_points · angle_bins) that
+    stays in cache, with none of the per-pair arrays (millions per scene) the same steps
+    in numpy allocate; for one peak the row's running best is kept as it fills, with no
+    scan of the row."""
     n_refs = len(refs)
     width = model_points * angle_bins
     cells = np.zeros((n_refs, peaks), np.int64)
@@ -366,7 +367,7 @@ def cluster_poses(poses: np.ndarray, votes: np.ndarray, max_shift: float,
 
     With ``spread`` (m) > 0 the ``top`` are spread over the scene: of the 10 · ``top``
     most voted, the clusters come first that no better one puts the model point
-    ``centre`` (3,) within ``spread`` of, then those with one better such neighbour, and
+    ``centre`` (3,; default the model's origin) within ``spread`` of, then those with one better such neighbour, and
     so on (most votes first among equals). A well-seen object gathers hundreds of
     clusters of nearby poses, each with more votes than the one right pose of an object
     that few pairs see."""
@@ -411,7 +412,8 @@ def cluster_poses(poses: np.ndarray, votes: np.ndarray, max_shift: float,
     order = np.argsort(-total, kind="stable")
     if spread > 0:  # among the 10 · top most voted
         order = order[:10 * top]
-        at = out[order, :3, :3] @ np.asarray(centre, float) + out[order, :3, 3]
+        point = np.zeros(3) if centre is None else np.asarray(centre, float)
+        at = out[order, :3, :3] @ point + out[order, :3, 3]
         pairs = cKDTree(at).query_pairs(spread, output_type="ndarray")
         better_near = np.bincount(pairs[:, 1], minlength=len(at))  # pairs are (i < j)
         order = order[np.lexsort((np.arange(len(order)), better_near))]

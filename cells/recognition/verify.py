@@ -168,12 +168,13 @@ def select(hyps: list[Hypothesis], min_score: float, min_explained: int,
 def distinct(hyps: list[Hypothesis], max_overlap: float, tiers: int = 1
              ) -> list[Hypothesis]:
     """Hypotheses that are not near-duplicates of better ones, in ``tiers`` tiers, the
-    first tier first (best score first within each). A hypothesis joins tier k when more
-    than ``max_overlap`` of its explained points are covered by fewer than k of the
-    better hypotheses kept (tier 1 is ``select``'s choice); past the last tier it is
-    dropped. Coarse poses explain sparse samples of a part, so a right pose can find its
-    points covered by the union of a few wrong, better-scored ones on the same part:
-    tier 2 gives it a second chance."""
+    first tier first (best score first within each). Taken best score first, a
+    hypothesis joins tier k, the first in which at most ``max_overlap`` of its explained
+    points are each covered by k or more of the better ones kept (tier 1 is ``select``'s
+    choice); past the last tier it is dropped. Coarse poses explain sparse samples of a
+    part, so a right pose can find its points covered by the union of a few wrong,
+    better-scored ones on the same part: tier 2 gives it a second chance.
+    """
     known = [h.explained for h in hyps if h.explained is not None and len(h.explained)]
     covered = np.zeros(max((int(e.max()) + 1 for e in known), default=0), np.int32)
     out: list[list[Hypothesis]] = [[] for _ in range(tiers)]
