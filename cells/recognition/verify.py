@@ -150,19 +150,12 @@ def _nearest_model_points(points: np.ndarray, queries: np.ndarray, radius: float
 
 def select(hyps: list[Hypothesis], min_score: float, min_explained: int,
            max_overlap: float) -> list[Hypothesis]:
-    """Greedy choice of consistent hypotheses, best score first."""
-    chosen: list[Hypothesis] = []
-    known = [h.explained for h in hyps if h.explained is not None and len(h.explained)]
-    taken = np.zeros(max((int(e.max()) + 1 for e in known), default=0), bool)
-    for h in sorted(hyps, key=lambda h: -h.score):
-        if h.score < min_score or h.explained is None or len(h.explained) < min_explained:
-            continue
-        shared = int(np.count_nonzero(taken[h.explained]))
-        if shared > max_overlap * len(h.explained):
-            continue
-        chosen.append(h)
-        taken[h.explained] = True
-    return chosen
+    """Greedy choice of consistent hypotheses, best score first: of those scoring at
+    least ``min_score`` and explaining at least ``min_explained`` scene points, each that
+    shares at most ``max_overlap`` of its points with the ones chosen before
+    (``distinct``'s first tier)."""
+    return distinct([h for h in hyps if not h.score < min_score and h.explained is not None
+                     and len(h.explained) >= max(min_explained, 1)], max_overlap)
 
 
 def distinct(hyps: list[Hypothesis], max_overlap: float, tiers: int = 1
