@@ -382,6 +382,13 @@ class PPFPoses(Cell):
                                   "screen_overlap of their points covered k or more "
                                   "times by better ones, refined after the tiers before "
                                   "(verify.distinct; 1: the best of each group alone).")
+        flat_faces: bool = Field(True, description="Also pose each model by laying one "
+                                 "of its planar faces on a scene patch that shows it "
+                                 "whole: a part lying flat shows one plane, which the "
+                                 "voting leaves out (cells/recognition/planar.py).")
+        flat_radius: float = Field(0.0045, gt=0, description="Neighbour distance of the "
+                                   "planar patches' region growing, m (1.5 × the "
+                                   "scene's voxel).")
         icp_distance: float = Field(0.008, gt=0, description="ICP correspondence distance, m.")
         icp_iterations: int = Field(8, ge=0, description="ICP iterations (0: none).")
         icp_stride: int = Field(2, ge=1, description="Every n-th camera-facing model "
@@ -490,9 +497,11 @@ class PPFPoses(Cell):
                     depth: np.ndarray | None, intr: Any, mask: np.ndarray | None,
                     threads: int, association: Any) -> list[Hypothesis]:
         """Every model's pose clusters (``p.hypotheses``), screened."""
-        from cells.recognition import ppf
+        from cells.recognition import planar, ppf
         p = self.params
         angle = np.radians(p.angle_step)
+        patches = planar.planar_patches(scene, scene_n, p.flat_radius) if p.flat_faces \
+            else []
         coarse: list[Hypothesis] = []
         for model in models:
             step = p.sampling * model.diameter
@@ -516,6 +525,9 @@ class PPFPoses(Cell):
                 poses, votes, 0.1 * model.diameter, np.radians(15), p.hypotheses,
                 average=True, centre=model.points.mean(0), spread=p.spread * model.diameter)
             ).reshape(-1, 4, 4)
+            if patches:
+                faces = self._faces(model, models, p.flat_radius)
+                found = np.concatenate([found, planar.flat_hypotheses(faces, patches)])
             coarse += self._screen(model, found, scene, scene_n, tree, depth, intr,
                                    mask, threads, association)
         return coarse
@@ -549,6 +561,17 @@ class PPFPoses(Cell):
             pixels = [b if k else a for a, b, k in zip(pixels, pixels2, better)]
         return [Hypothesis(model.name, pose, float(s), explained=e)
                 for pose, s, e in zip(poses, score, pixels)]
+
+    @staticmethod
+    def _faces(model: Any, models: ModelSet, radius: float) -> list[Any]:
+        """The model's planar faces (``planar.planar_patches``), kept with the models."""
+        from cells.recognition.planar import planar_patches
+        key = (model.name, "planar-faces", radius)
+        faces = models.memory.get(key)  # type: ignore[call-overload]
+        if faces is None:
+            faces = planar_patches(model.points, model.normals, radius, min_points=30)
+            models.memory[key] = faces  # type: ignore[index]
+        return faces
 
     def _table(self, name: str, models: ModelSet, pts: np.ndarray, nrm: np.ndarray,
                step: float, angle: float, min_normal: float, max_entries: int = 0) -> Any:

@@ -1,0 +1,112 @@
+"""Pose hypotheses of flat-lying parts from their one visible face.
+
+A flat part lying on the bin floor or on another part's face shows the sensor one plane:
+its sides are a few millimetres tall, removed with the floor or blurred into the face's
+normals. Point-pair voting leaves pairs of near-parallel normals out (they match every
+face alike), so such a part gets no votes at all — the most visible parts of a bin were
+the ones most often missed. Here the face itself gives the pose: the scene is cut into
+planar patches, each model into its planar faces (the same region growing on both), and
+a patch as large as a face — one seen whole — poses the model with that face's normal on
+the patch's normal, its centroid on the patch's centroid and its principal in-plane axis
+along the patch's (both signs; four turns when the face's axes are nearly equal). The
+poses join the voting's clusters for screening and refinement: centroids of faces cut by
+the normals' blur at their edges are a few millimetres off, which ICP takes up.
+
+This is the planar-patch route to the poses of planar industrial parts, as the boundary
+features of Choi et al. ("Voting-based pose estimation for robotic assembly using a 3D
+sensor", ICRA 2012) are the voting route.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+
+@dataclass(frozen=True)
+class Patch:
+    """A planar region of points: centroid (3,) m, unit normal (3,), in-plane principal
+    axes (2, 3) (largest spread first) and the spreads along them (2,) m (standard
+    deviations), and its point count."""
+
+    centroid: np.ndarray
+    normal: np.ndarray
+    axes: np.ndarray
+    spreads: np.ndarray
+    size: int
+
+
+def planar_patches(points: np.ndarray, normals: np.ndarray, radius: float,
+                   max_angle: float = 10.0, min_points: int = 40,
+                   max_offset: float = 0.002) -> list[Patch]:
+    """Planar patches of points (N, 3) m with unit normals (N, 3): connected regions of
+    neighbours within ``radius`` (m) whose normals differ by less than ``max_angle``
+    degrees, of at least ``min_points`` points, kept when their points lie within
+    ``max_offset`` (m, the RMS distance) of their fitted plane. Normals point as the
+    region's mean normal does."""
+    if len(points) < min_points:
+        return []
+    pairs = cKDTree(points).query_pairs(radius, output_type="ndarray")
+    same = np.einsum("ij,ij->i", normals[pairs[:, 0]], normals[pairs[:, 1]]) > \
+        np.cos(np.radians(max_angle))
+    pairs = pairs[same]
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])),
+                       shape=(len(points), len(points)))
+    _, label = connected_components(graph, directed=False)
+    counts = np.bincount(label)
+    out = []
+    for region in np.flatnonzero(counts >= min_points):
+        idx = np.flatnonzero(label == region)
+        p, n = points[idx], normals[idx].mean(axis=0)
+        centroid = p.mean(axis=0)
+        _, s, vt = np.linalg.svd(p - centroid, full_matrices=False)
+        normal = vt[2] if vt[2] @ n >= 0 else -vt[2]
+        spreads = s / np.sqrt(len(p))
+        if spreads[2] > max_offset:
+            continue
+        out.append(Patch(centroid, normal, vt[:2], spreads[:2], len(idx)))
+    return out
+
+
+def face_poses(patch: Patch, face: Patch, min_ratio: float = 0.6,
+               max_ratio: float = 1.25, round_ratio: float = 1.2) -> np.ndarray:
+    """(K, 4, 4) poses model → scene that lay the model's ``face`` (model frame, outward
+    normal) on the scene's ``patch`` (camera-facing normal): none unless the patch spans
+    ``min_ratio`` to ``max_ratio`` of the face along both axes (the face seen whole); two
+    turns (the axis' two signs), four when the face's spreads differ by less than
+    ``round_ratio``."""
+    ratios = patch.spreads / np.maximum(face.spreads, 1e-9)
+    if not ((ratios >= min_ratio) & (ratios <= max_ratio)).all():
+        return np.zeros((0, 4, 4))
+    turns = (0, np.pi)
+    if face.spreads[0] < round_ratio * face.spreads[1]:
+        turns = (0, np.pi / 2, np.pi, 3 * np.pi / 2)
+    # model frame (face axis 0, axis 1, normal) onto scene frame (patch axis 0 turned,
+    # normal × that, normal): right-handed both
+    model_frame = np.column_stack([face.axes[0], np.cross(face.normal, face.axes[0]),
+                                   face.normal])
+    out = []
+    for turn in turns:
+        a = np.cos(turn) * patch.axes[0] + np.sin(turn) * np.cross(patch.normal,
+                                                                    patch.axes[0])
+        scene_frame = np.column_stack([a, np.cross(patch.normal, a), patch.normal])
+        pose = np.eye(4)
+        pose[:3, :3] = scene_frame @ model_frame.T
+        pose[:3, 3] = patch.centroid - pose[:3, :3] @ face.centroid
+        out.append(pose)
+    return np.array(out)
+
+
+def flat_hypotheses(faces: list[Patch], patches: list[Patch]) -> np.ndarray:
+    """(K, 4, 4) poses model → camera from every model face seen whole by a scene patch
+    that faces the camera (at the origin)."""
+    out = [np.zeros((0, 4, 4))]
+    for patch in patches:
+        facing = patch.normal if patch.normal @ patch.centroid < 0 else -patch.normal
+        seen = Patch(patch.centroid, facing, patch.axes, patch.spreads, patch.size)
+        out += [face_poses(seen, face) for face in faces]
+    return np.concatenate(out)
