@@ -66,17 +66,22 @@ def sample_mesh(mesh: Any, resolution: float, seed: int = 0) -> tuple[np.ndarray
     mesh.compute_triangle_normals()
     pcd = mesh.sample_points_poisson_disk(n, init_factor=3)
     normals = np.asarray(pcd.normals)
-    if len(normals) != len(pcd.points):  # older Open3D: look the faces up
+    if len(normals) != len(pcd.points):  # Open3D 0.20 gives none: look the faces up
         normals = _face_normals(mesh, np.asarray(pcd.points))
     return np.asarray(pcd.points), normals
 
 
 def _face_normals(mesh: Any, points: np.ndarray) -> np.ndarray:
-    from scipy.spatial import cKDTree
-    tri = np.asarray(mesh.triangles)
-    centres = np.asarray(mesh.vertices)[tri].mean(axis=1)
-    _, idx = cKDTree(centres).query(points)
-    return np.asarray(mesh.triangle_normals)[idx]
+    """(N, 3) unit normal of the triangle each point (N, 3) lies on: the closest
+    triangle's (Open3D's RaycastingScene). The nearest triangle *centre* is not it: a box
+    face of two long triangles has a side's centres nearer to many of its points."""
+    from cells.o3d import open3d as o3d
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(mesh))
+    closest = scene.compute_closest_points(
+        o3d.core.Tensor(np.asarray(points, np.float32)))
+    normals = closest["primitive_normals"].numpy().astype(np.float64)
+    return normals / np.linalg.norm(normals, axis=1, keepdims=True)
 
 
 def load_model_file(name: str, path: str | Path, units: str = "m",

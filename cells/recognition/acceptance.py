@@ -181,7 +181,7 @@ def train(settings: AcceptanceSettings = AcceptanceSettings()) -> Acceptance:
 _SOURCES = ("model_cache.py", "recognition/acceptance.py", "recognition/binpicking.py",
             "recognition/batch.py", "recognition/ppf.py", "recognition/verify.py",
             "recognition/silhouette.py", "recognition/grid_icp.py",
-            "recognition/colour.py",
+            "recognition/colour.py", "recognition/planar.py", "models/model.py",
             "evaluation/pose_score.py", "sim/kinect_model.py", "sim/render.py",
             "sim/families.py", "sim/scene.py", "sim/meshes.py",
             "../graphs/bin_picking_ppf.yaml")

@@ -46,8 +46,7 @@ def planar_patches(points: np.ndarray, normals: np.ndarray, radius: float,
     """Planar patches of points (N, 3) m with unit normals (N, 3): connected regions of
     neighbours within ``radius`` (m) whose normals differ by less than ``max_angle``
     degrees, of at least ``min_points`` points, kept when their points lie within
-    ``max_offset`` (m, the RMS distance) of their fitted plane. Normals point as the
-    region's mean normal does."""
+    ``max_offset`` (m) of their fitted plane. Normals point as the region's normals do."""
     if len(points) < min_points:
         return []
     pairs = cKDTree(points).query_pairs(radius, output_type="ndarray")
@@ -59,15 +58,25 @@ def planar_patches(points: np.ndarray, normals: np.ndarray, radius: float,
     _, label = connected_components(graph, directed=False)
     counts = np.bincount(label)
     out = []
+    cos_limit = np.cos(np.radians(max_angle))
     for region in np.flatnonzero(counts >= min_points):
         idx = np.flatnonzero(label == region)
-        p, n = points[idx], normals[idx].mean(axis=0)
+        # neighbour by neighbour the region can creep round a bend: keep the points of
+        # its dominant plane (the median normal's), in the plane fitted to them
+        n = np.median(normals[idx], axis=0)
+        idx = idx[normals[idx] @ n > cos_limit * np.linalg.norm(n)]
+        if len(idx) < min_points:
+            continue
+        centroid = points[idx].mean(axis=0)
+        _, _, vt = np.linalg.svd(points[idx] - centroid, full_matrices=False)
+        idx = idx[np.abs((points[idx] - centroid) @ vt[2]) < max_offset]
+        if len(idx) < min_points:
+            continue
+        p = points[idx]
         centroid = p.mean(axis=0)
         _, s, vt = np.linalg.svd(p - centroid, full_matrices=False)
         normal = vt[2] if vt[2] @ n >= 0 else -vt[2]
         spreads = s / np.sqrt(len(p))
-        if spreads[2] > max_offset:
-            continue
         out.append(Patch(centroid, normal, vt[:2], spreads[:2], len(idx)))
     return out
 

@@ -75,6 +75,23 @@ def test_cad_mesh_in_millimetres_is_scaled_and_sampled(tmp_path):
     assert (np.abs(model.normals).max(axis=1) > 0.99).all()  # flat faces, exact normals
 
 
+def test_each_sampled_point_of_a_mesh_has_the_normal_of_the_face_it_lies_on(tmp_path):
+    from cells.o3d import open3d as o3d
+    size = np.array([0.08, 0.03, 0.008])  # a plate: two long triangles per face
+    box = o3d.geometry.TriangleMesh.create_box(*size)
+    o3d.io.write_triangle_mesh(str(tmp_path / "plate.ply"), box)
+    model = load_model_file("plate", tmp_path / "plate.ply", resolution=0.003)
+    # distance of each point to the six face planes: x = 0, x = size_x, y = 0, …
+    gaps = np.column_stack([model.points, size - model.points])
+    order = np.sort(gaps, axis=1)
+    inside = order[:, 1] > 0.001  # not on an edge, where two faces meet
+    face = np.argmin(gaps, axis=1)
+    expected = np.zeros((len(face), 3))
+    expected[np.arange(len(face)), face % 3] = np.where(face < 3, -1.0, 1.0)
+    assert inside.sum() > 0.8 * len(face)
+    assert np.allclose(model.normals[inside], expected[inside], atol=1e-6)
+
+
 def test_models_cli(tmp_path, data_dir, capsys):
     db = str(tmp_path / "m.sqlite")
     milk = str(data_dir / "pcl" / "milk.pcd")
