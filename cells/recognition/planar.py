@@ -81,41 +81,40 @@ def planar_patches(points: np.ndarray, normals: np.ndarray, radius: float,
     return out
 
 
-def face_poses(patch: Patch, face: Patch, min_ratio: float = 0.6,
-               max_ratio: float = 1.25, round_ratio: float = 1.2) -> np.ndarray:
-    """(K, 4, 4) poses model → scene that lay the model's ``face`` (model frame, outward
-    normal) on the scene's ``patch`` (camera-facing normal): none unless the patch spans
-    ``min_ratio`` to ``max_ratio`` of the face along both axes (the face seen whole); two
-    turns (the axis' two signs), four when the face's spreads differ by less than
-    ``round_ratio``."""
-    ratios = patch.spreads / np.maximum(face.spreads, 1e-9)
-    if not ((ratios >= min_ratio) & (ratios <= max_ratio)).all():
+def flat_hypotheses(faces: list[Patch], patches: list[Patch], min_ratio: float = 0.6,
+                    max_ratio: float = 1.25, round_ratio: float = 1.2) -> np.ndarray:
+    """(K, 4, 4) poses model → camera that lay a model face (model frame, outward normal)
+    on each scene patch that shows it whole — spans ``min_ratio`` to ``max_ratio`` of the
+    face along both principal axes — the patch's normal turned towards the camera (at
+    the origin). Two turns per match (the principal axis' two signs), four when the
+    face's spreads differ by less than ``round_ratio``."""
+    if not faces or not patches:
         return np.zeros((0, 4, 4))
-    turns = (0, np.pi)
-    if face.spreads[0] < round_ratio * face.spreads[1]:
-        turns = (0, np.pi / 2, np.pi, 3 * np.pi / 2)
+    centre = np.array([p.centroid for p in patches])
+    normal = np.array([p.normal for p in patches])
+    normal *= np.where(np.einsum("ij,ij->i", normal, centre) < 0, 1.0, -1.0)[:, None]
+    axis = np.array([p.axes[0] for p in patches])
+    spreads = np.array([f.spreads for f in faces])
+    ratios = np.array([p.spreads for p in patches])[:, None] / \
+        np.maximum(spreads, 1e-9)[None]
+    pi, fj = np.nonzero(((ratios >= min_ratio) & (ratios <= max_ratio)).all(axis=2))
+    if not len(pi):
+        return np.zeros((0, 4, 4))
+    turns = np.where(spreads[:, 0] < round_ratio * spreads[:, 1], 4, 2)[fj]
+    row = np.repeat(np.arange(len(pi)), turns)
+    turn = (np.arange(len(row)) - np.repeat(np.cumsum(turns) - turns, turns)) * \
+        (2 * np.pi / turns[row])
+    pi, fj = pi[row], fj[row]
     # model frame (face axis 0, axis 1, normal) onto scene frame (patch axis 0 turned,
     # normal × that, normal): right-handed both
-    model_frame = np.column_stack([face.axes[0], np.cross(face.normal, face.axes[0]),
-                                   face.normal])
-    out = []
-    for turn in turns:
-        a = np.cos(turn) * patch.axes[0] + np.sin(turn) * np.cross(patch.normal,
-                                                                    patch.axes[0])
-        scene_frame = np.column_stack([a, np.cross(patch.normal, a), patch.normal])
-        pose = np.eye(4)
-        pose[:3, :3] = scene_frame @ model_frame.T
-        pose[:3, 3] = patch.centroid - pose[:3, :3] @ face.centroid
-        out.append(pose)
-    return np.array(out)
-
-
-def flat_hypotheses(faces: list[Patch], patches: list[Patch]) -> np.ndarray:
-    """(K, 4, 4) poses model → camera from every model face seen whole by a scene patch
-    that faces the camera (at the origin)."""
-    out = [np.zeros((0, 4, 4))]
-    for patch in patches:
-        facing = patch.normal if patch.normal @ patch.centroid < 0 else -patch.normal
-        seen = Patch(patch.centroid, facing, patch.axes, patch.spreads, patch.size)
-        out += [face_poses(seen, face) for face in faces]
-    return np.concatenate(out)
+    f_axis = np.array([f.axes[0] for f in faces])
+    f_normal = np.array([f.normal for f in faces])
+    model_frame = np.stack([f_axis, np.cross(f_normal, f_axis), f_normal], axis=-1)
+    a = np.cos(turn)[:, None] * axis[pi] + \
+        np.sin(turn)[:, None] * np.cross(normal[pi], axis[pi])
+    scene_frame = np.stack([a, np.cross(normal[pi], a), normal[pi]], axis=-1)
+    out = np.tile(np.eye(4), (len(row), 1, 1))
+    out[:, :3, :3] = scene_frame @ model_frame[fj].transpose(0, 2, 1)
+    f_centre = np.array([f.centroid for f in faces])
+    out[:, :3, 3] = centre[pi] - np.einsum("kij,kj->ki", out[:, :3, :3], f_centre[fj])
+    return out
