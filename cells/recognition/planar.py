@@ -45,8 +45,10 @@ def planar_patches(points: np.ndarray, normals: np.ndarray, radius: float,
                    max_offset: float = 0.002) -> list[Patch]:
     """Planar patches of points (N, 3) m with unit normals (N, 3): connected regions of
     neighbours within ``radius`` (m) whose normals differ by less than ``max_angle``
-    degrees, of at least ``min_points`` points, kept when their points lie within
-    ``max_offset`` (m) of their fitted plane. Normals point as the region's normals do."""
+    degrees, each cut to its dominant plane — the points with a normal within
+    ``max_angle`` of the region's median normal and within ``max_offset`` (m) of the
+    plane fitted to them — and kept when that leaves ``min_points``. A patch's normal
+    points as its points' normals do."""
     if len(points) < min_points:
         return []
     pairs = cKDTree(points).query_pairs(radius, output_type="ndarray")
