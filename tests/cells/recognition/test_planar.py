@@ -16,8 +16,8 @@ def _box(size=(0.06, 0.04, 0.008), step=0.003):
     half = np.array(size) / 2
     for axis in range(3):
         a, b = [k for k in range(3) if k != axis]
-        ga = np.linspace(-half[a], half[a], int(round(2 * half[a] / step)) + 1)
-        gb = np.linspace(-half[b], half[b], int(round(2 * half[b] / step)) + 1)
+        ga = np.linspace(-half[a], half[a], round(2 * half[a] / step) + 1)
+        gb = np.linspace(-half[b], half[b], round(2 * half[b] / step) + 1)
         grid = np.stack(np.meshgrid(ga, gb), -1).reshape(-1, 2)
         for sign in (-1, 1):
             p = np.zeros((len(grid), 3))
