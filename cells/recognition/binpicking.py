@@ -404,6 +404,12 @@ class PPFPoses(Cell):
             "cached); 'score': the score above min_score.")
         min_probability: float = Field(0.4, ge=0, le=1, description="Smallest accepted "
                                        "probability of a right pose ('learned').")
+        choose_by: Literal["expected_points", "probability"] = Field(
+            "expected_points", description="Order of the greedy choice among the "
+            "accepted ('learned'): 'expected_points', probability × explained scene "
+            "points, so of two rival poses on one part about as probable, the one "
+            "explaining more of what is seen comes first (a rival is often the part "
+            "turned over); 'probability' alone.")
         colour_consistency: bool = Field(True, description="The learned acceptance also "
                                          "weighs how each hypothesis' colour agrees with "
                                          "the scene's confident ones (parts of one model "
@@ -441,7 +447,8 @@ class PPFPoses(Cell):
         for h, prob in zip(hyps, probabilities(self._acceptance, hyps,
                                                p.colour_consistency)):
             h.score = float(prob)
-        chosen = select(hyps, p.min_probability, p.min_explained, p.max_overlap)
+        chosen = select(hyps, p.min_probability, p.min_explained, p.max_overlap,
+                        rank=_expected_points if p.choose_by == "expected_points" else None)
         return {"detections": [Detection(h.model, h.pose, h.score) for h in chosen]}
 
     def hypotheses(self, cloud: PointCloud, models: ModelSet,
@@ -582,6 +589,12 @@ class PPFPoses(Cell):
             table = ppf.build_model(pts, nrm, step, angle, min_normal, max_entries)
             models.memory[key] = table  # type: ignore[index]
         return table
+
+
+def _expected_points(h: Hypothesis) -> float:
+    """A hypothesis' expected count of rightly explained scene points: its probability
+    (``score``) × the points it explains."""
+    return h.score * (len(h.explained) if h.explained is not None else 0)
 
 
 def _thin(points: np.ndarray, step: float) -> np.ndarray:

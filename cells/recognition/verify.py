@@ -15,6 +15,7 @@ to an accepted one.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -149,29 +150,32 @@ def _nearest_model_points(points: np.ndarray, queries: np.ndarray, radius: float
 
 
 def select(hyps: list[Hypothesis], min_score: float, min_explained: int,
-           max_overlap: float) -> list[Hypothesis]:
-    """Greedy choice of consistent hypotheses, best score first: of those scoring at
-    least ``min_score`` and explaining at least ``min_explained`` scene points, each that
-    shares at most ``max_overlap`` of its points with the ones chosen before
-    (``distinct``'s first tier)."""
+           max_overlap: float, rank: Callable[[Hypothesis], float] | None = None
+           ) -> list[Hypothesis]:
+    """Greedy choice of consistent hypotheses, best score first (or highest ``rank``):
+    of those scoring at least ``min_score`` and explaining at least ``min_explained``
+    scene points, each that shares at most ``max_overlap`` of its points with the ones
+    chosen before (``distinct``'s first tier)."""
     return distinct([h for h in hyps if not h.score < min_score and h.explained is not None
-                     and len(h.explained) >= max(min_explained, 1)], max_overlap)
+                     and len(h.explained) >= max(min_explained, 1)], max_overlap,
+                    rank=rank)
 
 
-def distinct(hyps: list[Hypothesis], max_overlap: float, tiers: int = 1
-             ) -> list[Hypothesis]:
+def distinct(hyps: list[Hypothesis], max_overlap: float, tiers: int = 1,
+             rank: Callable[[Hypothesis], float] | None = None) -> list[Hypothesis]:
     """Hypotheses that are not near-duplicates of better ones, in ``tiers`` tiers, the
     first tier first (best score first within each). Taken best score first, a
     hypothesis joins tier k, the first in which at most ``max_overlap`` of its explained
     points are each covered by k or more of the better ones kept (tier 1 is ``select``'s
     choice); past the last tier it is dropped. Coarse poses explain sparse samples of a
     part, so a right pose can find its points covered by the union of a few wrong,
-    better-scored ones on the same part: tier 2 gives it a second chance.
+    better-scored ones on the same part: tier 2 gives it a second chance. ``rank``
+    orders them instead of the score (highest first).
     """
     known = [h.explained for h in hyps if h.explained is not None and len(h.explained)]
     covered = np.zeros(max((int(e.max()) + 1 for e in known), default=0), np.int32)
     out: list[list[Hypothesis]] = [[] for _ in range(tiers)]
-    for h in sorted(hyps, key=lambda h: -h.score):
+    for h in sorted(hyps, key=lambda h: -(h.score if rank is None else rank(h))):
         if h.explained is None or not len(h.explained):
             continue
         c = covered[h.explained]

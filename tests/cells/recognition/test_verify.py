@@ -29,3 +29,21 @@ def test_a_pose_covered_by_the_union_of_better_ones_gets_a_second_tier():
     assert [h.model for h in distinct(hyps, 0.5, tiers=2)] == \
         ["wrong1", "wrong2", "other", "right"]
     assert distinct([], 0.5, tiers=2) == []
+
+
+def test_ranked_by_expected_points_the_rival_explaining_more_of_a_part_wins():
+    """Two rival poses of one part, about as probable: by probability the one explaining
+    60 points is chosen and blocks the one explaining 100 (most of the same points); by
+    probability × explained points the larger one is chosen instead. The threshold
+    stays the gate: below it, no size gets a pose chosen; above it, the product is the
+    order (0.3 × 300 points comes before 0.9 × 80)."""
+    from cells.recognition.binpicking import _expected_points
+    small, large = _hyp("small", 0.80, range(60)), _hyp("large", 0.78, range(100))
+    unlikely = _hyp("unlikely", 0.30, range(200, 500))
+    rival = _hyp("rival", 0.9, range(210, 290))
+    hyps = [small, large, unlikely, rival]
+    assert [h.model for h in select(hyps, 0.4, 1, 0.3)] == ["rival", "small"]
+    assert [h.model for h in select(hyps, 0.4, 1, 0.3, rank=_expected_points)] == \
+        ["large", "rival"]  # 'unlikely' is below the threshold
+    assert [h.model for h in select(hyps, 0.2, 1, 0.3, rank=_expected_points)] == \
+        ["unlikely", "large"]
