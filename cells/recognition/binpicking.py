@@ -573,22 +573,26 @@ class PPFPoses(Cell):
     def _faces(model: Any, models: ModelSet, radius: float) -> list[Any]:
         """The model's planar faces (``planar.planar_patches``), kept with the models."""
         from cells.recognition.planar import planar_patches
-        key = (model.name, "planar-faces", radius)
-        faces = models.memory.get(key)  # type: ignore[call-overload]
-        if faces is None:
-            faces = planar_patches(model.points, model.normals, radius, min_points=30)
-            models.memory[key] = faces  # type: ignore[index]
-        return faces
+        return _remembered(models, (model.name, "planar-faces", radius),
+                           lambda: planar_patches(model.points, model.normals, radius,
+                                                  min_points=30))
 
     def _table(self, name: str, models: ModelSet, pts: np.ndarray, nrm: np.ndarray,
                step: float, angle: float, min_normal: float, max_entries: int = 0) -> Any:
         from cells.recognition import ppf
-        key = (name, "ppf-table", step, angle, min_normal, max_entries)
-        table = models.memory.get(key)  # type: ignore[call-overload]
-        if table is None:
-            table = ppf.build_model(pts, nrm, step, angle, min_normal, max_entries)
-            models.memory[key] = table  # type: ignore[index]
-        return table
+        return _remembered(models, (name, "ppf-table", step, angle, min_normal, max_entries),
+                           lambda: ppf.build_model(pts, nrm, step, angle, min_normal,
+                                                   max_entries))
+
+
+def _remembered(models: ModelSet, key: tuple, compute: Any) -> Any:
+    """``compute()`` once per ``key`` in the models' memory (objects that are not
+    arrays, so not for ``ModelSet.cached``'s database)."""
+    found = models.memory.get(key)  # type: ignore[call-overload]
+    if found is None:
+        found = compute()
+        models.memory[key] = found  # type: ignore[index]
+    return found
 
 
 def _expected_points(h: Hypothesis) -> float:

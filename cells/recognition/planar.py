@@ -58,11 +58,12 @@ def planar_patches(points: np.ndarray, normals: np.ndarray, radius: float,
     graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])),
                        shape=(len(points), len(points)))
     _, label = connected_components(graph, directed=False)
-    counts = np.bincount(label)
+    regions = np.split(np.argsort(label, kind="stable"), np.cumsum(np.bincount(label))[:-1])
     out = []
     cos_limit = np.cos(np.radians(max_angle))
-    for region in np.flatnonzero(counts >= min_points):
-        idx = np.flatnonzero(label == region)
+    for idx in regions:
+        if len(idx) < min_points:
+            continue
         # neighbour by neighbour the region can creep round a bend: keep the points of
         # its dominant plane (the median normal's), in the plane fitted to them
         n = np.median(normals[idx], axis=0)
