@@ -17,7 +17,14 @@ from typing import Any
 
 import pydantic
 
-from graphkit.errors import GraphCheckError, Location, Problem, RegistryError, did_you_mean
+from graphkit.errors import (
+    GraphCheckError,
+    Location,
+    Problem,
+    RegistryError,
+    did_you_mean,
+    did_you_mean_cell,
+)
 from graphkit.graph import Edge, Graph, Node, check_wiring, param_problems
 from graphkit.registry import Registry, default_registry, import_cell
 from graphkit.spec import ENDPOINT, GraphSpec, split_arg_decl
@@ -123,7 +130,7 @@ def load_graph(path: str | Path, *, args: Mapping[str, Any] | None = None,
         if i not in ctx.used_overrides:
             ctx.problems.append(Problem(
                 "unknown-cell-id", f"--set names cell '{o.cell_id}', which is not in the "
-                f"graph{did_you_mean(o.cell_id, ctx.nodes)}", o.location))
+                f"graph{did_you_mean_cell(o.cell_id, ctx.nodes)}", o.location))
     edges, wiring = check_wiring(ctx.nodes, ctx.edges, ctx.exposed_hint, ctx.broken)
     all_problems = ctx.problems + wiring
     if any(p.severity == "error" for p in all_problems):

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from graphkit.errors import CellFailure, GraphCheckError, GraphkitError, UsageError
+from graphkit.progress import progress_bar
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_MISSING_TOOL, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 
@@ -163,6 +164,7 @@ def main(argv: list[str] | None = None) -> int:
         if not opts.command:
             parser.print_help()
             return EXIT_BAD_INPUT
+        _resolve_graph_names(opts)
         handler = COMMANDS.get(opts.command) or opts.handler
         return handler(opts)
     except GraphCheckError as err:
@@ -175,6 +177,15 @@ def main(argv: list[str] | None = None) -> int:
         from graphkit.viz import MissingToolError
         print(f"graphkit: error: {err}", file=sys.stderr)
         return EXIT_MISSING_TOOL if isinstance(err, MissingToolError) else EXIT_BAD_INPUT
+
+
+def _resolve_graph_names(opts: argparse.Namespace) -> None:
+    """Graph arguments that name a shipped graph (``tabletop``) become its file."""
+    from graphkit.shipped import resolve_graph
+    if opts.command in ("run", "compare", "viz"):
+        opts.file = resolve_graph(opts.file)
+    elif opts.command == "check":
+        opts.files = [resolve_graph(f) for f in opts.files]
 
 
 def _print_problems(problems: list[Any], source: str | None = None) -> None:
@@ -257,7 +268,7 @@ def cmd_run(opts: argparse.Namespace) -> int:
             scheduler.check(graph)
         except GraphkitError as err:
             raise UsageError(str(err)) from err
-    progress = None if opts.quiet or opts.scheduler == "dask" else _progress(opts.frames)
+    progress = progress_bar(opts.frames, quiet=opts.quiet or opts.scheduler == "dask")
     failure: CellFailure | None = None
     try:
         result = scheduler.run(graph, frames=opts.frames, context=context,
@@ -378,25 +389,6 @@ def _print_cause(failure: CellFailure) -> None:
           file=sys.stderr)
 
 
-class _Progress:
-    def __init__(self, total: int | None):
-        from rich.console import Console
-        from rich.progress import Progress
-        self._progress = Progress(console=Console(stderr=True), transient=True)
-        self._progress.start()
-        self._task = self._progress.add_task("frames", total=total)
-
-    def advance(self, _frame: int) -> None:
-        self._progress.advance(self._task)
-
-    def close(self) -> None:
-        self._progress.stop()
-
-
-def _progress(total: int | None) -> _Progress | None:
-    return _Progress(total) if sys.stderr.isatty() else None
-
-
 def _print_table(stats: Any) -> None:
     from rich.console import Console
     from rich.table import Table
@@ -466,11 +458,18 @@ def cmd_compare(opts: argparse.Namespace) -> int:
                                        processes=True, dashboard_address=None)
             client = Client(opts.address or cluster)
             scheduler = DaskScheduler(on_error="skip", client=client)
-        results = compare.run_compare(opts.file, variants, frames=opts.frames,
-                                      out_dir=out_dir, base_sets=opts.sets,
-                                      args=_graph_args(opts),
-                                      allow_import=opts.allow_import, scheduler=scheduler,
-                                      on_variant=report)
+        bar = progress_bar(opts.frames, "frames (all variants)",
+                           quiet=opts.quiet or scheduler is not None)
+        try:
+            results = compare.run_compare(opts.file, variants, frames=opts.frames,
+                                          out_dir=out_dir, base_sets=opts.sets,
+                                          args=_graph_args(opts),
+                                          allow_import=opts.allow_import,
+                                          scheduler=scheduler, on_variant=report,
+                                          on_frame=bar.advance if bar else None)
+        finally:
+            if bar:
+                bar.close()
     finally:
         if client is not None:
             client.close()

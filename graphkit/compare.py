@@ -220,7 +220,8 @@ def run_compare(path: str | Path, variants: list[Variant], *, frames: int | None
                 out_dir: Path, base_sets: list[str] | None = None,
                 args: dict[str, Any] | None = None, allow_import: bool = False,
                 scheduler: Any = None, on_variant: Callable[[VariantResult], None] | None
-                = None) -> list[VariantResult]:
+                = None, on_frame: Callable[[int], None] | None = None
+                ) -> list[VariantResult]:
     """Run each variant on the same frames; each writes its sinks into ``out_dir/vNN``.
 
     Without ``scheduler`` the variants run here in lock-step — frame 0 through every
@@ -233,7 +234,7 @@ def run_compare(path: str | Path, variants: list[Variant], *, frames: int | None
     graphs = load_variants(path, variants, base_sets or [], args or {}, allow_import)
     contexts = [RunContext(out_dir / f"v{k + 1:02d}", g.name) for k, g in enumerate(graphs)]
     if scheduler is None:
-        results = _lock_step(variants, graphs, contexts, frames)
+        results = _lock_step(variants, graphs, contexts, frames, on_frame)
         for r in results:
             if on_variant is not None:
                 on_variant(r)
@@ -256,7 +257,8 @@ def run_compare(path: str | Path, variants: list[Variant], *, frames: int | None
 
 
 def _lock_step(variants: list[Variant], graphs: list[Graph], contexts: list[RunContext],
-               frames: int | None) -> list[VariantResult]:
+               frames: int | None, on_frame: Callable[[int], None] | None = None
+               ) -> list[VariantResult]:
     sources = source_ids(graphs[0])
     touched = {s.split(".", 1)[0] for v in variants for s in v.sets}
     recorded = None if touched & set(sources) else record_sources(graphs[0], frames)
@@ -296,6 +298,8 @@ def _lock_step(variants: list[Variant], graphs: list[Graph], contexts: list[RunC
                     idx = plan.slot_of[tuple(port.split(".", 1))]
                     result.collected[port].append(ABSENT if status is SKIPPED
                                                   else slots[idx])
+            if on_frame is not None:
+                on_frame(frame)
             frame += 1
     finally:
         for step in reversed(started):

@@ -111,3 +111,23 @@ def did_you_mean(name: str, choices: Iterable[str], limit: int = 3) -> str:
     if not close:
         return ""
     return "; did you mean " + " or ".join(f"'{c}'" for c in close) + "?"
+
+
+def did_you_mean_cell(name: str, ids: Iterable[str], limit: int = 3) -> str:
+    """Like ``did_you_mean`` for cell ids of a graph with sub-graphs: ``kinect`` suggests
+    ``tabletop/kinect`` (ids that end in ``/kinect`` come first), and a near miss of the
+    last segment (``kinnect``) suggests the full id too."""
+    ids = list(ids)
+    ending = [i for i in ids if i.endswith("/" + name)]
+    if ending:
+        return "; did you mean " + " or ".join(f"'{i}'" for i in ending[:limit]) + "?"
+    hint = did_you_mean(name, ids, limit)
+    if hint:
+        return hint
+    by_last: dict[str, list[str]] = {}
+    for i in ids:
+        by_last.setdefault(i.rsplit("/", 1)[-1], []).append(i)
+    close = difflib.get_close_matches(name.rsplit("/", 1)[-1], list(by_last), n=limit,
+                                      cutoff=0.6)
+    full = [i for c in close for i in by_last[c]][:limit]
+    return "; did you mean " + " or ".join(f"'{i}'" for i in full) + "?" if full else ""

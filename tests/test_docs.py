@@ -1,7 +1,7 @@
 """Run the examples in README.md and docs/*.md, so the docs cannot drift from the code.
 
-In each Markdown file, in order, in a temporary folder laid out like a checkout (``graphs/``
-and ``tools/`` linked in, ``../shared/data`` beside it):
+In each Markdown file, in order, in a temporary folder laid out like a checkout (``graphs/``,
+``tools/`` and ``tests/`` linked in, so ``tests/data/`` holds the real files):
 
 * ```` ```yaml file=NAME ```` blocks are written to NAME;
 * ```` ```python ```` blocks are executed (one namespace per file);
@@ -103,22 +103,13 @@ def run_console(block: str, where: str) -> None:
 
 @pytest.mark.parametrize("doc", DOCS, ids=[d.name for d in DOCS])
 def test_doc_examples_run(doc: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    project = tmp_path / "project"  # laid out like a checkout: ../shared/data beside it
+    project = tmp_path / "project"  # laid out like a checkout
     project.mkdir()
-    for name in ("graphs", "tools"):
+    for name in ("graphs", "tools", "tests"):
         os.symlink(REPO / name, project / name)
-    os.symlink(REPO.parent / "shared", tmp_path / "shared")
     monkeypatch.chdir(project)
     tmp_path = project
     namespace: dict[str, object] = {"__name__": f"doc_{doc.stem}"}
-    # the first use of a learned model trains it and says so on stderr; the examples show
-    # a machine where that has happened (the docs say it)
-    if "bin_picking_ppf" in doc.read_text():
-        from cells.recognition.acceptance import load_model
-        load_model(quiet=True)
-    if "occlusion_repair" in doc.read_text() or "eval_occlusion" in doc.read_text():
-        from cells.occlusion.learned import load_model as load_boundary_model
-        load_boundary_model(quiet=True)
     ran = 0
     for lang, info, body, line in blocks(doc):
         where = f"{doc.name}:{line}"

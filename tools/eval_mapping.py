@@ -25,6 +25,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from graphkit import RunContext, load_graph
+from graphkit.progress import progress
 from graphkit.schedulers import SequentialScheduler
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -49,9 +50,11 @@ def evaluate(seed: int, frames: int, tolerance: float, sets: list[str]) -> dict[
         f"kinect.seed={seed}", f"kinect.frames_per_scene={frames}", *sets])
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        result = SequentialScheduler().run(
-            graph, context=RunContext(tmp, graph.name),
-            collect=["register.pose", "kinect.frame", "kinect.truth", "octomap.map"])
+        with progress(None, "frames") as step:
+            result = SequentialScheduler().run(
+                graph, context=RunContext(tmp, graph.name),
+                collect=["register.pose", "kinect.frame", "kinect.truth", "octomap.map"],
+                on_frame=step)
         wall = time.perf_counter() - t0
     poses = result.collected["register.pose"]
     odom = [f.pose for f in result.collected["kinect.frame"]]

@@ -241,11 +241,12 @@ def graph_frame_times(frames: int, method: str = "learned") -> list[float]:
     """Milliseconds per frame of graphs/occlusion_repair.yaml on ``frames`` simulated
     scenes: the sum of every cell's time on that frame (source and sinks included)."""
     from graphkit import RunContext, load_graph
+    from graphkit.progress import progress
     from graphkit.schedulers import SequentialScheduler
     graph = load_graph(ROOT / "graphs" / "occlusion_repair.yaml", overrides=[
         f"tabletop/kinect.scenes={frames}", f"classify.method={method}"])
-    with tempfile.TemporaryDirectory() as out:
-        result = SequentialScheduler().run(graph, context=RunContext(out))
+    with tempfile.TemporaryDirectory() as out, progress(frames, "occlusion graph") as step:
+        result = SequentialScheduler().run(graph, context=RunContext(out), on_frame=step)
     samples = [c.samples for c in result.stats.cells.values()]
     return [sum(s[i] for s in samples if i < len(s)) * 1e-6 for i in range(frames)]
 

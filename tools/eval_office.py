@@ -29,6 +29,7 @@ from cells.sim.families import make_scene
 from cells.sim.render import SceneRenderer
 from graphkit import RunContext, load_graph
 from graphkit.build import Override
+from graphkit.progress import progress
 from graphkit.schedulers import ABSENT, SequentialScheduler
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -98,9 +99,10 @@ def run(seeds: list[int], sets: list[str]) -> tuple[list[list[Any]], list[Any], 
         overrides = [Override("kinect", ("scene_file",), [str(f) for f in files],
                               "kinect.scene_file=…"), *sets]
         graph = load_graph(ROOT / "graphs" / "office_objects.yaml", overrides=overrides)
-        result = SequentialScheduler(on_error="stop").run(
-            graph, context=RunContext(tmp, graph.name),
-            collect=["recognize.objects", "kinect.truth"])
+        with progress(None, "office scenes") as step:
+            result = SequentialScheduler(on_error="stop").run(
+                graph, context=RunContext(tmp, graph.name),
+                collect=["recognize.objects", "kinect.truth"], on_frame=step)
     cells = result.stats.cells
     ms = {s: cells[s].total_ns * 1e-6 / max(len(seeds), 1) for s in STAGES}
     objects = [o if o is not ABSENT else [] for o in result.collected["recognize.objects"]]

@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from graphkit import RunContext, load_graph
+from graphkit.progress import progress
 from graphkit.schedulers import ABSENT, SequentialScheduler
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -70,8 +71,9 @@ def evaluate(sets: list[str], scenes: int, seed: int,
     collect = [c for c in COLLECT if c.split(".")[0] in graph.nodes]
     with tempfile.TemporaryDirectory() as out:
         t0 = time.perf_counter()
-        result = SequentialScheduler(on_error="skip").run(
-            graph, context=RunContext(out, graph.name), collect=collect)
+        with progress(scenes, "bins") as step:
+            result = SequentialScheduler(on_error="skip").run(
+                graph, context=RunContext(out, graph.name), collect=collect, on_frame=step)
         wall = time.perf_counter() - t0
     metrics = [m for m in result.collected["score.metrics"] if m is not ABSENT]
     found = sum(m["found"] for m in metrics)

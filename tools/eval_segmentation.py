@@ -28,6 +28,7 @@ import numpy as np
 
 from cells.evaluation.overlap import mosd_objects, overlap_score
 from graphkit import RunContext, load_graph
+from graphkit.progress import progress
 from graphkit.schedulers import ABSENT, SequentialScheduler
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -44,9 +45,10 @@ def category(name: str) -> str:
 def run_graph(graph_file: Path, overrides: list[str], labels_port: str,
               extra_collect: tuple[str, ...] = ()) -> dict[str, list[Any]]:
     graph = load_graph(graph_file, overrides=overrides)
-    with tempfile.TemporaryDirectory() as out:
+    with tempfile.TemporaryDirectory() as out, progress(None, graph.name) as step:
         result = SequentialScheduler().run(graph, context=RunContext(out, graph.name),
-                                           collect=[labels_port, *extra_collect])
+                                           collect=[labels_port, *extra_collect],
+                                           on_frame=step)
     return result.collected
 
 

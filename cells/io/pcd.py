@@ -23,6 +23,9 @@ from cells.types import PointCloud
 from graphkit.atomic import atomic_open
 
 MAX_POINTS = 50_000_000
+# LZF, PCL's compression, emits at least 3 bytes per back-reference of at most 264 bytes:
+# a compressed block cannot hold more than about 88 times its size
+MAX_LZF_RATIO = 90
 _HEADER_KEYS = ("VERSION", "FIELDS", "SIZE", "TYPE", "COUNT", "WIDTH", "HEIGHT",
                 "VIEWPOINT", "POINTS", "DATA")
 _TYPES = {("F", 4): np.float32, ("F", 8): np.float64, ("U", 1): np.uint8,
@@ -107,7 +110,15 @@ def _parse_header(raw: bytes, name: str) -> tuple[PcdHeader, int]:
 
 
 def _check_data(header: PcdHeader, body: bytes, name: str) -> None:
+    """Every size the header declares must fit in the bytes of ``body``, so nothing is
+    allocated beyond a bound set by the file's size."""
     need = header.points * header.itemsize
+    if header.data == "ascii":
+        values = header.points * sum(header.counts)
+        if 2 * values > len(body) + 1:  # each value: a digit and a separator at least
+            raise PcdError(f"{name}: truncated: {header.points} points of "
+                           f"{sum(header.counts)} values each need at least {2 * values} "
+                           f"bytes of ascii data, the file has {len(body)}")
     if header.data == "binary" and len(body) < need:
         raise PcdError(f"{name}: truncated: {header.points} points need {need} bytes of "
                        f"binary data, the file has {len(body)}")
@@ -121,6 +132,10 @@ def _check_data(header: PcdHeader, body: bytes, name: str) -> None:
         if compressed > len(body) - 8:
             raise PcdError(f"{name}: truncated: compressed block of {compressed} bytes, "
                            f"the file has {len(body) - 8}")
+        if need > MAX_LZF_RATIO * compressed + 1024:
+            raise PcdError(f"{name}: {header.points} points of these fields need {need} "
+                           f"bytes, more than a compressed block of {compressed} bytes "
+                           f"can hold")
 
 
 def _normalized_header(h: PcdHeader) -> bytes:
@@ -186,6 +201,9 @@ def read_pcd(path: str | Path) -> PointCloud:
     colors = normals = labels = None
     for key in ("rgba", "rgb"):
         if key in names:
+            if data.dtype[key].itemsize != 4 or data.dtype[key].shape:
+                raise PcdError(f"{path}: field '{key}' is {data.dtype[key]}; packed colours "
+                               "are one 4-byte value per point")
             colors = unpack_rgb(data[key])
             break
     if {"normal_x", "normal_y", "normal_z"} <= names:

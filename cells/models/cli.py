@@ -35,6 +35,7 @@ def register(sub: Any) -> None:
 
 
 def run(opts: argparse.Namespace) -> int:
+    from cells.errors import DataError
     from cells.models.db import ModelDB, ModelDBError
     from cells.models.model import load_model_file
     if not opts.models_command:
@@ -62,6 +63,6 @@ def run(opts: argparse.Namespace) -> int:
                 print(f"removed '{opts.name}' from {opts.db}")
         finally:
             db.close()
-    except (ModelDBError, FileNotFoundError, ValueError) as err:
+    except (ModelDBError, DataError, FileNotFoundError, ValueError) as err:
         raise UsageError(str(err)) from err
     return 0

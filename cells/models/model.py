@@ -40,8 +40,12 @@ class Model:
             self.diameter = diameter(self.points)
 
 
+MAX_EXACT = 3000  # hull vertices compared pairwise (72 MB of distances)
+
+
 def diameter(points: np.ndarray) -> float:
-    """Largest distance between two points (over the convex hull's vertices)."""
+    """Largest distance between two points (over the convex hull's vertices; of a hull
+    of more than ``MAX_EXACT`` vertices, over every k-th of them)."""
     from scipy.spatial import ConvexHull, QhullError
     pts = np.asarray(points, np.float64)
     if len(pts) < 4:
@@ -50,6 +54,8 @@ def diameter(points: np.ndarray) -> float:
         pts = pts[ConvexHull(pts).vertices]
     except QhullError:
         pass
+    if len(pts) > MAX_EXACT:  # memory bound: every k-th hull vertex (a lower bound)
+        pts = pts[:: -(-len(pts) // MAX_EXACT)]
     d = np.linalg.norm(pts[:, None] - pts[None], axis=2)
     return float(d.max())
 
@@ -89,7 +95,6 @@ def load_model_file(name: str, path: str | Path, units: str = "m",
     """A model from a mesh (STL/OBJ/PLY with triangles) or a point cloud (PCD, PLY).
     ``units`` of the file (m, cm, mm, in); point clouds are thinned to ``resolution`` and
     get normals from 15 neighbours, pointing away from the centroid."""
-    from cells.o3d import open3d as o3d
     path = Path(path)
     if units not in UNITS:
         raise ValueError(f"units must be one of {', '.join(UNITS)}; got {units!r}")
@@ -97,29 +102,90 @@ def load_model_file(name: str, path: str | Path, units: str = "m",
         raise FileNotFoundError(f"{path}: no such file")
     scale = UNITS[units]
     suffix = path.suffix.lower()
+    ply = None
+    if suffix == ".ply":
+        from cells.io.ply import read_ply
+        ply = read_ply(path)
+    from cells.o3d import open3d as o3d
     mesh = None
-    if suffix in (".stl", ".obj", ".ply", ".off", ".gltf", ".glb"):
+    if ply is not None and len(ply.triangles):
+        mesh = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(ply.vertices),
+                                         o3d.utility.Vector3iVector(ply.triangles))
+        _check_mesh(mesh, path)
+    elif suffix in (".stl", ".obj", ".off", ".gltf", ".glb"):
         mesh = o3d.io.read_triangle_mesh(str(path))
         if len(mesh.triangles) == 0:
             mesh = None
+        else:
+            _check_mesh(mesh, path)
     if mesh is not None:
         mesh.scale(scale, center=(0, 0, 0))
+        samples = mesh.get_surface_area() / (resolution ** 2 * 0.866)
+        if not samples <= MAX_POINTS:
+            raise ValueError(f"{path}: its surface of {mesh.get_surface_area():.4g} m² "
+                             f"would take {samples:.3g} points at resolution {resolution} m, "
+                             f"more than {MAX_POINTS} (the right --units, or a coarser "
+                             f"--resolution?)")
         points, normals = sample_mesh(mesh, resolution)
     else:
         if suffix == ".pcd":
             from cells.io.pcd import read_pcd
             pts = read_pcd(path).finite().points.reshape(-1, 3).astype(np.float64)
+        elif ply is not None:
+            pts = ply.vertices[np.isfinite(ply.vertices).all(axis=1)]
         else:
             pts = np.asarray(o3d.io.read_point_cloud(str(path)).points)
         if len(pts) == 0:
             raise ValueError(f"{path}: no points")
+        span = float(np.ptp(pts * scale, axis=0).max())
+        if not span / resolution <= MAX_SPAN_STEPS:
+            raise ValueError(f"{path}: spans {span:.4g} m, more than {MAX_SPAN_STEPS} "
+                             f"steps of the resolution {resolution} m (the right --units?)")
         pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts * scale))
         pcd = pcd.voxel_down_sample(resolution)
+        if len(pcd.points) > MAX_POINTS:
+            raise ValueError(f"{path}: keeps {len(pcd.points)} points at resolution "
+                             f"{resolution} m, more than {MAX_POINTS} (a coarser "
+                             f"--resolution?)")
         pcd.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(15))
         points, normals = np.asarray(pcd.points), np.asarray(pcd.normals)
         outward = np.einsum("ij,ij->i", normals, points - points.mean(axis=0)) < 0
         normals[outward] *= -1
-    return Model(name, points, normals, symmetric=symmetric, source=str(path))
+    model = Model(name, points, normals, symmetric=symmetric, source=str(path))
+    _check_usable(model, path, resolution)
+    return model
+
+
+MIN_POINTS = 10
+MAX_POINTS = 1_000_000  # a part at the sensor's resolution has some 10^4
+MAX_SPAN_STEPS = 100_000  # extent / resolution of a point-cloud model
+
+
+def _check_mesh(mesh: Any, path: Path) -> None:
+    """Refuse a mesh whose faces name vertices it does not have, or whose vertices are
+    not finite (readers pass such files on; sampling them would read past the arrays)."""
+    from cells.errors import DataError
+    triangles, vertices = np.asarray(mesh.triangles), np.asarray(mesh.vertices)
+    if triangles.min() < 0 or triangles.max() >= len(vertices):
+        raise DataError(f"{path}: a face names vertex {int(triangles.max())} "
+                        f"(or {int(triangles.min())}); the file has {len(vertices)} "
+                        f"vertices")
+    if not np.isfinite(vertices).all():
+        raise DataError(f"{path}: has non-finite vertex coordinates")
+
+
+def _check_usable(model: Model, path: Path, resolution: float) -> None:
+    """Refuse a model that recognition cannot use: too few points, or no extent."""
+    if len(model.points) < MIN_POINTS:
+        raise ValueError(f"{path}: gives only {len(model.points)} model point(s) at "
+                         f"resolution {resolution} m; a model needs at least {MIN_POINTS} "
+                         f"(a finer --resolution, or the right --units?)")
+    if not np.isfinite(model.points).all():
+        raise ValueError(f"{path}: has non-finite coordinates")
+    if model.diameter < 2 * resolution:
+        raise ValueError(f"{path}: spans {model.diameter:.4g} m, less than twice the "
+                         f"resolution {resolution} m: no extent to recognize (the right "
+                         f"--units?)")
 
 
 def bin_part_models(resolution: float = 0.003) -> list[Model]:

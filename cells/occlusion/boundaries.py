@@ -303,8 +303,8 @@ class ClassifyBoundaries(Cell):
         method: Literal["rules", "learned"] = Field(
             "learned", description="'learned': trees trained on simulated scenes decide "
             "each boundary pixel the rules find, where the measured depth does not speak "
-            "against them (cells/occlusion/learned.py; trained once, about a minute, and "
-            "cached); 'rules': the rules above alone.")
+            "against them (cells/occlusion/learned.py; shipped trained, "
+            "cells/trained/); 'rules': the rules above alone.")
 
     def start(self) -> None:
         self._model = None
@@ -323,9 +323,7 @@ class ClassifyBoundaries(Cell):
         rules = {"jump": p.jump, "max_gap": p.max_gap, "shadow_side": p.shadow_side,
                  "look": p.look, "min_missing": p.min_missing}
         if p.method == "learned":
-            from cells.occlusion.learned import classify_learned, load_model
-            if getattr(self, "_model", None) is None:
-                self._model = load_model()
+            from cells.occlusion.learned import classify_learned
             b = classify_learned(cloud.points, labels, self._model, p.registered, **rules)
         else:
             b = classify_boundaries(cloud.points, labels, registered=p.registered, **rules)

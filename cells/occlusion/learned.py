@@ -7,22 +7,20 @@ noise of a Kinect's silhouettes (lateral noise, dropout, mixed pixels) makes one
 weak witness of whether the object really goes on three pixels or ends. The trees see the
 same evidence on the two neighbouring lines too, with depths, the object's own depth
 inside, and the rules' own class, in all four directions (the image sides differ: shadows
-fall on the left). They are trained once on scenes of the simulator (seeds from 10 000,
+fall on the left). They are trained on scenes of the simulator (``cells/occlusion/training.py``, seeds
 disjoint from the ones ``tools/eval_occlusion.py`` scores), half of them registered to the
-colour camera, and cached under ``$GRAPHKIT_CACHE`` (default ``~/.cache/graphkit``) by a
-key over the training settings and the source of every module that shapes the data, so a
-change to the simulator or the features retrains. scikit-learn's
+colour camera, and shipped as a file of the package (``cells/artifacts.py``); nothing
+trains at run time. scikit-learn's
 ``HistGradientBoostingClassifier`` (Ke et al. 2017, LightGBM's histogram boosting).
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
 
-from cells import model_cache as cached
+from cells import artifacts
 from cells.occlusion.boundaries import (
     DIRECTIONS,
     MISSING,
@@ -32,27 +30,11 @@ from cells.occlusion.boundaries import (
     shift,
 )
 
-TRAIN_SEED = 10_000
 LINE = 8  # pixels read along the direction out of the object
 SIDE_LINE = 5  # pixels read on each neighbouring line
 INSIDE = 3  # pixels of the object's own depth read inwards
 # codes of a pixel beyond the boundary
 OBJECT, NAN, OTHER, SUPPORT, OFF_IMAGE = 0, 1, 2, 3, 4
-
-
-@dataclass(frozen=True)
-class TrainingSettings:
-    """What the classifier is trained on and how (part of the cache key)."""
-
-    scenes: int = 200
-    seed: int = TRAIN_SEED
-    registered_every: int = 2  # every n-th scene registered to the colour camera
-    # colour camera offsets cycled over the registered scenes (m): wider ones give the
-    # wide strips that nearer and farther objects far apart leave
-    colour_offsets: tuple[float, ...] = (0.025, 0.05, 0.075)
-    iterations: int = 200
-    leaves: int = 31
-    learning_rate: float = 0.1
 
 
 def boundary_features(points: np.ndarray, objects: np.ndarray, rules: np.ndarray,
@@ -156,57 +138,11 @@ def unevidenced_contacts(points: np.ndarray, objects: np.ndarray, look: int = 6,
     return touches & ~evidence
 
 
-def training_data(settings: TrainingSettings) -> tuple[np.ndarray, np.ndarray]:
-    """Features and true classes of the boundary pixels of ``settings.scenes`` simulated
-    occlusion scenes (image border left out)."""
-    from cells.occlusion.truth import border_mask, true_classes
-    from cells.sim.families import make_scene
-    from cells.sim.kinect_model import KinectNoise
-    from cells.sim.render import SceneRenderer
-    xs_, ys_ = [], []
-    for k in range(settings.scenes):
-        seed = settings.seed + k
-        registered = k % settings.registered_every == settings.registered_every - 1
-        offsets = settings.colour_offsets
-        noise = KinectNoise(registered=registered,
-                            colour_offset=offsets[(k // settings.registered_every) %
-                                                  len(offsets)])
-        renderer = SceneRenderer(make_scene("occlusion", seed))
-        frame, gt = renderer.render(noise, np.random.default_rng([seed, 0]))
-        view = renderer.colour_view(noise.colour_offset) if registered else renderer
-        ideal = view.ideal()
-        points = frame.to_cloud().points
-        rules = classify_boundaries(points, gt.labels, registered=registered).classes
-        x, rows, cols = boundary_features(points, gt.labels, rules, registered)
-        truth = true_classes(gt.labels, ideal["labels"], ideal["depth"])
-        keep = ((truth > 0) & ~border_mask(truth.shape))[rows, cols]
-        truth = truth[rows, cols]
-        xs_.append(x[keep])
-        ys_.append(truth[keep])
-    return np.concatenate(xs_), np.concatenate(ys_)
+NAME = "boundary-classifier"
 
 
-def train(settings: TrainingSettings = TrainingSettings()) -> Any:
-    """Fit the classifier on freshly rendered training scenes (about a minute)."""
-    x, y = training_data(settings)
-    return cached.fit_trees(x, y, settings.iterations, settings.leaves,
-                            settings.learning_rate)
-
-
-_SOURCES = ("model_cache.py", "occlusion/boundaries.py", "occlusion/learned.py",
-            "occlusion/truth.py", "sim/kinect_model.py", "sim/render.py", "sim/families.py",
-            "sim/scene.py", "sim/meshes.py")
-
-
-def model_key(settings: TrainingSettings = TrainingSettings()) -> str:
-    """Hash of the training settings, the scikit-learn version and the source of the
-    modules that shape the training data and features."""
-    return cached.model_key(sorted(asdict(settings).items()), _SOURCES)
-
-
-def load_model(settings: TrainingSettings = TrainingSettings(), quiet: bool = False) -> Any:
-    """The trained classifier: from this process, else the cache, else trained now (and
-    cached; a note goes to stderr as it takes about a minute)."""
-    return cached.cached_model(
-        "boundary-classifier", model_key(settings), lambda: train(settings),
-        f"training the boundary classifier on {settings.scenes} simulated scenes", quiet)
+def load_model() -> Any:
+    """The shipped classifier (``cells/trained/boundary-classifier.skops``), read once per
+    process; ``tools/train_models.py boundary-classifier`` makes it
+    (``cells/occlusion/training.py``)."""
+    return artifacts.load(NAME)[0]

@@ -400,8 +400,8 @@ class PPFPoses(Cell):
             "learned", description="'learned': trees trained on simulated bins weigh "
             "each refined hypothesis' verification counts and silhouette cues, then "
             "its colour against the scene's confident hypotheses "
-            "(cells/recognition/acceptance.py, silhouette.py, colour.py; trained once, "
-            "cached); 'score': the score above min_score.")
+            "(cells/recognition/acceptance.py, silhouette.py, colour.py; shipped "
+            "trained, cells/trained/); 'score': the score above min_score.")
         min_probability: float = Field(0.4, ge=0, le=1, description="Smallest accepted "
                                        "probability of a right pose ('learned').")
         choose_by: Literal["expected_points", "probability"] = Field(
@@ -442,8 +442,6 @@ class PPFPoses(Cell):
         if p.acceptance == "score":
             return {"detections": accepted(hyps, p)}
         from cells.recognition.acceptance import probabilities
-        if getattr(self, "_acceptance", None) is None:
-            self.start()
         for h, prob in zip(hyps, probabilities(self._acceptance, hyps,
                                                p.colour_consistency)):
             h.score = float(prob)

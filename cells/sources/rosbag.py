@@ -118,6 +118,9 @@ class RosbagSource(FrameSource):
         from rosbags.highlevel import AnyReader
         if not self.path.exists():
             raise DataError(f"bag '{self.path}' does not exist")
+        if self.path.is_file():
+            from cells.io.bag_check import check_ros1_bag
+            check_ros1_bag(self.path)  # lengths the file cannot hold, before rosbags
         try:
             reader = AnyReader([self.path])
             reader.open()

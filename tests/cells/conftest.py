@@ -1,6 +1,5 @@
-"""Fixtures for cell tests: the shared real data folder and small synthetic scenes."""
+"""Fixtures for cell tests: the real data the tests carry and small synthetic scenes."""
 
-import os
 from pathlib import Path
 
 import numpy as np
@@ -8,16 +7,12 @@ import pytest
 
 from cells.sim.scene import Camera, Scene, SceneObject, box_part, look_at, translation
 
-# The real data is read in place, from ../shared/data beside the checkout (as in CI), or
-# from $GRAPHKIT_DATA.
-DATA = Path(os.environ.get("GRAPHKIT_DATA",
-                           Path(__file__).resolve().parents[2].parent / "shared" / "data"))
+# The small real files the tests need, carried in the repository (tests/data/README.md).
+DATA = Path(__file__).resolve().parents[1] / "data"
 
 
 @pytest.fixture(scope="session")
 def data_dir() -> Path:
-    assert DATA.is_dir(), (f"the shared data folder {DATA} is missing: check out beside "
-                           "../shared or set GRAPHKIT_DATA")
     return DATA
 
 

@@ -150,3 +150,22 @@ def test_mutated_ros1_bags(tmp_path_factory, bag_seed, data):
         pass
     finally:
         cell.stop()
+
+
+def test_every_loader_under_an_address_space_limit(record_property):
+    """tools/fuzz_loaders.py, briefly: mutated PCD, PLY, bag and graph files (every header
+    field) in a child process limited to 4 GB of address space, none crashing it."""
+    import json
+    import subprocess
+    import sys
+    cases = int(os.environ.get("GRAPHKIT_FUZZ_CASES", "300"))
+    proc = subprocess.run([sys.executable, str(REPO / "tools" / "fuzz_loaders.py"), "--cases",
+                           str(cases), "--limit-gb", "4", "--json"], check=False,
+                          capture_output=True, text=True, timeout=600)
+    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    record_property("peak_rss_mb", result["peak_rss_mb"])
+    print(f"fuzz: {cases} cases, peak RSS {result['peak_rss_mb']} MB")
+    assert result["crashes"] == [], result["crashes"]
+    assert proc.returncode == 0
+    assert result["refused"] > 0 and sum(result["loaded"].values()) > 0
+    assert result["peak_rss_mb"] < 2000

@@ -1,4 +1,4 @@
-"""PCD reading of every shared file, writing, round trips, and hostile files."""
+"""PCD reading of every real file the tests carry, writing, round trips, and hostile files."""
 
 import numpy as np
 import pytest
@@ -6,13 +6,13 @@ import pytest
 from cells.io.pcd import PcdError, read_pcd, read_pcd_fields, write_pcd
 from cells.types import PointCloud
 
-ORGANIZED = ["mosd/learn0.pcd", "pcl/kinect_frame_laptop_box.pcd",
+ORGANIZED = ["mosd/learn0.pcd", "mosd/learn25.pcd",
              "pcl/milk_cartoon_all_small_clorox.pcd", "pcl/table_scene_mug_stereo_textured.pcd"]
 
 
-def test_every_shared_file_reads(data_dir):
+def test_every_real_file_reads(data_dir):
     files = sorted(data_dir.glob("*/*.pcd"))
-    assert len(files) >= 17
+    assert len(files) == 10
     for f in files:
         cloud = read_pcd(f)
         assert len(cloud) > 0 and np.isfinite(cloud.points).any(), f
@@ -95,6 +95,14 @@ def _header(points=4, data="binary", fields="x y z", size="4 4 4", type_="F F F"
     (_header(data="binary_compressed") + (10).to_bytes(4, "little") * 2 + b"x",
      r"compressed block says 10 bytes but 4 points of these fields need 48"),
     (_header(fields="a b c") + b"\x00" * 48, r"no x/y/z field"),
+    # the issue's file: ten ASCII points, one field of COUNT 10^9 (grew to 9 GB before)
+    (_header(points=10, data="ascii", count="1000000000 1 1") + b"1 2 3\n" * 10,
+     r"truncated: 10 points of 1000000002 values each need at least 20000000040 bytes"),
+    (_header(points=10**7, data="binary_compressed") + (100).to_bytes(4, "little")
+     + (12 * 10**7).to_bytes(4, "little") + b"\x00" * 100,
+     r"need 120000000 bytes, more than a compressed block of 100 bytes can hold"),
+    (_header(fields="x y z rgb", size="4 4 4 1", type_="F F F U", count="1 1 1 1")
+     + b"\x00" * 52, r"field 'rgb' is uint8; packed colours are one 4-byte value"),
     (b"HELLO world\n", r"unknown header line"),
 ])
 def test_hostile_files_give_clear_errors(tmp_path, raw, message):
@@ -113,3 +121,20 @@ def test_missing_file(tmp_path):
 def test_ascii_file_with_one_point(tmp_path):
     path = write_pcd(tmp_path / "one.pcd", PointCloud(np.ones((1, 3))), "ascii")
     assert read_pcd(path).shape == (1,)  # found by fuzzing: one record loads as a scalar
+
+
+def test_a_hostile_header_is_refused_fast_and_small(tmp_path):
+    """The COUNT 10^9 file: refused in well under a second, allocating next to nothing."""
+    import time
+    import tracemalloc
+    path = tmp_path / "count.pcd"
+    path.write_bytes(_header(points=10, data="ascii", count="1000000000 1 1")
+                     + b"1 2 3\n" * 10)
+    tracemalloc.start()
+    t0 = time.perf_counter()
+    with pytest.raises(PcdError):
+        read_pcd(path)
+    seconds = time.perf_counter() - t0
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert peak < 1_000_000 and seconds < 1.0, (peak, seconds)

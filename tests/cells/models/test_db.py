@@ -106,3 +106,25 @@ def test_models_cli(tmp_path, data_dir, capsys):
     assert "no such file" in capsys.readouterr().err
     assert main(["models", "remove", "milk", "--db", db]) == 0
     assert main(["models", "list", "--db", str(tmp_path / "none.sqlite")]) == 2
+
+
+def test_models_that_recognition_cannot_use_are_refused(tmp_path, capsys):
+    db = str(tmp_path / "m.sqlite")
+    few = tmp_path / "few.ply"  # the file: 3 vertices, 2^31 faces declared
+    few.write_bytes(b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\n"
+                    b"property float y\nproperty float z\nelement face 2147483648\n"
+                    b"property list uchar int vertex_indices\nend_header\n"
+                    b"0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n")
+    assert main(["models", "add", "few", str(few), "--db", db]) == 2
+    assert "declares 2147483648 'face' elements" in capsys.readouterr().err
+    one = tmp_path / "one.ply"
+    one.write_bytes(b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\n"
+                    b"property float y\nproperty float z\nend_header\n"
+                    b"0 0 0\n0 0 0\n0.0001 0 0\n")
+    assert main(["models", "add", "one", str(one), "--db", db]) == 2
+    assert "a model needs at least 10" in capsys.readouterr().err
+    from cells.o3d import open3d as o3d
+    tiny = tmp_path / "cube.ply"  # a 1 m cube given in the wrong units: 1 mm
+    o3d.io.write_triangle_mesh(str(tiny), o3d.geometry.TriangleMesh.create_box())
+    assert main(["models", "add", "cube", str(tiny), "--db", db, "--units", "mm"]) == 2
+    assert "less than twice the resolution 0.003 m" in capsys.readouterr().err

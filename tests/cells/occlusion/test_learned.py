@@ -1,5 +1,5 @@
-"""The learned boundary classifier: trained on simulated scenes, cached, and better than the
-rules on scenes it was not trained on."""
+"""The learned boundary classifier as shipped: it classifies the pixels the rules find, better
+than the rules on scenes it was not trained on, and holds on real frames."""
 
 from pathlib import Path
 
@@ -20,18 +20,13 @@ from cells.sim.kinect_model import KinectNoise
 from cells.sim.render import SceneRenderer
 from cells.types import Intrinsics, PointCloud
 
-DATA = Path(__file__).resolve().parents[3].parent / "shared" / "data" / "mosd"
-SMALL = learned.TrainingSettings(scenes=12, iterations=60)
+DATA = Path(__file__).resolve().parents[2] / "data" / "mosd"
 
 
 @pytest.fixture(scope="module")
-def model(tmp_path_factory):
-    """A small model trained once for these tests, in a cache of their own."""
-    cache = tmp_path_factory.mktemp("cache")
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("GRAPHKIT_CACHE", str(cache))
-        mp.setattr(learned.cached, "_LOADED", {})
-        yield learned.load_model(SMALL, quiet=True), cache
+def model():
+    """The shipped classifier (cells/trained/boundary-classifier.skops)."""
+    return learned.load_model()
 
 
 def _scene(seed: int, registered: bool = False):
@@ -56,7 +51,7 @@ def _f_scores(pred: np.ndarray, truth: np.ndarray) -> list[float]:
 def test_it_classifies_exactly_the_boundary_pixels_the_rules_find(model):
     points, labels, _ = _scene(500)
     rules = classify_boundaries(points, labels).classes
-    out = learned.classify_learned(points, labels, model[0])
+    out = learned.classify_learned(points, labels, model)
     assert ((out.classes > 0) == (rules > 0)).all()
     assert set(np.unique(out.classes)) <= {0, 1, 2, 3}
     assert (out.objects[out.classes > 0] == labels[out.classes > 0]).all()
@@ -67,7 +62,7 @@ def test_it_beats_the_rules_on_scenes_it_was_not_trained_on(model):
     for seed in (500, 501, 502, 503):  # training uses seeds 10 000 on
         points, labels, truth = _scene(seed)
         keep = (truth > 0) & ~border_mask(truth.shape)
-        preds.append(learned.classify_learned(points, labels, model[0]).classes[keep])
+        preds.append(learned.classify_learned(points, labels, model).classes[keep])
         rule_preds.append(classify_boundaries(points, labels).classes[keep])
         truths.append(truth[keep])
     truth = np.concatenate(truths)
@@ -76,34 +71,12 @@ def test_it_beats_the_rules_on_scenes_it_was_not_trained_on(model):
     assert np.mean(ours) > np.mean(rules) + 0.02, (ours, rules)
 
 
-def test_the_model_is_cached_by_a_key_over_its_settings_and_sources(model, monkeypatch):
-    _, cache = model
-    monkeypatch.setenv("GRAPHKIT_CACHE", str(cache))
-    key = learned.model_key(SMALL)
-    assert (cache / f"boundary-classifier-{key}.pkl").exists()
-    assert learned.model_key(learned.TrainingSettings(scenes=13, iterations=60)) != key
-    monkeypatch.setattr(learned.cached, "_LOADED", {})
-    monkeypatch.setattr(learned, "train", lambda settings: pytest.fail("retrained"))
-    assert learned.load_model(SMALL, quiet=True) is not None  # read from the cache
-
-
-def test_a_damaged_cache_file_is_trained_again(model, monkeypatch, tmp_path):
-    monkeypatch.setenv("GRAPHKIT_CACHE", str(tmp_path))
-    monkeypatch.setattr(learned.cached, "_LOADED", {})
-    path = tmp_path / f"boundary-classifier-{learned.model_key(SMALL)}.pkl"
-    path.write_bytes(b"not a model")
-    monkeypatch.setattr(learned, "train", lambda settings: model[0])
-    assert learned.load_model(SMALL, quiet=True) is model[0]
-    assert path.stat().st_size > 100  # replaced by the trained model
-
-
-def test_the_cell_runs_the_learned_method(model, monkeypatch):
-    monkeypatch.setattr(learned, "load_model", lambda: model[0])
+def test_the_cell_runs_the_learned_method(model):
     points, labels, _ = _scene(501, registered=True)
     cell = ClassifyBoundaries(method="learned", registered=True)
     cell.start()
     out = cell.process(PointCloud(points), labels)
-    expected = learned.classify_learned(points, labels, model[0], registered=True)
+    expected = learned.classify_learned(points, labels, model, registered=True)
     assert (out["boundaries"].classes == expected.classes).all()
     assert {"label", "contour", "occluded", "missing"} <= set(out["summary"][0])
 
@@ -163,11 +136,11 @@ def test_the_evidence_checks_overrule_only_unsupported_occluded_verdicts():
 
 def test_on_a_real_frame_with_no_object_in_front_of_another_none_is_occluded():
     """mOSD learn29: objects beside each other, with the colour camera's strips between
-    them. The full model, as users get it (trained once into the cache, as the docs are)."""
+    them. The shipped model, as users get it."""
     cloud = read_pcd(DATA / "learn29.pcd")
     raw = cloud.labels.astype(np.int64)
     objects = np.where(raw >= 20, raw // 10, np.where(raw > 0, 1, 0))
-    model = learned.load_model(quiet=True)
+    model = learned.load_model()
     bare = learned.classify_learned(cloud.points, objects, model, registered=True,
                                     evidence=False).classes
     checked = learned.classify_learned(cloud.points, objects, model,

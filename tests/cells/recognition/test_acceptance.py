@@ -1,23 +1,18 @@
-"""The learned acceptance of pose hypotheses: trained on simulated bins, cached, and it
-tells right poses from wrong ones on a bin it was not trained on."""
+"""The learned acceptance of pose hypotheses as shipped: it tells right poses from wrong ones
+on bins it was not trained on."""
 
 import numpy as np
 import pytest
 
 from cells.recognition import acceptance
+from cells.recognition.acceptance_training import AcceptanceSettings, training_data
 from cells.recognition.verify import Hypothesis
-
-SMALL = acceptance.AcceptanceSettings(scenes=4, iterations=40)
 
 
 @pytest.fixture(scope="module")
-def trained(tmp_path_factory):
-    """A small acceptance trained once for these tests, in a cache of their own."""
-    cache = tmp_path_factory.mktemp("cache")
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("GRAPHKIT_CACHE", str(cache))
-        mp.setattr(acceptance.cached, "_LOADED", {})
-        yield acceptance.load_model(SMALL, quiet=True), cache
+def model():
+    """The shipped acceptance (cells/trained/pose-acceptance.skops)."""
+    return acceptance.load_model()
 
 
 def test_features_are_the_verification_counts_and_their_shares():
@@ -34,9 +29,8 @@ def test_features_are_the_verification_counts_and_their_shares():
     assert acceptance.hypothesis_features([]).shape == (0, len(acceptance.FEATURES))
 
 
-def test_right_poses_are_more_probable_on_a_bin_it_was_not_trained_on(trained):
-    model, _ = trained
-    samples = acceptance.training_data(acceptance.AcceptanceSettings(scenes=2, seed=6100))
+def test_right_poses_are_more_probable_on_bins_it_was_not_trained_on(model):
+    samples = training_data(AcceptanceSettings(), seed=6100, scenes=2)  # trained from 7000
     x, y = np.concatenate([s.x for s in samples]), np.concatenate([s.y for s in samples])
     assert y.any() and (~y).any()
     from sklearn.metrics import roc_auc_score
@@ -50,8 +44,7 @@ def test_right_poses_are_more_probable_on_a_bin_it_was_not_trained_on(trained):
         assert roc_auc_score(y, prob) > roc_auc_score(y, x[:, 0]) - 0.02
 
 
-def test_hypotheses_without_colour_get_the_first_stage_alone(trained):
-    model, _ = trained
+def test_hypotheses_without_colour_get_the_first_stage_alone(model):
     hyps = [Hypothesis("part", np.eye(4), score=s, explained=np.arange(60), visible=100)
             for s in (0.3, 0.8)]
     first = model.first.predict_proba(acceptance.hypothesis_features(hyps))[:, 1]
@@ -61,12 +54,3 @@ def test_hypotheses_without_colour_get_the_first_stage_alone(trained):
     assert acceptance.probabilities(model, hyps).shape == (2,)
     assert np.array_equal(acceptance.probabilities(model, hyps, colour=False), first)
     assert acceptance.probabilities(model, []).shape == (0,)
-
-
-def test_the_model_is_cached_and_not_trained_again(trained, monkeypatch):
-    model, cache = trained
-    monkeypatch.setenv("GRAPHKIT_CACHE", str(cache))
-    monkeypatch.setattr(acceptance.cached, "_LOADED", {})
-    monkeypatch.setattr(acceptance, "train", lambda settings: pytest.fail("retrained"))
-    assert type(acceptance.load_model(SMALL, quiet=True)) is type(model)
-    assert len(list(cache.glob("pose-acceptance-*.pkl"))) == 1

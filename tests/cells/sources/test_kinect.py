@@ -57,7 +57,7 @@ def test_sim_large_frames():
 
 def test_pcd_backend_globs_folders_labels_and_loop(tmp_path, data_dir):
     files = _drain(KinectSource(backend="pcd", path=str(data_dir / "mosd" / "learn*.pcd")))
-    assert len(files) == 10
+    assert len(files) == 5
     first = files[0]
     assert first["truth"] is not None and 20 in np.unique(first["truth"].labels)
     assert first["frame"].intrinsics.fx == pytest.approx(525.0, rel=0.01)
@@ -65,7 +65,7 @@ def test_pcd_backend_globs_folders_labels_and_loop(tmp_path, data_dir):
                                  path=[str(data_dir / "pcl" / "milk.pcd")]), limit=3)
     assert len(looped) == 3 and looped[0]["frame"] is None  # unorganized: no frame
     folder = _drain(KinectSource(backend="pcd", path=str(data_dir / "mosd")))
-    assert len(folder) == 10
+    assert len(folder) == 5
 
 
 def test_missing_files_are_reported(tmp_path):

@@ -1,10 +1,13 @@
 """ROS 1 and ROS 2 bags written here with rosbags play back frame-exact."""
 
+import struct
+
 import numpy as np
 import pytest
 from rosbags.typesys import Stores, get_typestore
 
 from cells.errors import DataError
+from cells.io.bag_writer import cloud_message, write_cloud_bag
 from cells.sources.kinect import KinectSource
 
 H, W = 6, 8
@@ -21,45 +24,8 @@ def _clouds(n=3):
     return out
 
 
-def _cloud_msg(ts, pts, rgb, stamp_ns, store):
-    PointField = ts.types["sensor_msgs/msg/PointField"]
-    Header = ts.types["std_msgs/msg/Header"]
-    Time = ts.types["builtin_interfaces/msg/Time"]
-    Cloud = ts.types["sensor_msgs/msg/PointCloud2"]
-    packed = np.zeros((H, W), dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4"),
-                                      ("rgb", "<u4")])
-    packed["x"], packed["y"], packed["z"] = pts[..., 0], pts[..., 1], pts[..., 2]
-    c = rgb.astype(np.uint32)
-    packed["rgb"] = (c[..., 0] << 16) | (c[..., 1] << 8) | c[..., 2]
-    fields = [PointField(name=n, offset=4 * i, datatype=7 if n != "rgb" else 6, count=1)
-              for i, n in enumerate(("x", "y", "z", "rgb"))]
-    header_kw = dict(stamp=Time(sec=stamp_ns // 10**9, nanosec=stamp_ns % 10**9),
-                     frame_id="camera")
-    if store == "ros1":
-        header_kw["seq"] = 0
-    return Cloud(header=Header(**header_kw), height=H, width=W, fields=fields,
-                 is_bigendian=False, point_step=16, row_step=16 * W,
-                 data=np.frombuffer(packed.tobytes(), np.uint8), is_dense=False)
-
-
 def _write(path, store, clouds):
-    if store == "ros1":
-        from rosbags.rosbag1 import Writer
-        ts = get_typestore(Stores.ROS1_NOETIC)
-        writer = Writer(path)
-    else:
-        from rosbags.rosbag2 import Writer
-        ts = get_typestore(Stores.ROS2_HUMBLE)
-        writer = Writer(path, version=8)
-    with writer:
-        conn = writer.add_connection("/camera/depth/points", "sensor_msgs/msg/PointCloud2",
-                                     typestore=ts)
-        for i, (pts, rgb) in enumerate(clouds):
-            stamp = 1_700_000_000_000_000_000 + i * 33_000_000
-            msg = _cloud_msg(ts, pts, rgb, stamp, store)
-            data = (ts.serialize_ros1(msg, conn.msgtype) if store == "ros1"
-                    else ts.serialize_cdr(msg, conn.msgtype))
-            writer.write(conn, stamp, data)
+    write_cloud_bag(path, clouds, store)
 
 
 @pytest.mark.parametrize("store,name", [("ros1", "cam.bag"), ("ros2", "cam_ros2")])
@@ -123,7 +89,25 @@ def test_bag_with_unknown_topic_lists_topics(tmp_path):
 def test_corrupt_bag_is_a_data_error(tmp_path):
     path = tmp_path / "bad.bag"
     path.write_bytes(b"#ROSBAG V2.0\n" + b"\x07" * 100)
+    with pytest.raises(DataError, match=r"bad.bag: the record header at byte 13 declares "
+                                        r"117901063 bytes, the file has 96 after it"):
+        KinectSource(backend="rosbag", path=str(path)).start()
+    # lengths that fit, over records rosbags cannot make sense of
+    path.write_bytes(b"#ROSBAG V2.0\n" + struct.pack("<I", 8) + struct.pack("<I", 4)
+                     + b"op=\x03" + struct.pack("<I", 0))
     with pytest.raises(DataError, match=r"bad.bag: not a readable ROS bag"):
+        KinectSource(backend="rosbag", path=str(path)).start()
+
+
+def test_lying_lengths_are_refused_before_anything_is_read(tmp_path):
+    path = tmp_path / "lie.bag"
+    _write(path, "ros1", _clouds(2))
+    raw = bytearray(path.read_bytes())
+    header_len = struct.unpack_from("<I", raw, 13)[0]
+    raw[13 + 4 + header_len:13 + 8 + header_len] = struct.pack("<I", 2**31)  # its data
+    path.write_bytes(bytes(raw))
+    with pytest.raises(DataError, match=r"lie.bag: the record data at byte \d+ declares "
+                                        r"2147483648 bytes"):
         KinectSource(backend="rosbag", path=str(path)).start()
 
 
@@ -141,7 +125,7 @@ def test_inconsistent_cloud_message_is_a_data_error(tmp_path):
     from rosbags.rosbag1 import Writer
     ts = get_typestore(Stores.ROS1_NOETIC)
     pts, rgb = _clouds(1)[0]
-    msg = _cloud_msg(ts, pts, rgb, 10**9, "ros1")
+    msg = cloud_message(ts, pts, rgb, 10**9, ros1=True)
     bad = ts.types["sensor_msgs/msg/PointField"](name="x", offset=250, datatype=7, count=1)
     msg.fields[0] = bad  # found by fuzzing: a field beyond point_step
     path = tmp_path / "bad.bag"

@@ -1,0 +1,162 @@
+"""Training the pose acceptance (``acceptance.py``) on simulated bins against their true
+poses, and scoring it on bins held out from training.
+
+Only ``tools/train_models.py`` runs this (it runs the bin-picking graph, so no cell
+imports it); the cells read the shipped result.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from cells import artifacts
+from cells.recognition.acceptance import (
+    NAME,
+    Acceptance,
+    hypothesis_colours,
+    hypothesis_features,
+    probabilities,
+    second_stage_features,
+)
+
+TRAIN_SEED = 7000  # tools/eval_poses.py scores seeds 5000 on
+HELD_OUT_SEED = 7500
+GRAPH = "graphs/bin_picking_ppf.yaml"
+RETRAIN = f"python tools/train_models.py {NAME}"
+SOURCES = ("recognition/acceptance.py", "recognition/acceptance_training.py",
+           "recognition/binpicking.py", "recognition/batch.py", "recognition/ppf.py",
+           "recognition/verify.py", "recognition/silhouette.py", "recognition/grid_icp.py",
+           "recognition/colour.py", "recognition/planar.py", "models/model.py",
+           "evaluation/pose_score.py", "sim/kinect_model.py", "sim/render.py",
+           "sim/families.py", "sim/scene.py", "sim/meshes.py", GRAPH)
+
+
+@dataclass(frozen=True)
+class AcceptanceSettings:
+    """What the acceptance is trained on and how (part of the data key)."""
+
+    scenes: int = 180
+    seed: int = TRAIN_SEED
+    iterations: int = 200
+    leaves: int = 15
+    learning_rate: float = 0.05
+    folds: int = 5
+    reference: float = 0.5  # first-stage probability of a colour reference
+    held_out: int = 20  # bins from HELD_OUT_SEED scored for the card
+
+
+@dataclass
+class SceneSamples:
+    """One bin: the features of its refined hypotheses and what the second stage needs."""
+
+    x: np.ndarray  # (N, len(FEATURES))
+    y: np.ndarray  # (N,) right pose or not
+    models: list[str]
+    colours: np.ndarray  # (N, 3) chromaticity
+    explained: list[np.ndarray | None]
+    hypotheses: list[Any]
+
+
+def training_data(settings: AcceptanceSettings, seed: int | None = None,
+                  scenes: int | None = None,
+                  progress: Callable[[], None] = lambda: None) -> list[SceneSamples]:
+    """Features and labels (right pose or not) of every refined hypothesis ``PPFPoses``
+    weighs on ``scenes`` simulated bins from ``seed`` (default: the settings'), bin by
+    bin; ``progress`` is called after each bin."""
+    from cells.evaluation.pose_score import add_s
+    from cells.recognition.binpicking import PPFPoses
+    from graphkit import RunContext, load_graph
+    from graphkit.schedulers import ABSENT, SequentialScheduler
+    scenes = settings.scenes if scenes is None else scenes
+    seed = settings.seed if seed is None else seed
+    graph = load_graph(artifacts.source_path(GRAPH),
+                       overrides=[f"kinect.scenes={scenes}", f"kinect.seed={seed}",
+                                  "kinect.family=bin", "poses.hypotheses=1",
+                                  "poses.refine_top=1", "poses.acceptance=score"])
+    ports = ["normals.cloud", "kinect.frame", "kinect.truth", "library.models"]
+    with tempfile.TemporaryDirectory() as out:
+        run = SequentialScheduler().run(graph, context=RunContext(out, graph.name),
+                                        collect=ports)
+    models = run.collected["library.models"][0]
+    cell = PPFPoses()
+    samples = []
+    for cloud, frame, truth in zip(*(run.collected[p] for p in ports[:3])):
+        if cloud is ABSENT:
+            continue
+        hyps = cell.hypotheses(cloud, models, frame)
+        right = []
+        for h in hyps:
+            model = models.by_name(h.model)
+            errors = [add_s(model.points[::8], h.pose, o.pose) for o in truth.objects
+                      if o.model == h.model]
+            right.append(min(errors, default=np.inf) < 0.1 * model.diameter)
+        samples.append(SceneSamples(hypothesis_features(hyps), np.array(right, bool),
+                                    [h.model for h in hyps], hypothesis_colours(hyps),
+                                    [h.explained for h in hyps], hyps))
+        progress()
+    return samples
+
+
+def fit(settings: AcceptanceSettings, samples: list[SceneSamples]) -> Acceptance:
+    """Both stages fitted to ``samples``; the second sees first-stage probabilities of
+    each bin from trees fitted on the other folds, as it will on new bins."""
+
+    def trees(xs: list[np.ndarray], part: list[SceneSamples]) -> Any:
+        return artifacts.fit_trees(np.concatenate(xs), np.concatenate([s.y for s in part]),
+                                   settings.iterations, settings.leaves,
+                                   settings.learning_rate)
+
+    held_out: list[np.ndarray] = [np.zeros(0)] * len(samples)
+    for fold in range(settings.folds):
+        rest = [s for i, s in enumerate(samples) if i % settings.folds != fold]
+        first = trees([s.x for s in rest], rest)
+        for i in range(fold, len(samples), settings.folds):
+            if len(samples[i].y):
+                held_out[i] = first.predict_proba(samples[i].x)[:, 1]
+    second = trees([second_stage_features(s.x, p, s.models, s.colours, s.explained,
+                                          settings.reference)
+                    for s, p in zip(samples, held_out)], samples)
+    return Acceptance(trees([s.x for s in samples], samples), second, settings.reference)
+
+
+def held_out_scores(acceptance: Acceptance, samples: list[SceneSamples]) -> dict[str, Any]:
+    """ROC AUC of the verification score alone, the first stage and both stages, on
+    bins the acceptance was not trained on."""
+    from sklearn.metrics import roc_auc_score
+    y = np.concatenate([s.y for s in samples])
+    x = np.concatenate([s.x for s in samples])
+    first = acceptance.first.predict_proba(x)[:, 1]
+    both = np.concatenate([probabilities(acceptance, s.hypotheses) for s in samples])
+    return {"hypotheses": len(y), "right": int(y.sum()),
+            "auc_score": round(float(roc_auc_score(y, x[:, 0])), 4),
+            "auc_first_stage": round(float(roc_auc_score(y, first)), 4),
+            "auc_both_stages": round(float(roc_auc_score(y, both)), 4)}
+
+
+def data_key(settings: AcceptanceSettings = AcceptanceSettings()) -> str:
+    """Hash of the settings and the source of the modules that shape the data."""
+    return artifacts.data_key(asdict(settings), SOURCES)
+
+
+def train(settings: AcceptanceSettings = AcceptanceSettings(),
+          progress: Callable[[], None] = lambda: None
+          ) -> tuple[dict[str, Any], artifacts.Card]:
+    """Fit both stages on freshly simulated bins, score them on held-out bins; the
+    stages as the dict ``{"first": …, "second": …}`` that is shipped, and its card (the
+    data key is taken first: it names the code the data came from)."""
+    key = data_key(settings)
+    acceptance = fit(settings, training_data(settings, progress=progress))
+    held_out = training_data(settings, HELD_OUT_SEED, settings.held_out, progress)
+    scores = held_out_scores(acceptance, held_out)
+    scores["bins"] = (f"bin seeds {HELD_OUT_SEED}.."
+                      f"{HELD_OUT_SEED + settings.held_out - 1}")
+    card = artifacts.Card(
+        name=NAME, settings=asdict(settings), data_key=key, retrain=RETRAIN,
+        trained_on=f"{settings.scenes} simulated bins from seed {settings.seed}",
+        scores=scores)
+    return {"first": acceptance.first, "second": acceptance.second}, card
