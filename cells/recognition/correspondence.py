@@ -1,7 +1,9 @@
 """Model-to-scene correspondences, their grouping into object hypotheses, and poses.
 
-- matching: nearest model descriptor of each scene descriptor (KD-tree) below a squared
-  distance, optionally with Lowe's ratio test against the second nearest;
+- matching: nearest model descriptor of each scene descriptor below a squared distance,
+  optionally with Lowe's ratio test against the second nearest; found by brute force in
+  blocks of one matrix product (in SHOT's 352 dimensions a KD-tree visits nearly every
+  leaf: 10-25x slower), the distances of the chosen ones then computed exactly;
 - geometric consistency grouping: Chen & Bhanu, "3D free-form object recognition in range
   images using local surface patches", PRL 2007 — correspondences whose pairwise distances
   agree in model and scene within ``size`` are grown greedily from the best ones;
@@ -17,7 +19,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 
 @dataclass
@@ -36,19 +37,49 @@ class Correspondences:
         return Correspondences(self.model_idx[rows], self.scene_idx[rows], self.dist2[rows])
 
 
+BLOCK = 4_000_000  # distances held at once (32 MB)
+
+
+def nearest_descriptors(model_desc: np.ndarray, scene_desc: np.ndarray, kk: int
+                        ) -> tuple[np.ndarray, np.ndarray]:
+    """Distances and rows (S, kk) of the ``kk`` nearest of the M model descriptors (M, D)
+    to each of the S scene descriptors (S, D), nearest first (ties: the lower row). Found
+    on ``|a|² + |b|² − 2a·b`` one block of scene rows at a time, then the chosen ones'
+    distances computed exactly; non-finite descriptors are infinitely far."""
+    model = np.asarray(model_desc, np.float64)
+    scene = np.asarray(scene_desc, np.float64)
+    model_sq = np.einsum("ij,ij->i", model, model)
+    dist = np.empty((len(scene), kk))
+    idx = np.empty((len(scene), kk), np.int64)
+    step = max(1, BLOCK // max(len(model), 1))
+    for start in range(0, len(scene), step):
+        block = scene[start:start + step]
+        d2 = np.einsum("ij,ij->i", block, block)[:, None] + model_sq[None] - 2 * block @ model.T
+        d2[~np.isfinite(d2)] = np.inf
+        if kk == 1:
+            rows = d2.argmin(axis=1)[:, None]
+        else:
+            part = np.argpartition(d2, kk - 1, axis=1)[:, :kk]
+            rows = np.take_along_axis(part, np.argsort(np.take_along_axis(d2, part, 1), 1,
+                                                       kind="stable"), 1)
+        exact = np.linalg.norm(block[:, None, :] - model[rows], axis=2)
+        exact[~np.isfinite(exact)] = np.inf
+        order = np.argsort(exact, axis=1, kind="stable")
+        dist[start:start + step] = np.take_along_axis(exact, order, 1)
+        idx[start:start + step] = np.take_along_axis(rows, order, 1)
+    return dist, idx
+
+
 def match(model_desc: np.ndarray, scene_desc: np.ndarray, max_dist2: float,
-          ratio: float = 1.0, k: int = 1, tree: cKDTree | None = None) -> Correspondences:
+          ratio: float = 1.0, k: int = 1) -> Correspondences:
     """The ``k`` nearest model descriptors of each scene descriptor, kept when the
     squared distance is below ``max_dist2`` and (ratio < 1) the nearest / second nearest
     distance is below ``ratio``."""
     empty = Correspondences(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
     if len(model_desc) == 0 or len(scene_desc) == 0:
         return empty
-    tree = tree or cKDTree(model_desc)
     kk = min(max(k, 2 if ratio < 1 else 1), len(model_desc))
-    dist, idx = tree.query(scene_desc, k=kk)
-    if kk == 1:
-        dist, idx = dist[:, None], idx[:, None]
+    dist, idx = nearest_descriptors(model_desc, scene_desc, kk)
     finite = np.isfinite(dist) & (np.linalg.norm(scene_desc, axis=1) > 0)[:, None]
     keep = finite & (dist ** 2 < max_dist2)
     keep[:, min(k, kk):] = False
