@@ -21,8 +21,8 @@ import contextlib
 import io
 import os
 import re
+import runpy
 import shlex
-import subprocess
 import sys
 from pathlib import Path
 
@@ -72,6 +72,27 @@ def lines_match(expected: list[str], actual: list[str]) -> bool:
     return go(0, 0)
 
 
+def run_tool(argv: list[str]) -> tuple[int, str]:
+    """Exit code and output (stdout and stderr) of ``python TOOL ARGS...``, run in this
+    process (no new interpreter to start and no numba kernels to load again)."""
+    buffer = io.StringIO()
+    saved = sys.argv
+    sys.argv = list(argv)
+    code = 0
+    try:
+        with contextlib.redirect_stdout(buffer), contextlib.redirect_stderr(buffer):
+            runpy.run_path(argv[0], run_name="__main__")
+    except SystemExit as stop:
+        if isinstance(stop.code, str):
+            buffer.write(stop.code + "\n")
+            code = 1
+        else:
+            code = stop.code or 0
+    finally:
+        sys.argv = saved
+    return code, buffer.getvalue()
+
+
 def run_console(block: str, where: str) -> None:
     commands: list[tuple[str, list[str]]] = []
     for line in block.splitlines():
@@ -86,10 +107,8 @@ def run_console(block: str, where: str) -> None:
         if expected and re.fullmatch(r"\[exit \d+\]", expected[-1].strip()):
             code_expected = int(expected.pop().strip()[6:-1])
         expected = [e for e in expected if e.strip()]
-        if argv[0] == "python":  # a tool: run it as the user would
-            proc = subprocess.run([sys.executable, *argv[1:]], capture_output=True,
-                                  text=True, check=False)
-            code, output = proc.returncode, proc.stdout + proc.stderr
+        if argv[0] == "python":  # a tool: run its file as __main__, as the user would
+            code, output = run_tool(argv[1:])
         else:
             buffer = io.StringIO()
             with contextlib.redirect_stdout(buffer), contextlib.redirect_stderr(buffer):

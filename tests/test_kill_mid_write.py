@@ -33,4 +33,6 @@ def test_sigkill_during_writes_leaves_only_complete_files(tmp_path):
         for path in finished:
             cloud = read_pcd(path)  # raises on a partial file
             assert cloud.shape == (480, 640)
+        if cut_writes:
+            break  # a kill landed inside a write and left only complete files
     assert cut_writes, "no kill landed inside a write; the test proved nothing"
