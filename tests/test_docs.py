@@ -76,8 +76,9 @@ def run_tool(argv: list[str]) -> tuple[int, str]:
     """Exit code and output (stdout and stderr) of ``python TOOL ARGS...``, run in this
     process (no new interpreter to start and no numba kernels to load again)."""
     buffer = io.StringIO()
-    saved = sys.argv
+    saved, saved_path = sys.argv, list(sys.path)
     sys.argv = list(argv)
+    sys.path.insert(0, str(Path(argv[0]).resolve().parent))  # as python puts it first
     code = 0
     try:
         with contextlib.redirect_stdout(buffer), contextlib.redirect_stderr(buffer):
@@ -89,7 +90,7 @@ def run_tool(argv: list[str]) -> tuple[int, str]:
         else:
             code = stop.code or 0
     finally:
-        sys.argv = saved
+        sys.argv, sys.path[:] = saved, saved_path
     return code, buffer.getvalue()
 
 

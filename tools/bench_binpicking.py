@@ -25,13 +25,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from data_paths import real_data
 from scipy.spatial import cKDTree
 
 from graphkit import RunContext, load_graph
 from graphkit.schedulers import SequentialScheduler
 
 ROOT = Path(__file__).resolve().parents[1]
-DATA = ROOT.parent / "shared" / "data" / "pcl"
+DATA = real_data("pcl")
 PEER = Path("/tmp/pcl_peer_build/recognize_pcl")
 SKIP = {"kinect", "write", "log", "score"}
 

@@ -26,11 +26,13 @@ import tempfile
 import time
 from pathlib import Path
 
+from data_paths import real_data
+
 from graphkit import RunContext, load_graph
 from graphkit.schedulers import SequentialScheduler
 
 ROOT = Path(__file__).resolve().parents[1]
-MOSD = ROOT.parent / "shared" / "data" / "mosd"
+MOSD = real_data("mosd")
 PCL_BUILD = Path("/tmp/pcl_peer_build")
 
 
@@ -89,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
     opts = parser.parse_args(argv)
     files = opts.files or sorted(MOSD.glob("learn*.pcd"))
     if not files:
-        raise SystemExit("no frames: pass PCD files or provide ../shared/data/mosd")
+        raise SystemExit(f"no frames: pass PCD files, or put learn*.pcd in {MOSD}")
     ours = graph_times(files, opts.rounds)
     o3d_t = open3d_times(files, opts.rounds)
     pcl = pcl_times("tabletop_pcl", files, opts.rounds)

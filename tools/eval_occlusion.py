@@ -41,6 +41,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from data_paths import real_data
 
 from cells.occlusion.boundaries import (
     CLASS_NAMES,
@@ -52,7 +53,7 @@ from cells.occlusion.boundaries import (
 from cells.occlusion.truth import border_mask, true_classes
 
 ROOT = Path(__file__).resolve().parents[1]
-DATA = ROOT.parent / "shared" / "data" / "mosd"
+DATA = real_data("mosd")
 
 
 def scores(pred: np.ndarray, truth: np.ndarray) -> dict[str, dict[str, float]]:

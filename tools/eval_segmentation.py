@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from data_paths import real_data
 
 from cells.evaluation.overlap import mosd_objects, overlap_score
 from graphkit import RunContext, load_graph
@@ -32,7 +33,7 @@ from graphkit.progress import progress
 from graphkit.schedulers import ABSENT, SequentialScheduler
 
 ROOT = Path(__file__).resolve().parents[1]
-MOSD = ROOT.parent / "shared" / "data" / "mosd"
+MOSD = real_data("mosd")
 CATEGORIES = [(0, 16, "boxes"), (17, 24, "stacked boxes"), (25, 32, "occluded objects"),
               (33, 44, "cylindrical objects")]
 
