@@ -280,3 +280,21 @@ def test_compare_missing_file_is_one_clear_error(capsys):
     assert main(["compare", "nope.yaml", "--vary", "a.b=1,2"]) == 2
     err = capsys.readouterr().err
     assert err.count("does not exist") == 1 and "nope.yaml" in err
+
+
+def test_a_shipped_graph_runs_by_name(capsys, tmp_path):
+    assert main(["run", "hello", "-q", "--arg", "limit=2", "--out", str(tmp_path)]) == 0
+    assert "frame 1: count = 1" in capsys.readouterr().out
+    assert main(["check", "tabletop.yaml"]) == 0
+
+
+def test_an_unknown_graph_name_lists_the_shipped_ones(capsys):
+    assert main(["run", "tabletp"]) == 2
+    err = capsys.readouterr().err
+    assert "no shipped graph is named 'tabletp'; did you mean 'tabletop'" in err
+    assert "(shipped: bin_picking, bin_picking_ppf," in err
+
+
+def test_set_on_a_cell_inside_a_sub_graph_suggests_its_full_id(capsys):
+    assert main(["check", "occlusion_repair", "--set", "kinect.path=x.pcd"]) == 2
+    assert "did you mean 'tabletop/kinect'?" in capsys.readouterr().err
