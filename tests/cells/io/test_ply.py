@@ -29,13 +29,15 @@ def test_polygons_are_fanned_into_triangles(tmp_path):
     assert read_ply(path).triangles.tolist() == [[0, 1, 2], [0, 2, 3]]
 
 
+FACES = b"element face 1\nproperty list uchar int vertex_indices\nend_header\n"
+THREE = b"0 0 0\n1 0 0\n0 1 0\n"
+
+
 @pytest.mark.parametrize("body,message", [
-    (b"element face 2147483648\nproperty list uchar int vertex_indices\nend_header\n"
-     b"0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n", r"declares 2147483648 'face' elements"),
-    (b"element face 1\nproperty list uchar int vertex_indices\nend_header\n"
-     b"0 0 0\n1 0 0\n0 1 0\n3 0 1 875639298\n", r"a face names a vertex outside 0..2"),
-    (b"element face 1\nproperty list uchar int vertex_indices\nend_header\n"
-     b"0 0 0\n1 0 0\n0 1 0\nthree a b c\n", r"unreadable PLY data"),
+    (FACES.replace(b"face 1", b"face 2147483648") + THREE + b"3 0 1 2\n",
+     r"declares 2147483648 'face' elements"),
+    (FACES + THREE + b"3 0 1 875639298\n", r"a face names a vertex outside 0..2"),
+    (FACES + THREE + b"three a b c\n", r"unreadable PLY data"),
     (b"property weird w\nend_header\n", r"'property TYPE NAME' with a known type"),
 ])
 def test_hostile_files_give_clear_errors(tmp_path, body, message):
