@@ -119,16 +119,13 @@ def load(name: str, folder: Path = TRAINED) -> tuple[Any, Card]:
     import skops.io as sio
     try:
         untrusted = set(sio.get_untrusted_types(file=model_path)) - set(TRUSTED_TYPES)
-        if untrusted:
-            raise DataError(f"{model_path}: holds types a trained model may not "
-                            f"({', '.join(sorted(untrusted))}); make it again with "
-                            f"`{again}`")
-        model = sio.load(model_path, trusted=list(TRUSTED_TYPES))
-    except DataError:
-        raise
+        model = None if untrusted else sio.load(model_path, trusted=list(TRUSTED_TYPES))
     except Exception as e:  # skops raises many kinds on a damaged file
         raise DataError(f"{model_path}: not a readable trained model ({e}); make it "
                         f"again with `{again}`") from e
+    if untrusted:
+        raise DataError(f"{model_path}: holds types a trained model may not "
+                        f"({', '.join(sorted(untrusted))}); make it again with `{again}`")
     _LOADED[(name, str(folder))] = (model, card)
     return model, card
 

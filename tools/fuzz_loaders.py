@@ -18,6 +18,7 @@ that dies (a signal, the limit) is counted as a crash and the run goes on after 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import resource
@@ -145,11 +146,10 @@ def load(kind: str, path: Path) -> str:
             from cells.sources.kinect import KinectSource
             cell = KinectSource(backend="rosbag", path=str(path))
             try:
-                cell.start()
-                for _ in range(3):
-                    cell.process()
-            except EndOfStream:
-                pass
+                with contextlib.suppress(EndOfStream):
+                    cell.start()
+                    for _ in range(3):
+                        cell.process()
             finally:
                 cell.stop()
         else:

@@ -95,12 +95,14 @@ def _property_bytes(words: list[str], fmt: str, where: str) -> int:
 
 @dataclass
 class PlyData:
-    """What a PLY file holds: vertices (N, 3) float64, their colours (N, 3) uint8 or None,
-    and triangles (M, 3) int64 (polygons fanned), empty for a point cloud."""
+    """What a PLY file holds: vertices (N, 3) float64, their colours (N, 3) uint8 and
+    normals (N, 3) float64 (or None), and triangles (M, 3) int64 (polygons fanned), empty
+    for a point cloud."""
 
     vertices: np.ndarray
     colors: np.ndarray | None
     triangles: np.ndarray
+    normals: np.ndarray | None = None
 
 
 def read_ply(path: str | Path) -> PlyData:
@@ -123,15 +125,17 @@ def read_ply(path: str | Path) -> PlyData:
     if not {"x", "y", "z"} <= set(fields):
         raise DataError(f"{path}: the vertex element has no x, y, z (properties: "
                         f"{', '.join(fields)})")
-    vertices = np.stack([vertex[k] for k in "xyz"], axis=1).astype(np.float64)
-    colors = None
-    if {"red", "green", "blue"} <= set(fields):
-        colors = np.stack([vertex[k] for k in ("red", "green", "blue")],
-                          axis=1).astype(np.uint8)
+    def columns(keys: tuple[str, ...], dtype: type) -> np.ndarray | None:
+        if not set(keys) <= set(fields):
+            return None
+        return np.stack([vertex[k] for k in keys], axis=1).astype(dtype)
+
+    vertices = columns(("x", "y", "z"), np.float64)
     triangles = np.zeros((0, 3), np.int64)
     if "face" in names:
         triangles = _triangles(ply["face"].data, len(vertices), path)
-    return PlyData(vertices, colors, triangles)
+    return PlyData(vertices, columns(("red", "green", "blue"), np.uint8), triangles,
+                   columns(("nx", "ny", "nz"), np.float64))
 
 
 def _triangles(faces: np.ndarray, n_vertices: int, path: Path) -> np.ndarray:

@@ -49,24 +49,23 @@ class PcdSource(FileListSource):
 
 
 class PlySource(FileListSource):
-    """PLY point clouds (or the vertices of PLY meshes), read with Open3D; unorganized."""
+    """PLY point clouds (or the vertices of PLY meshes), read by ``cells/io/ply.py`` (its
+    header and counts checked first); unorganized."""
 
     suffixes = (".ply",)
 
     def read_cloud(self, path: Path) -> PointCloud:
-        from cells.o3d import open3d as o3d
+        from cells.io.ply import read_ply
         if not path.is_file():
             raise DataError(f"{path}: not a file")
-        pc = o3d.io.read_point_cloud(str(path))
-        if not pc.has_points():
-            mesh = o3d.io.read_triangle_mesh(str(path))
-            if not mesh.has_vertices():
-                raise DataError(f"{path}: no points could be read (not a PLY point cloud "
-                                "or mesh?)")
-            pc = o3d.geometry.PointCloud(mesh.vertices)
-            if mesh.has_vertex_colors():
-                pc.colors = mesh.vertex_colors
-        cloud = PointCloud.from_open3d(pc)
+        try:
+            ply = read_ply(path)
+        except DataError as err:
+            raise DataError(f"{path}: no points could be read ({err})") from err
+        if not len(ply.vertices):
+            raise DataError(f"{path}: no points could be read (no vertices)")
+        normals = None if ply.normals is None else ply.normals.astype(np.float32)
+        cloud = PointCloud(ply.vertices.astype(np.float32), ply.colors, normals)
         if not np.isfinite(cloud.points).any():
             raise DataError(f"{path}: holds no finite points")
         return cloud
