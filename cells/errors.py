@@ -1,9 +1,9 @@
 """Errors of the cell library, in graphkit's exception family."""
 
-from graphkit.errors import GraphkitError
+from graphkit.errors import GraphkitError, InputError
 
 
-class DataError(GraphkitError):
+class DataError(InputError):
     """A data file that cannot be read as what it claims to be; the message names the file."""
 
 

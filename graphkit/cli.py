@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from graphkit.errors import CellFailure, GraphCheckError, GraphkitError, UsageError
+from graphkit.errors import CellFailure, GraphCheckError, GraphkitError, InputError, UsageError
 from graphkit.progress import progress_bar
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_MISSING_TOOL, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
@@ -147,7 +147,7 @@ def _plugin_commands(sub: Any) -> None:
     for ep in entry_points(group="graphkit.commands"):
         try:
             ep.load()(sub)
-        except Exception as err:  # a broken plugin must not break graphkit itself
+        except Exception as err:  # noqa: BLE001 - a broken plugin must not break graphkit
             print(f"graphkit: warning: command plugin '{ep.name}' failed to load: {err}",
                   file=sys.stderr)
 
@@ -316,7 +316,7 @@ def cmd_run(opts: argparse.Namespace) -> int:
     if failure is not None:
         print(f"graphkit: {failure}", file=sys.stderr)
         _print_cause(failure)
-        return EXIT_FAILED
+        return EXIT_BAD_INPUT if isinstance(failure.cause, InputError) else EXIT_FAILED
     if result.stopped_by == "interrupt":
         return EXIT_INTERRUPTED
     return EXIT_FAILED if result.failures else EXIT_OK

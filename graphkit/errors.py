@@ -21,6 +21,12 @@ class UsageError(GraphkitError):
     """A bad command-line argument or API call (the CLI exits with code 2)."""
 
 
+class InputError(GraphkitError):
+    """Input from outside the graph that cannot be used: a data file that is not what it
+    claims to be, a recording with no frames. A run stopped by one exits with code 2, as
+    for a bad argument; the message names the file."""
+
+
 class RegistryError(GraphkitError):
     """A cell name that is not registered, or an entry point that does not load."""
 

@@ -23,6 +23,7 @@ from cells.types import PointCloud
 from graphkit.atomic import atomic_open
 
 MAX_POINTS = 50_000_000
+_HEADER_BYTES = 65536  # 64 header lines of up to 1 KiB
 # LZF, PCL's compression, emits at least 3 bytes per back-reference of at most 264 bytes:
 # a compressed block cannot hold more than about 88 times its size
 MAX_LZF_RATIO = 90
@@ -109,29 +110,32 @@ def _parse_header(raw: bytes, name: str) -> tuple[PcdHeader, int]:
                      data), offset
 
 
-def _check_data(header: PcdHeader, body: bytes, name: str) -> None:
-    """Every size the header declares must fit in the bytes of ``body``, so nothing is
-    allocated beyond a bound set by the file's size."""
+def _check_data(header: PcdHeader, body: bytes, name: str, body_size: int | None = None,
+                ) -> None:
+    """Every size the header declares must fit in the bytes of the data, so nothing is
+    allocated beyond a bound set by the file's size. ``body`` is the data (or, with
+    ``body_size``, its first bytes at least: the compressed-size words)."""
+    size = len(body) if body_size is None else body_size
     need = header.points * header.itemsize
     if header.data == "ascii":
         values = header.points * sum(header.counts)
-        if 2 * values > len(body) + 1:  # each value: a digit and a separator at least
+        if 2 * values > size + 1:  # each value: a digit and a separator at least
             raise PcdError(f"{name}: truncated: {header.points} points of "
                            f"{sum(header.counts)} values each need at least {2 * values} "
-                           f"bytes of ascii data, the file has {len(body)}")
-    if header.data == "binary" and len(body) < need:
+                           f"bytes of ascii data, the file has {size}")
+    if header.data == "binary" and size < need:
         raise PcdError(f"{name}: truncated: {header.points} points need {need} bytes of "
-                       f"binary data, the file has {len(body)}")
+                       f"binary data, the file has {size}")
     if header.data == "binary_compressed" and header.points:
-        if len(body) < 8:
+        if size < 8 or len(body) < 8:
             raise PcdError(f"{name}: truncated: no compressed-size words")
         compressed, uncompressed = struct.unpack("II", body[:8])
         if uncompressed != need:
             raise PcdError(f"{name}: compressed block says {uncompressed} bytes but "
                            f"{header.points} points of these fields need {need}")
-        if compressed > len(body) - 8:
+        if compressed > size - 8:
             raise PcdError(f"{name}: truncated: compressed block of {compressed} bytes, "
-                           f"the file has {len(body) - 8}")
+                           f"the file has {size - 8}")
         if need > MAX_LZF_RATIO * compressed + 1024:
             raise PcdError(f"{name}: {header.points} points of these fields need {need} "
                            f"bytes, more than a compressed block of {compressed} bytes "
@@ -145,6 +149,22 @@ def _normalized_header(h: PcdHeader) -> bytes:
              f"HEIGHT {h.height}", "VIEWPOINT " + " ".join(map(str, h.viewpoint)),
              f"POINTS {h.points}", f"DATA {h.data}"]
     return ("\n".join(lines) + "\n").encode()
+
+
+def check_pcd(path: str | Path) -> PcdHeader:
+    """The header of a PCD file, with every size it declares checked against the file's
+    size, reading only the header (at most 64 KiB) and the compressed-size words: what
+    ``read_pcd`` checks before it reads, so a source can refuse a bad file before a run."""
+    path = Path(path)
+    try:
+        with path.open("rb") as f:
+            raw = f.read(_HEADER_BYTES)
+            size = path.stat().st_size
+    except OSError as err:
+        raise PcdError(f"{path}: cannot read ({err.strerror or err})") from err
+    header, offset = _parse_header(raw, str(path))
+    _check_data(header, raw[offset:offset + 8], str(path), size - offset)
+    return header
 
 
 def read_pcd_fields(path: str | Path) -> tuple[PcdHeader, np.ndarray]:

@@ -14,14 +14,16 @@ from __future__ import annotations
 
 import warnings
 from collections import deque
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 from pydantic import Field
 
-from cells.o3d import open3d as o3d
 from cells.types import Intrinsics, PointCloud
 from graphkit import Cell, Input, Output, Params
+
+if TYPE_CHECKING:
+    import open3d as o3d
 
 
 def fuse_depth(reference: np.ndarray, others: list[np.ndarray], tolerance: float
@@ -85,6 +87,7 @@ class AccumulateFrames(Cell):
         self._previous: o3d.geometry.PointCloud | None = None
 
     def _sparse(self, cloud: PointCloud) -> o3d.geometry.PointCloud:
+        from cells.o3d import open3d as o3d
         s = self.params.stride
         pts = cloud.points[::s, ::s].reshape(-1, 3)
         pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(
@@ -100,6 +103,7 @@ class AccumulateFrames(Cell):
             return {"cloud": cloud, "frames": 1}
         if p.frames == 1:
             return {"cloud": cloud, "frames": 1}
+        from cells.o3d import open3d as o3d
         current = self._sparse(cloud)
         if self._previous is not None and len(current.points) >= 10:
             res = o3d.pipelines.registration.registration_icp(

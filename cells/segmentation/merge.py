@@ -18,8 +18,8 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+import scipy  # scipy.ndimage loads on first use, not at graph load
 from pydantic import Field
-from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from cells.recognition.describe import fit_circle
@@ -36,8 +36,8 @@ def _adjacent_pairs(objects: np.ndarray, gap: int) -> set[tuple[int, int]]:
     objects = objects[max(rows[0] - gap, 0):rows[-1] + gap + 1,
                       max(cols[0] - gap, 0):cols[-1] + gap + 1]  # the objects' box
     size = 2 * gap + 1  # a square max filter, as two 1-D passes
-    grown = ndimage.maximum_filter1d(ndimage.maximum_filter1d(objects, size, axis=0),
-                                     size, axis=1)
+    filter1d = scipy.ndimage.maximum_filter1d
+    grown = filter1d(filter1d(objects, size, axis=0), size, axis=1)
     both = (objects > 0) & (grown > 0) & (grown != objects)
     a, b = objects[both].astype(np.int64), grown[both].astype(np.int64)
     codes = np.unique(np.minimum(a, b) * 1_000_000 + np.maximum(a, b))

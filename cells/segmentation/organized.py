@@ -15,7 +15,7 @@ on their own surface.
 from __future__ import annotations
 
 import numpy as np
-from scipy import ndimage
+import scipy  # scipy.ndimage loads on first use, not at graph load
 
 FRINGE_CONTACT = 0.6
 """A fringe joins its segment when at least this × √(its size) of its pixels touch it."""
@@ -92,7 +92,7 @@ def label_segments(mask: np.ndarray, cut: np.ndarray, points: np.ndarray, min_si
     segment within ``regrow`` px when their depth agrees; segments under ``min_size``
     pixels are dropped. Returns (H, W) int32 labels 1..K, largest first."""
     core = mask & ~cut
-    labels, n = ndimage.label(core)
+    labels, n = scipy.ndimage.label(core)
     if n == 0:
         return labels.astype(np.int32)
     sizes = np.bincount(labels.ravel(), minlength=n + 1)
@@ -103,7 +103,7 @@ def label_segments(mask: np.ndarray, cut: np.ndarray, points: np.ndarray, min_si
         labels = regrow_labels(labels, mask, points[..., 2], regrow, jump)
     # Small objects can be cut away entirely (their border is all edge): what is left of
     # the candidates, away from every segment, forms segments of its own.
-    rest, m = ndimage.label(mask & (labels == 0))
+    rest, m = scipy.ndimage.label(mask & (labels == 0))
     if m:
         rest_sizes = np.bincount(rest.ravel(), minlength=m + 1)
         # A fringe of a segment (touching it at a similar depth along a border: the steep

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy import ndimage
+import scipy  # scipy.ndimage loads on first use, not at graph load
 
 from cells.features.organized_normals import finite_points
 
@@ -93,7 +93,7 @@ def range_image_normals(points: np.ndarray, step: int = 1, sigma: float = 1.5,
             bad = ~(np.abs(t[..., 2]) <= limit[...])
         t[bad] = 0.0
         if sigma > 0:
-            t = np.stack([ndimage.gaussian_filter(t[..., c], sigma, mode="constant",
+            t = np.stack([scipy.ndimage.gaussian_filter(t[..., c], sigma, mode="constant",
                                                   truncate=2.5) for c in range(3)], -1)
         tangents.append(t)
     (ax, ay, az), (bx, by, bz) = (np.moveaxis(t, -1, 0) for t in tangents)
@@ -187,11 +187,11 @@ def segment_planes(points: np.ndarray, normals: np.ndarray, bin_size: float = 0.
     if len(shape) == 2:  # each region alone, inside its bounding box
         n = 0
         comp = comp_flat.reshape(shape)
-        for rid, box in enumerate(ndimage.find_objects(grid), start=1):
+        for rid, box in enumerate(scipy.ndimage.find_objects(grid), start=1):
             if box is None:
                 continue
             inside = grid[box] == rid
-            parts, count = ndimage.label(inside, structure=np.ones((3, 3), bool))
+            parts, count = scipy.ndimage.label(inside, structure=np.ones((3, 3), bool))
             comp[box][inside] = parts[inside] + n
             n += count
     else:

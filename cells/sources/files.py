@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from cells.errors import DataError
-from cells.io.pcd import read_pcd
+from cells.io.pcd import check_pcd, read_pcd
 from cells.sources.base import FrameSource, Sample, expand_paths, frame_from_cloud
 from cells.types import GroundTruth, PointCloud
 
@@ -23,10 +23,19 @@ class FileListSource(FrameSource):
         self.files: list[Path] = []
 
     def open(self) -> None:
+        """Find the files and check every header against its file's size, so a bad file
+        is refused before the first frame (at about a millisecond a file)."""
         self.files = expand_paths(self.path, self.suffixes)
+        for path in self.files:
+            self.check_header(path)
 
     def count(self) -> int:
         return len(self.files)
+
+    @abstractmethod
+    def check_header(self, path: Path) -> None:  # pragma: no cover - interface
+        """Raise :class:`DataError` naming the file when its header cannot be read or
+        declares more than the file holds; reads the header only."""
 
     @abstractmethod
     def read_cloud(self, path: Path) -> PointCloud:  # pragma: no cover - interface
@@ -44,6 +53,9 @@ class PcdSource(FileListSource):
 
     suffixes = (".pcd",)
 
+    def check_header(self, path: Path) -> None:
+        check_pcd(path)
+
     def read_cloud(self, path: Path) -> PointCloud:
         return read_pcd(path)
 
@@ -53,6 +65,12 @@ class PlySource(FileListSource):
     header and counts checked first); unorganized."""
 
     suffixes = (".ply",)
+
+    def check_header(self, path: Path) -> None:
+        from cells.io.ply import read_ply_header
+        if not path.is_file():
+            raise DataError(f"{path}: not a file")
+        read_ply_header(path)
 
     def read_cloud(self, path: Path) -> PointCloud:
         from cells.io.ply import read_ply

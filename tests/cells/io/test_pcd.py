@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from cells.io.pcd import PcdError, read_pcd, read_pcd_fields, write_pcd
+from cells.io.pcd import PcdError, check_pcd, read_pcd, read_pcd_fields, write_pcd
 from cells.types import PointCloud
 
 ORGANIZED = ["mosd/learn0.pcd", "mosd/learn25.pcd",
@@ -111,6 +111,16 @@ def test_hostile_files_give_clear_errors(tmp_path, raw, message):
     with pytest.raises(PcdError, match=message) as info:
         read_pcd(path)
     assert str(path) in str(info.value)
+    if "field" not in message:  # what the header and the file's size tell, read first
+        with pytest.raises(PcdError, match=message):
+            check_pcd(path)
+
+
+@pytest.mark.parametrize("encoding", ["ascii", "binary", "binary_compressed"])
+def test_the_header_check_passes_every_good_file(tmp_path, encoding):
+    cloud = PointCloud(np.random.default_rng(0).normal(size=(7, 5, 3)).astype(np.float32))
+    header = check_pcd(write_pcd(tmp_path / "good.pcd", cloud, encoding))
+    assert (header.width, header.height, header.points) == (5, 7, 35)
 
 
 def test_missing_file(tmp_path):

@@ -90,7 +90,7 @@ def test_ply_backend(tmp_path):
     out = _drain(KinectSource(backend="ply", path=str(tmp_path / "a.ply")))
     assert out[0]["cloud"].shape == (30,) and out[0]["frame"] is None
     (tmp_path / "bad.ply").write_text("not a ply")
-    with pytest.raises(DataError, match="no points could be read"):
+    with pytest.raises(DataError, match="bad.ply: not a PLY file"):
         _drain(KinectSource(backend="ply", path=str(tmp_path / "bad.ply")))
 
 
@@ -197,7 +197,37 @@ def test_missing_file_in_a_run_is_one_clear_line(capsys):
     code = main(["run", str(REPO / "graphs" / "tabletop.yaml"), "-q", "--set",
                  "kinect.backend=pcd", "--set", "kinect.path=nope.pcd"])
     err = capsys.readouterr().err
-    assert code == 1
+    assert code == 2  # bad input
     assert "cell 'kinect' (KinectSource) failed in start: DataError: file 'nope.pcd' does " \
            "not exist" in err
     assert "Traceback" not in err
+
+
+@pytest.mark.parametrize("name,raw,message", [
+    ("count.pcd", b"VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\n"
+     b"COUNT 1000000000 1 1\nWIDTH 10\nHEIGHT 1\nPOINTS 10\nDATA ascii\n" + b"1 2 3\n" * 10,
+     "count.pcd: truncated: 10 points of 1000000002 values"),
+    ("faces.ply", b"ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\n"
+     b"property float y\nproperty float z\nelement face 2147483648\n"
+     b"property list uchar int vertex_indices\nend_header\n" + b"\x00" * 36,
+     "faces.ply: its header declares 2147483648 'face' elements"),
+])
+def test_a_hostile_file_among_good_ones_is_refused_before_the_first_frame(
+        tmp_path, capsys, name, raw, message):
+    from graphkit.cli import main
+    from tests.conftest import REPO
+    good = write_pcd(tmp_path / "good.pcd", PointCloud(np.ones((20, 3), np.float32)))
+    if name.endswith(".ply"):
+        good = tmp_path / "good.ply"
+        good.write_text("ply\nformat ascii 1.0\nelement vertex 20\nproperty float x\n"
+                        "property float y\nproperty float z\nend_header\n" + "1 2 3\n" * 20)
+    bad = tmp_path / name
+    bad.write_bytes(raw)
+    stats, backend = tmp_path / "stats.json", bad.suffix[1:]
+    code = main(["run", str(REPO / "graphs" / "tabletop.yaml"), "-q", "--stats", str(stats),
+                 "--out", str(tmp_path / "out"), "--set", f"kinect.backend={backend}",
+                 "--set", "kinect.path=" + json.dumps([str(good), str(bad)])])
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert "cell 'kinect' (KinectSource) failed in start" in err and message in err
+    assert json.loads(stats.read_text())["frames"] == 0  # refused before frame 0 ran
