@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 from pydantic import Field
+from scipy.spatial import cKDTree
 
 from cells.features import descriptors as desc
 from cells.features import keypoints as kp
@@ -129,11 +130,26 @@ class DescriptorCell(Cell):
         min_cos: float = Field(0.3, ge=-1, le=1, description="Support: neighbours whose "
                                "normal is within acos(min_cos) of the keypoint's (a full "
                                "model's far side is never seen with it); -1: all.")
+        min_neighbors: int = Field(5, ge=0, description="Keypoints with fewer points "
+                                   "within the support radius are dropped, as PCL leaves "
+                                   "them undescribed: an isolated point has no shape.")
 
     def describe(self, f: Features, frames: np.ndarray) -> np.ndarray:
         raise NotImplementedError
 
+    def _supported(self, f: Features) -> Features:
+        """``f`` without the keypoints that have fewer than ``min_neighbors`` neighbours
+        (themselves excluded) within the support radius."""
+        if not len(f.keypoints) or self.params.min_neighbors == 0:
+            return f
+        counts = cKDTree(f.points).query_ball_point(f.points[f.keypoints],
+                                                    self.params.radius, return_length=True)
+        keep = counts - 1 >= self.params.min_neighbors
+        return f if keep.all() else Features(f.points, f.normals, f.keypoints[keep],
+                                              recipe=f.recipe)
+
     def _run(self, f: Features) -> Features:
+        f = self._supported(f)
         frames = (desc.local_frames(f.points, f.keypoints, self.params.lrf_radius, None,
                                     f.normals, self.params.min_cos)
                   if len(f.keypoints) else np.zeros((0, 3, 3)))
@@ -152,10 +168,11 @@ class DescriptorCell(Cell):
 
             def compute(f: Features = f) -> dict[str, np.ndarray]:
                 done = self._run(f)
-                return {"descriptors": done.descriptors, "frames": done.frames}
+                return {"keypoints": done.keypoints, "descriptors": done.descriptors,
+                        "frames": done.frames}
 
             got = models.cached(name, recipe, compute)
-            out_models[name] = Features(f.points, f.normals, f.keypoints,
+            out_models[name] = Features(f.points, f.normals, got["keypoints"],
                                         got["descriptors"], got["frames"], recipe)
         return {"features": self._run(features), "model_features": out_models}
 

@@ -66,3 +66,29 @@ def test_uniform_keypoints_one_per_voxel():
     pts = np.random.default_rng(0).random((2000, 3))
     kp = K.uniform_keypoints(pts, 0.25)
     assert len(kp) == 64 and len(np.unique(np.floor(pts[kp] / 0.25), axis=0)) == 64
+
+
+def test_keypoints_without_support_are_dropped_on_scene_and_models():
+    """An isolated point has no shape to describe: the descriptor cells drop keypoints with
+    fewer than ``min_neighbors`` points in their support (as PCL leaves them undescribed),
+    and the descriptors stay aligned with the keypoints that remain."""
+    from cells.features.local_cells import SHOTDescriptors
+    from cells.models.model import Model
+    from cells.recognition.modelset import Features, ModelSet
+    rng = np.random.default_rng(0)
+    xy = rng.random((2000, 2)) * 0.1
+    patch = np.column_stack([xy, 0.01 * np.sin(40 * xy[:, 0])])  # a curved 10 cm patch
+    lonely = rng.random((30, 3)) * 3 + 1  # far from the patch and from each other
+    points = np.vstack([patch, lonely])
+    normals = np.tile([0.0, 0.0, 1.0], (len(points), 1))
+    keypoints = np.concatenate([np.arange(0, 2000, 50), np.arange(2000, 2030)])
+    scene = Features(points, normals, keypoints)
+    model = Model("part", points, normals)
+    cell = SHOTDescriptors(radius=0.03)
+    out = cell.process(scene, {"part": Features(points, normals, keypoints)},
+                       ModelSet([model]))
+    for f in (out["features"], out["model_features"]["part"]):
+        assert np.array_equal(f.keypoints, np.arange(0, 2000, 50))
+        assert f.descriptors.shape == (40, D.SHOT_DIM) and len(f.frames) == 40
+    kept = SHOTDescriptors(radius=0.03, min_neighbors=0).process(scene, {}, ModelSet([]))
+    assert len(kept["features"].keypoints) == 70
