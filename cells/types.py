@@ -179,19 +179,6 @@ class PointCloud:
         """The finite points only, unorganized."""
         return self.select(self.valid_mask())
 
-    tap_suffix: ClassVar[str] = ".pcd"
-
-    def save_tap(self, path: str | Path) -> None:
-        """Write as PCD (what ``--tap`` records; organization, colours, normals, labels
-        kept)."""
-        from cells.io.pcd import write_pcd
-        write_pcd(path, self)
-
-    @classmethod
-    def load_tap(cls, path: str | Path) -> PointCloud:
-        from cells.io.pcd import read_pcd
-        return read_pcd(path)
-
     def __graphkit_preview__(self) -> dict[str, Any]:
         """3D scatter for the HTML report: coloured by labels, else by colour."""
         from graphkit.preview import points_preview

@@ -2,8 +2,11 @@
 
 ``graphkit run FILE --tap cell.port [--tap-every N]`` writes the port's value every N-th
 frame into ``<out>/taps/<cell.port>/frame_NNNNNN<suffix>`` in a format that fits its type
-— a value whose class has ``tap_suffix``, ``save_tap(path)`` and ``load_tap(path)``
-(point clouds: PCD; meshes: PLY; RGB-D frames and ground truth: NPZ), numpy arrays as
+— a value whose class has ``tap_suffix``, ``save_tap(path)`` and ``load_tap(path)``, or
+whose class path (``module.Class``) names a codec in the ``graphkit.taps`` entry-point group
+(an object with ``suffix``, ``save(path, value)`` and ``load(path)``, so a data type need
+not import its file format: point clouds: PCD; meshes: PLY; RGB-D frames and ground
+truth: NPZ), numpy arrays as
 ``.npy``, plain data as JSON, and dataclasses of the cell library (planes, object
 descriptions, detections; also in lists and dicts) as NPZ holding their arrays and a
 JSON tree of the rest — plus a ``manifest.json`` saying what was recorded.
@@ -50,12 +53,27 @@ def tap_ports(graph: Graph, taps: list[str]) -> list[tuple[str, str]]:
     return found
 
 
+CODEC_GROUP = "graphkit.taps"
+
+
+def registered_codec(cls: type) -> Any | None:
+    """The codec registered for ``cls`` under the ``graphkit.taps`` entry-point group (by
+    its path ``module.Class``), or None."""
+    from importlib.metadata import entry_points
+    for ep in entry_points(group=CODEC_GROUP, name=f"{cls.__module__}.{cls.__qualname__}"):
+        return ep.load()
+    return None
+
+
 def _writer_for(value: Any) -> tuple[str, str, Any]:
     """(type name, suffix, write(path, value)) for a value."""
     cls = type(value)
+    kind = f"{cls.__module__}:{cls.__qualname__}"
     if hasattr(cls, "tap_suffix") and hasattr(value, "save_tap"):
-        return f"{cls.__module__}:{cls.__qualname__}", cls.tap_suffix, \
-            lambda path, v: v.save_tap(path)
+        return kind, cls.tap_suffix, lambda path, v: v.save_tap(path)
+    codec = registered_codec(cls)
+    if codec is not None:
+        return kind, codec.suffix, codec.save
     if isinstance(value, np.ndarray):
         return "numpy.ndarray", ".npy", lambda path, v: np.save(path, v, allow_pickle=False)
     try:
@@ -228,9 +246,12 @@ def _loader(manifest: dict[str, Any], where: str) -> Any:
     if kind == "tree":
         return _read_tree
     cls = _trusted_type(kind, where)
-    if not hasattr(cls, "load_tap"):
+    if hasattr(cls, "load_tap"):
+        return cls.load_tap
+    codec = registered_codec(cls)
+    if codec is None:
         raise GraphkitError(f"{where}: type '{kind}' cannot be loaded from a tap")
-    return cls.load_tap
+    return codec.load
 
 
 class TapReplay(Cell):

@@ -43,13 +43,9 @@ from typing import Any
 import numpy as np
 from data_paths import real_data
 
-from cells.occlusion.boundaries import (
-    CLASS_NAMES,
-    DIRECTIONS,
-    OCCLUDED,
-    classify_boundaries,
-    shift,
-)
+from cells.geometry.image import shift
+from cells.occlusion.codes import CLASS_NAMES, DIRECTIONS, OCCLUDED
+from cells.occlusion.rules import classify_boundaries
 from cells.occlusion.truth import border_mask, true_classes
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cells.io.dataset import write_frame, write_manifest
+from cells.sim.dataset import write_frame, write_manifest
 from cells.sim.families import FAMILIES
 from cells.sim.kinect_model import KinectNoise
 from cells.sources.sim import SimSource

@@ -15,7 +15,7 @@ import numpy as np
 from pydantic import Field
 from scipy.spatial import cKDTree
 
-from cells.recognition.modelset import ModelSet
+from cells.models.modelset import ModelSet
 from cells.types import GroundTruth
 from graphkit import Cell, Input, Output, Params
 

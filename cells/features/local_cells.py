@@ -15,7 +15,7 @@ from scipy.spatial import cKDTree
 
 from cells.features import descriptors as desc
 from cells.features import keypoints as kp
-from cells.recognition.modelset import Features, ModelSet
+from cells.models.modelset import Features, ModelSet
 from cells.types import PointCloud
 from graphkit import Cell, Input, Output, Params
 

@@ -19,7 +19,7 @@ from graphkit import Cell, Input, Output, Params
 CLOUD_IN = Input("cloud", PointCloud, "organized (H, W, 3) or unorganized (N, 3), metres")
 
 
-def _with_mask(cloud: PointCloud, keep: np.ndarray) -> PointCloud:
+def with_mask(cloud: PointCloud, keep: np.ndarray) -> PointCloud:
     """Organized: NaN where ``keep`` is False; unorganized: only the kept points."""
     if not cloud.organized:
         return cloud.select(keep)
@@ -38,7 +38,7 @@ def _open3d_filter(cloud: PointCloud, min_points: int, run: Any) -> PointCloud:
     _, kept = run(cloud.finite().to_open3d())
     keep = np.zeros(len(valid), bool)
     keep[np.flatnonzero(valid)[np.asarray(kept, dtype=np.int64)]] = True
-    return _with_mask(cloud, keep.reshape(cloud.shape))
+    return with_mask(cloud, keep.reshape(cloud.shape))
 
 
 class PassThrough(Cell):
@@ -63,7 +63,7 @@ class PassThrough(Cell):
         v = cloud.points[..., "xyz".index(self.params.axis)]
         with np.errstate(invalid="ignore"):
             keep = (v >= self.params.min) & (v <= self.params.max)
-        return {"cloud": _with_mask(cloud, keep)}
+        return {"cloud": with_mask(cloud, keep)}
 
 
 class CropBox(Cell):
@@ -103,7 +103,7 @@ class CropBox(Cell):
         with np.errstate(invalid="ignore"):
             keep = ((points >= np.array(self.params.min)) &
                     (points <= np.array(self.params.max))).all(axis=-1)
-        return {"cloud": _with_mask(cloud, keep)}
+        return {"cloud": with_mask(cloud, keep)}
 
 
 class OrganizedDownsample(Cell):

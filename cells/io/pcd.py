@@ -273,3 +273,19 @@ def write_pcd(path: str | Path, cloud: PointCloud, encoding: str = "binary_compr
     with atomic_open(path, "wb") as handle:
         pc.save(handle, encoding=enc)
     return path
+
+
+class PointCloudTaps:
+    """How ``--tap`` records a :class:`PointCloud` (registered in the ``graphkit.taps``
+    entry-point group): as PCD, keeping organization, colours, normals and labels."""
+
+    suffix = ".pcd"
+
+    @staticmethod
+    def save(path: str | Path, cloud: PointCloud) -> None:
+        write_pcd(path, cloud)
+
+    @staticmethod
+    def load(path: str | Path) -> PointCloud:
+        return read_pcd(path)
+

@@ -42,8 +42,8 @@ def reliable_points(cloud: PointCloud, max_range: float, edge_margin: int) -> np
     with np.errstate(invalid="ignore"):
         keep = np.isfinite(pts).all(axis=1) & (pts[:, 2] < max_range)
     if cloud.organized and edge_margin:
+        from cells.geometry.image import dilate
         from cells.segmentation.organized import depth_breaks
-        from cells.sim.kinect_model import dilate
         keep &= ~dilate(depth_breaks(cloud.points, 0.03), edge_margin).reshape(-1)
     return pts[keep]
 

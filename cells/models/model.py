@@ -186,18 +186,3 @@ def _check_usable(model: Model, path: Path, resolution: float) -> None:
         raise ValueError(f"{path}: spans {model.diameter:.4g} m, less than twice the "
                          f"resolution {resolution} m: no extent to recognize (the right "
                          f"--units?)")
-
-
-def bin_part_models(resolution: float = 0.003) -> list[Model]:
-    """The simulator's bin-picking parts as models (their meshes sampled)."""
-    from cells.o3d import open3d as o3d
-    from cells.sim.families import _part_models
-    from cells.sim.meshes import part_mesh
-    out = []
-    for name, parts in sorted(_part_models().items()):
-        mesh = o3d.geometry.TriangleMesh()
-        for part in parts:
-            mesh += part_mesh(part)
-        points, normals = sample_mesh(mesh, resolution)
-        out.append(Model(name, points, normals, source=f"sim:{name}"))
-    return out

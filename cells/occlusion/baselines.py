@@ -17,14 +17,14 @@ import numpy as np
 from pydantic import Field
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
-from cells.occlusion.boundaries import Boundaries
+from cells.geometry.plane import Plane
+from cells.occlusion.codes import Boundaries
 from cells.occlusion.completion import (
     Completion,
     _as_dict,
     object_points,
     summaries_by_label,
 )
-from cells.segmentation.plane import Plane
 from cells.types import PointCloud
 from graphkit import Cell, Input, Output, Params
 

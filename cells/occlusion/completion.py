@@ -24,11 +24,11 @@ from typing import Any
 import numpy as np
 from pydantic import Field, field_validator
 
-from cells.occlusion.boundaries import MISSING, OCCLUDED, Boundaries
-from cells.recognition.describe import describe
-from cells.segmentation.plane import Plane
+from cells.geometry.plane import Plane
+from cells.occlusion.codes import MISSING, OCCLUDED, Boundaries
 from cells.sinks.base import FrameFileSink
 from cells.sinks.paths import check_prefix
+from cells.tabletop.describe import describe
 from cells.types import Intrinsics, PointCloud
 from graphkit import Cell, Input, Output, Params
 
@@ -197,7 +197,7 @@ def complete_object(obj_points: np.ndarray, label: int, cloud_points: np.ndarray
 def _cylinder(d: Any, pts: np.ndarray, plane_offset: float | None, spacing: float
               ) -> tuple[str, dict[str, Any], np.ndarray] | None:
     """An upright cylinder on the plane: axis 'up', circle refined on the points."""
-    from cells.recognition.describe import fit_circle
+    from cells.geometry.fits import fit_circle
     axis = d.box_axes[0]
     u = d.box_axes[1]
     basis = np.stack([u, np.cross(axis, u)])

@@ -21,14 +21,9 @@ from typing import Any
 import numpy as np
 
 from cells import artifacts
-from cells.occlusion.boundaries import (
-    DIRECTIONS,
-    MISSING,
-    OCCLUDED,
-    Boundaries,
-    classify_boundaries,
-    shift,
-)
+from cells.geometry.image import shift
+from cells.occlusion.codes import DIRECTIONS, MISSING, OCCLUDED, Boundaries
+from cells.occlusion.rules import classify_boundaries
 
 LINE = 8  # pixels read along the direction out of the object
 SIDE_LINE = 5  # pixels read on each neighbouring line

@@ -13,16 +13,17 @@ from typing import Any
 import numpy as np
 
 from cells import artifacts
-from cells.occlusion.boundaries import classify_boundaries
 from cells.occlusion.learned import NAME, boundary_features, classify_learned
+from cells.occlusion.rules import classify_boundaries
 from cells.occlusion.truth import border_mask, true_classes
 
 TRAIN_SEED = 10_000  # tools/eval_occlusion.py scores seeds below 10 000
 HELD_OUT_SEED = 20_000
 RETRAIN = f"python tools/train_models.py {NAME}"
-SOURCES = ("occlusion/boundaries.py", "occlusion/learned.py",
-           "occlusion/training.py", "occlusion/truth.py", "sim/kinect_model.py",
-           "sim/render.py", "sim/families.py", "sim/scene.py", "sim/meshes.py")
+SOURCES = ("occlusion/codes.py", "occlusion/rules.py", "occlusion/learned.py",
+           "occlusion/training.py", "occlusion/truth.py", "geometry/image.py",
+           "sim/kinect_model.py", "sim/render.py", "sim/families.py", "sim/scene.py",
+           "sim/meshes.py")
 
 
 @dataclass(frozen=True)

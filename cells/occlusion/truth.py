@@ -10,14 +10,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from cells.occlusion.boundaries import (
+from cells.geometry.image import shift
+from cells.occlusion.codes import (
     CONTOUR,
     DIRECTIONS,
     MISSING,
     NONE,
     OCCLUDED,
     PRIORITY,
-    shift,
 )
 
 

@@ -78,7 +78,7 @@ class RansacPlanes(Cell):
     def process(self, cloud: PointCloud) -> dict[str, Any]:
         from scipy import ndimage
 
-        from cells.segmentation.plane import ransac_plane
+        from cells.geometry.plane import ransac_plane
         p = self.params
         rng = np.random.default_rng(p.seed)
         flat = cloud.points.reshape(-1, 3)

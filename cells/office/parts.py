@@ -175,7 +175,7 @@ def describe_part(pid: int, kind: str, pixels: np.ndarray, world: np.ndarray,
 def best_primitive(pts: np.ndarray, tol: float) -> tuple[str, float]:
     """The simplest of plane, cylinder (vertical axis) and box that explains the points
     nearly as well as the best, with its share of points within ``tol``."""
-    from cells.recognition.describe import fit_circle
+    from cells.geometry.fits import fit_circle
     c = pts.mean(axis=0)
     x = pts - c
     _, vecs = np.linalg.eigh(x.T @ x)
@@ -241,7 +241,7 @@ def extract_parts(points: np.ndarray, planes: PlaneSegments, structure: Structur
         horizontal = abs(float(seg.normal @ up)) > np.cos(np.deg2rad(max_tilt_deg))
         free[pix] = False
         if fringe and len(shape) == 2:  # the plane's ragged border belongs to it
-            from cells.sim.kinect_model import dilate
+            from cells.geometry.image import dilate
             mask = np.zeros(len(flat), bool)
             mask[pix] = True
             ring = np.flatnonzero(dilate(mask.reshape(shape), fringe).reshape(-1) & free)

@@ -32,8 +32,10 @@ SOURCES = ("recognition/acceptance.py", "recognition/acceptance_training.py",
            "recognition/binpicking.py", "recognition/batch.py", "recognition/ppf.py",
            "recognition/verify.py", "recognition/silhouette.py", "recognition/grid_icp.py",
            "recognition/colour.py", "recognition/planar.py", "models/model.py",
-           "evaluation/pose_score.py", "sim/kinect_model.py", "sim/render.py",
-           "sim/families.py", "sim/scene.py", "sim/meshes.py", GRAPH)
+           "models/modelset.py", "models/sets.py", "segmentation/cells.py",
+           "geometry/plane.py", "geometry/image.py", "evaluation/pose_score.py",
+           "sim/kinect_model.py", "sim/render.py", "sim/families.py", "sim/scene.py",
+           "sim/meshes.py", "sim/parts.py", GRAPH)
 
 
 @dataclass(frozen=True)

@@ -12,8 +12,8 @@ import numpy as np
 from pydantic import Field
 from scipy.spatial import cKDTree
 
+from cells.models.modelset import Features, ModelSet
 from cells.recognition import correspondence as cg
-from cells.recognition.modelset import Features, ModelSet
 from cells.recognition.verify import Hypothesis, distinct, score_hypothesis, select
 from cells.types import Detection, PointCloud, RGBDFrame
 from graphkit import Cell, Input, Output, Params
@@ -38,9 +38,9 @@ class ModelLibrary(Cell):
                                   "parts, m.")
 
     def start(self) -> None:
-        from cells.models.model import bin_part_models
-        if self.params.db == "sim:bin_parts":
-            models, db = bin_part_models(self.params.resolution), None
+        from cells.models.sets import model_set_names, named_model_set
+        if self.params.db in model_set_names():
+            models, db = named_model_set(self.params.db, self.params.resolution), None
         else:
             from cells.models.db import ModelDB
             db = ModelDB(self.params.db, create=False)
@@ -283,50 +283,6 @@ class EstimatePoses(Cell):
         best = sorted(coarse, key=lambda h: -h.score)[:p.refine_top]
         return {"detections": refined_detections(best, models, scene, features.normals,
                                                  tree, depth, intr, p)}
-
-
-class RemovePlane(Cell):
-    """Remove the dominant plane (RANSAC) and everything behind it: the bin floor, a
-    table or the ground under the parts. With the camera pose known, the plane must be
-    horizontal within ``max_angle``."""
-
-    inputs = (Input("cloud", PointCloud, "organized or unorganized, m"),
-              Input("frame", RGBDFrame | None, "for the camera pose (gravity)", default=None))
-    outputs = (Output("cloud", PointCloud, "the points more than 'threshold' in front of "
-                      "the plane (organized clouds keep their shape, removed points NaN)"),)
-
-    class Params(Params):
-        threshold: float = Field(0.012, gt=0, description="Plane inlier distance, m.")
-        max_angle: float = Field(10.0, gt=0, le=90, description="Largest tilt from "
-                                 "horizontal when the pose is known, degrees.")
-        iterations: int = Field(300, ge=10, description="RANSAC hypotheses.")
-        seed: int = Field(0, description="RANSAC seed (runs are repeatable).")
-
-    def process(self, cloud: PointCloud, frame: RGBDFrame | None) -> dict[str, Any]:
-        from cells.segmentation.plane import ransac_plane
-        pts = cloud.points.reshape(-1, 3)
-        valid = np.isfinite(pts).all(axis=1)
-        up = None
-        if frame is not None and frame.pose is not None:
-            up = frame.pose[:3, :3].T @ np.array([0.0, 0.0, 1.0])  # world up, camera frame
-        found = ransac_plane(pts[valid], up, self.params.max_angle if up is not None
-                             else 90.0, self.params.threshold, self.params.iterations,
-                             np.random.default_rng(self.params.seed))
-        if found is None:
-            self.warn("no plane found: nothing removed")
-            return {"cloud": cloud}
-        normal, offset = found
-        height = np.full(len(pts), -np.inf)
-        height[valid] = pts[valid] @ normal + offset
-        keep = height > self.params.threshold
-        return {"cloud": cloud.select(keep.reshape(cloud.shape)) if not cloud.organized
-                else _mask_organized(cloud, keep.reshape(cloud.shape))}
-
-
-def _mask_organized(cloud: PointCloud, keep: np.ndarray) -> PointCloud:
-    points = cloud.points.copy()
-    points[~keep] = np.nan
-    return PointCloud(points, cloud.colors, cloud.normals, cloud.labels)
 
 
 class PPFPoses(Cell):

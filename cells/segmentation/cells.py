@@ -11,6 +11,9 @@ from typing import Any
 import numpy as np
 from pydantic import Field
 
+from cells.filters.basic import with_mask
+from cells.geometry.image import dilate
+from cells.geometry.plane import Plane, inside_hull, plane_hull, ransac_plane
 from cells.segmentation.organized import (
     concave_creases,
     depth_breaks,
@@ -18,8 +21,6 @@ from cells.segmentation.organized import (
     label_segments,
     regrow_labels,
 )
-from cells.segmentation.plane import Plane, inside_hull, plane_hull, ransac_plane
-from cells.sim.kinect_model import dilate
 from cells.types import PointCloud, RGBDFrame
 from graphkit import Cell, Input, Output, Params
 
@@ -98,6 +99,40 @@ class SupportPlane(Cell):
         hull = plane_hull(cloud.points.reshape(-1, 3)[idx[::max(1, len(idx) // 3000)]],
                           normal, offset)
         return {"plane": Plane(normal, offset, inliers, hull)}
+
+
+class RemovePlane(Cell):
+    """Remove the dominant plane (RANSAC) and everything behind it: the bin floor, a
+    table or the ground under the parts. With the camera pose known, the plane must be
+    horizontal within ``max_angle``."""
+
+    inputs = (Input("cloud", PointCloud, "organized or unorganized, m"),
+              Input("frame", RGBDFrame | None, "for the camera pose (gravity)", default=None))
+    outputs = (Output("cloud", PointCloud, "the points more than 'threshold' in front of "
+                      "the plane (organized clouds keep their shape, removed points NaN)"),)
+
+    class Params(Params):
+        threshold: float = Field(0.012, gt=0, description="Plane inlier distance, m.")
+        max_angle: float = Field(10.0, gt=0, le=90, description="Largest tilt from "
+                                 "horizontal when the pose is known, degrees.")
+        iterations: int = Field(300, ge=10, description="RANSAC hypotheses.")
+        seed: int = Field(0, description="RANSAC seed (runs are repeatable).")
+
+    def process(self, cloud: PointCloud, frame: RGBDFrame | None) -> dict[str, Any]:
+        pts = cloud.points.reshape(-1, 3)
+        valid = np.isfinite(pts).all(axis=1)
+        up, known = up_vector(frame, [0.0, 0.0, 1.0])
+        found = ransac_plane(pts[valid], up if known else None,
+                             self.params.max_angle if known else 90.0, self.params.threshold,
+                             self.params.iterations, np.random.default_rng(self.params.seed))
+        if found is None:
+            self.warn("no plane found: nothing removed")
+            return {"cloud": cloud}
+        normal, offset = found
+        height = np.full(len(pts), -np.inf)
+        height[valid] = pts[valid] @ normal + offset
+        keep = height > self.params.threshold
+        return {"cloud": with_mask(cloud, keep.reshape(cloud.shape))}
 
 
 class PrismExtraction(Cell):

@@ -22,8 +22,8 @@ import scipy  # scipy.ndimage loads on first use, not at graph load
 from pydantic import Field
 from scipy.spatial import cKDTree
 
-from cells.recognition.describe import fit_circle
-from cells.segmentation.plane import Plane, _plane_basis, inside_hull, plane_hull
+from cells.geometry.fits import fit_circle
+from cells.geometry.plane import Plane, inside_hull, plane_basis, plane_hull
 from cells.types import PointCloud
 from graphkit import Cell, Input, Output, Params
 
@@ -48,7 +48,7 @@ def _inside_footprint(a: np.ndarray, b: np.ndarray, plane: Plane, tol: float) ->
     """Share of b's points whose foot on the plane lies inside a's footprint: the circle
     fitted to a's foot points (Kåsa 1976) when a is round — the visible front of a mug
     gives its whole circle — else the convex hull of a's feet."""
-    basis = _plane_basis(plane.normal.astype(np.float64))
+    basis = plane_basis(plane.normal.astype(np.float64))
     ua, ub = a @ basis.T, b @ basis.T
     circle = fit_circle(ua)
     if circle is not None:

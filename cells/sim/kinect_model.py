@@ -135,19 +135,6 @@ def resample_lateral(sigma: np.ndarray, rng: np.random.Generator,
     return src.reshape(h, w) if where is None else src
 
 
-def dilate(mask: np.ndarray, radius: int) -> np.ndarray:
-    """Grow a bool image by ``radius`` steps of its 4-neighbourhood (cross dilation)."""
-    out = mask.copy()
-    for _ in range(radius):
-        grown = out.copy()
-        grown[1:] |= out[:-1]
-        grown[:-1] |= out[1:]
-        grown[:, 1:] |= out[:, :-1]
-        grown[:, :-1] |= out[:, 1:]
-        out = grown
-    return out
-
-
 def epipolar_shadows(depth: np.ndarray, focal: float, baseline: float) -> np.ndarray:
     """bool (H, W): pixels the projector cannot see, from the depth image alone.
 

@@ -15,10 +15,10 @@ from typing import Any
 
 import numpy as np
 
+from cells.geometry.image import dilate
 from cells.sim.kinect_model import (
     KinectNoise,
     apply_depth_noise,
-    dilate,
     discontinuities,
     epipolar_shadows,
     lateral_sigma,

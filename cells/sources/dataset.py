@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from cells.errors import DataError
-from cells.io.dataset import read_frame, read_manifest
+from cells.sim.dataset import read_frame, read_manifest
 from cells.sources.base import FrameSource, Sample
 
 

@@ -21,7 +21,7 @@ def _diamond():
 
 
 def _data(page):
-    blob = re.search(r"<script id='data' type='application/json'>(.*?)</script>", page, re.S)
+    blob = re.search(r"<script id='data' type='application/json'>(.*?)</script>", page, re.DOTALL)
     return json.loads(blob.group(1).replace("<\\/", "</"))
 
 

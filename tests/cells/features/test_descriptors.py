@@ -74,7 +74,7 @@ def test_keypoints_without_support_are_dropped_on_scene_and_models():
     and the descriptors stay aligned with the keypoints that remain."""
     from cells.features.local_cells import SHOTDescriptors
     from cells.models.model import Model
-    from cells.recognition.modelset import Features, ModelSet
+    from cells.models.modelset import Features, ModelSet
     rng = np.random.default_rng(0)
     xy = rng.random((2000, 2)) * 0.1
     patch = np.column_stack([xy, 0.01 * np.sin(40 * xy[:, 0])])  # a curved 10 cm patch

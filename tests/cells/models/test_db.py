@@ -7,7 +7,7 @@ import pytest
 
 from cells.models.db import ModelDB, ModelDBError
 from cells.models.model import Model, load_model_file
-from cells.recognition.modelset import ModelSet
+from cells.models.modelset import ModelSet
 from graphkit.cli import main
 
 

@@ -2,14 +2,9 @@
 
 import numpy as np
 
-from cells.occlusion.boundaries import (
-    CONTOUR,
-    MISSING,
-    OCCLUDED,
-    ClassifyBoundaries,
-    classify_boundaries,
-    focal_length,
-)
+from cells.occlusion.boundaries import ClassifyBoundaries
+from cells.occlusion.codes import CONTOUR, MISSING, OCCLUDED
+from cells.occlusion.rules import classify_boundaries, focal_length
 from cells.types import Intrinsics, PointCloud
 
 K = Intrinsics(160, 120, 145.0, 145.0, 79.5, 59.5)

@@ -6,7 +6,6 @@ from scipy.spatial import cKDTree
 
 from cells.features.normals import OrganizedNormals
 from cells.occlusion.baselines import ConvexHullCompletion, NoCompletion, hull_samples
-from cells.occlusion.boundaries import classify_boundaries
 from cells.occlusion.completion import (
     CompleteObjects,
     box_surface,
@@ -17,6 +16,7 @@ from cells.occlusion.completion import (
     hidden_samples,
     pinhole,
 )
+from cells.occlusion.rules import classify_boundaries
 from cells.segmentation.cells import SupportPlane
 from cells.sim import families
 from cells.sim.render import render_scene

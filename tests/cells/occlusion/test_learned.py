@@ -8,12 +8,9 @@ import pytest
 
 from cells.io.pcd import read_pcd
 from cells.occlusion import learned
-from cells.occlusion.boundaries import (
-    MISSING,
-    OCCLUDED,
-    ClassifyBoundaries,
-    classify_boundaries,
-)
+from cells.occlusion.boundaries import ClassifyBoundaries
+from cells.occlusion.codes import MISSING, OCCLUDED
+from cells.occlusion.rules import classify_boundaries
 from cells.occlusion.truth import border_mask, true_classes
 from cells.sim.families import make_scene
 from cells.sim.kinect_model import KinectNoise

@@ -18,7 +18,7 @@ K = Intrinsics(640, 480, 580.0, 580.0, 319.5, 239.5)
 
 def _posed_part(seed=0):
     """A bin part under a pose 1 m in front of the camera, facing it, and its points."""
-    from cells.models.model import bin_part_models
+    from cells.sim.parts import bin_part_models
     model = bin_part_models()[1]
     truth = np.eye(4)
     truth[:3, :3] = Rotation.from_euler("xyz", [0.4, -0.3, 0.2]).as_matrix()

@@ -59,7 +59,7 @@ def test_hough_groups_the_true_correspondences():
 
 
 def test_verification_prefers_the_true_pose():
-    from cells.models.model import bin_part_models
+    from cells.sim.parts import bin_part_models
     model = bin_part_models()[0]
     truth = _pose(4)
     moved = model.points @ truth[:3, :3].T + truth[:3, 3]
@@ -112,8 +112,8 @@ def test_simulated_bin_runs_and_scores(tmp_path, capsys):
 def test_point_pair_voting_recovers_a_pose():
     from cells.evaluation.pose_score import add_s
     from cells.features.keypoints import uniform_keypoints
-    from cells.models.model import bin_part_models
     from cells.recognition import ppf
+    from cells.sim.parts import bin_part_models
     model = bin_part_models()[0]
     step = 0.05 * model.diameter
     sub = uniform_keypoints(model.points, step)
@@ -130,8 +130,8 @@ def test_point_pair_voting_recovers_a_pose():
 def test_voting_without_parallel_normal_pairs_finds_a_part_lying_on_a_plane():
     from cells.evaluation.pose_score import add_s
     from cells.features.keypoints import uniform_keypoints
-    from cells.models.model import bin_part_models
     from cells.recognition import ppf
+    from cells.sim.parts import bin_part_models
     model = bin_part_models()[2]
     step = 0.08 * model.diameter
     sub = uniform_keypoints(model.points, step)

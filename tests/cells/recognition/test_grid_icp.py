@@ -9,7 +9,7 @@ from cells.recognition.grid_icp import icp_stages
 def _part_in_view(seed=0):
     """A bin part 0.8 m in front of the camera: its model, true pose, and the points the
     camera sees of it (noisy), as the scene."""
-    from cells.models.model import bin_part_models
+    from cells.sim.parts import bin_part_models
     model = bin_part_models()[2]
     truth = np.eye(4)
     truth[:3, :3] = Rotation.from_euler("xyz", [2.6, 0.3, -0.4]).as_matrix()

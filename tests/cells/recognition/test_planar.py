@@ -4,8 +4,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from cells.evaluation.pose_score import add_s
-from cells.models.model import bin_part_models
 from cells.recognition.planar import flat_hypotheses, planar_patches
+from cells.sim.parts import bin_part_models
 
 RADIUS = 0.0045  # 1.5 × the 3 mm sampling
 

@@ -11,7 +11,7 @@ def _kernel_and_expanded_count(max_entries: int, peaks: int
     """The kernel's (cells, votes) of a noisy copy of a part seen as the scene, and the
     accumulator that expanding every scene pair into its matching table entries and
     summing their weights gives (the plain numpy reading of Drost et al.)."""
-    from cells.models.model import bin_part_models
+    from cells.sim.parts import bin_part_models
     model = bin_part_models()[0]
     step = 0.08 * model.diameter
     sub = np.arange(0, len(model.points), 7)
@@ -89,7 +89,7 @@ def test_a_thinned_table_keeps_the_votes_sum_of_its_crowded_keys():
 
 
 def test_voting_on_threads_gives_the_same_candidates_in_the_same_order():
-    from cells.models.model import bin_part_models
+    from cells.sim.parts import bin_part_models
     model = bin_part_models()[1]
     step = 0.08 * model.diameter
     table = ppf.build_model(model.points[::6], model.normals[::6], step, np.radians(12),

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from cells.evaluation.overlap import mosd_objects, overlap_score
+from cells.geometry.plane import inside_hull
 from cells.io.pcd import read_pcd
 from cells.segmentation.cells import EuclideanClustering, PrismExtraction, SupportPlane
-from cells.segmentation.plane import inside_hull
 from cells.types import PointCloud
 from graphkit import RunContext, load_graph
 from graphkit.schedulers import SequentialScheduler

@@ -5,10 +5,10 @@ import json
 import numpy as np
 import pytest
 
-from graphkit.jsonable import to_jsonable
 from cells.sinks.jsonl_writer import JsonLinesWriter
 from graphkit import GraphBuilder
 from graphkit.cell import RunContext
+from graphkit.jsonable import to_jsonable
 from graphkit.schedulers import SequentialScheduler
 from graphkit.testing import AddOne, Source
 

@@ -14,7 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from cells.segmentation.plane import cross3
+from cells.geometry.fits import fit_circle
+from cells.geometry.plane import cross3
 
 
 @dataclass(eq=False)
@@ -101,7 +102,7 @@ def _min_area_axis(flat: np.ndarray, up: np.ndarray, seed_axis: np.ndarray) -> n
 
 
 def _fit_plane(pts: np.ndarray, tol: float) -> tuple[dict[str, Any], float]:
-    from cells.segmentation.plane import smallest_axis
+    from cells.geometry.plane import smallest_axis
     c, n = smallest_axis(pts)
     q = float((np.abs((pts - c) @ n) < tol).mean())
     return {"normal": n.tolist(), "offset": float(-n @ c)}, q
@@ -118,14 +119,6 @@ def _fit_sphere(pts: np.ndarray, tol: float) -> tuple[dict[str, Any], float]:
     r = float(np.sqrt(r2))
     q = float((np.abs(np.linalg.norm(pts - centre, axis=1) - r) < tol).mean())
     return {"center": centre.tolist(), "radius": r}, q
-
-
-def fit_circle(uv: np.ndarray) -> tuple[np.ndarray, float] | None:
-    """Least-squares circle (centre, radius) through 2-D points (N, 2) — Kåsa 1976."""
-    a = np.column_stack([2 * uv, np.ones(len(uv))])
-    sol = np.linalg.lstsq(a, (uv ** 2).sum(axis=1), rcond=None)[0]
-    r2 = sol[2] + sol[:2] @ sol[:2]
-    return (sol[:2], float(np.sqrt(r2))) if r2 > 0 else None
 
 
 def _fit_cylinder(pts: np.ndarray, axes: np.ndarray, tol: float) -> tuple[dict[str, Any],

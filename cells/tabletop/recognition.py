@@ -14,8 +14,8 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from cells.recognition.describe import ObjectDescription, describe
-from cells.segmentation.plane import Plane, cross3
+from cells.geometry.plane import Plane, cross3
+from cells.tabletop.describe import ObjectDescription, describe
 from cells.types import Detection, PointCloud
 from graphkit import Cell, Input, Output, Params
 

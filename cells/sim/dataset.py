@@ -19,6 +19,8 @@ import numpy as np
 
 from cells.errors import DataError
 from cells.io.pcd import read_pcd, write_pcd
+from cells.sim.meshes import object_mesh
+from cells.sim.scene import Scene
 from cells.types import GroundTruth, Intrinsics, ObjectTruth, RGBDFrame
 
 FORMAT_VERSION = 1
@@ -63,8 +65,6 @@ def read_manifest(root: Path) -> dict[str, Any]:
 
 def read_frame(root: Path, index: int) -> tuple[RGBDFrame, Any, GroundTruth]:
     """Frame ``index`` of a dataset: RGB-D frame, organized cloud, ground truth."""
-    from cells.sim.meshes import object_mesh
-    from cells.sim.scene import Scene
     name = f"{index:06d}"
     cloud = read_pcd(root / "frames" / f"{name}.pcd")
     truth_path = root / "truth" / f"{name}.json"

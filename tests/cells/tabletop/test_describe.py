@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from cells.recognition.describe import describe
-from cells.recognition.tabletop import RecognizeUpright, UprightModel
+from cells.tabletop.describe import describe
+from cells.tabletop.recognition import RecognizeUpright, UprightModel
 
 UP = np.array([0.0, 0.0, 1.0])  # plane z = 0 here, so offset 0
 RNG = np.random.default_rng(0)

@@ -138,7 +138,7 @@ def plane_hull(points_on_plane: np.ndarray, normal: np.ndarray, offset: float,
     if len(pts) > max_points:
         rng = rng or np.random.default_rng(0)
         pts = pts[rng.choice(len(pts), max_points, replace=False)]
-    basis = _plane_basis(normal)
+    basis = plane_basis(normal)
     uv = pts @ basis.T
     try:
         hull = ConvexHull(uv)
@@ -148,7 +148,7 @@ def plane_hull(points_on_plane: np.ndarray, normal: np.ndarray, offset: float,
     return (ring @ basis - normal * offset).astype(np.float64)
 
 
-def _plane_basis(normal: np.ndarray) -> np.ndarray:
+def plane_basis(normal: np.ndarray) -> np.ndarray:
     """(2, 3) orthonormal in-plane axes."""
     n = np.asarray(normal, np.float64)
     a = (1.0, 0.0, 0.0) if abs(n[0]) < 0.9 else (0.0, 1.0, 0.0)
@@ -171,7 +171,7 @@ def inside_hull(points: np.ndarray, normal: np.ndarray, hull: np.ndarray) -> np.
     """
     if len(hull) < 3:
         return np.zeros(points.shape[:-1], bool)
-    basis = _plane_basis(normal)
+    basis = plane_basis(normal)
     ring = hull @ basis.T
     centre = ring.mean(axis=0)
     ang = np.arctan2(ring[:, 1] - centre[1], ring[:, 0] - centre[0])
