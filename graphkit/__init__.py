@@ -4,7 +4,15 @@ The framework knows nothing about point clouds; the cell library lives in ``cell
 """
 
 from graphkit.build import load_graph
-from graphkit.cell import Cell, EndOfStream, Params, RunContext, Signal, SkipIteration
+from graphkit.cell import (
+    Cell,
+    EndOfStream,
+    Params,
+    RunContext,
+    Seekable,
+    Signal,
+    SkipIteration,
+)
 from graphkit.errors import (
                              CellDefinitionError,
                              CellFailure,
@@ -26,5 +34,5 @@ __all__ = [
     "Cell", "CellDefinitionError", "CellFailure", "Edge", "EndOfStream", "Graph",
     "GraphBuilder", "GraphCheckError", "GraphkitError", "Input", "Location", "Node",
     "Output", "Params", "Port", "Problem", "Registry", "RegistryError", "RunContext",
-    "Signal", "SkipIteration", "UsageError", "cell", "default_registry", "load_graph",
+    "Seekable", "Signal", "SkipIteration", "UsageError", "cell", "default_registry", "load_graph",
 ]

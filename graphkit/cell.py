@@ -55,6 +55,21 @@ class SkipIteration(Signal):
     """Raised by any cell to drop the rest of the current iteration and go to the next."""
 
 
+class Seekable:
+    """A source that can address its frames by index, so a scheduler may spread frames
+    over workers (the Dask scheduler seeks each worker's copy to its frame). Mix it into
+    a source cell and define both methods; both are called after ``start()``."""
+
+    def frame_count(self) -> int | None:
+        """Frames the source will give; None when endless or unknown (then the scheduler
+        streams the frames in order instead)."""
+        raise NotImplementedError
+
+    def seek(self, index: int) -> None:
+        """Make the next ``process`` give frame ``index``."""
+        raise NotImplementedError
+
+
 class RunContext:
     """What a running cell may know about its run: the output folder and the graph name.
 

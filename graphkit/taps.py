@@ -20,8 +20,10 @@ tuning the back end).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import importlib
 import json
+import threading
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -30,7 +32,7 @@ import numpy as np
 from pydantic import Field
 
 from graphkit.atomic import atomic_write_text
-from graphkit.cell import Cell, EndOfStream, Params
+from graphkit.cell import Cell, EndOfStream, Params, Seekable
 from graphkit.errors import GraphCheckError, GraphkitError, Location, Problem, did_you_mean
 from graphkit.graph import Edge, Graph, Node, check_wiring
 from graphkit.jsonable import to_jsonable
@@ -56,6 +58,7 @@ def tap_ports(graph: Graph, taps: list[str]) -> list[tuple[str, str]]:
 CODEC_GROUP = "graphkit.taps"
 
 
+@functools.cache
 def registered_codec(cls: type) -> Any | None:
     """The codec registered for ``cls`` under the ``graphkit.taps`` entry-point group (by
     its path ``module.Class``), or None."""
@@ -194,6 +197,7 @@ class TapRecorder(PortObserver):
         super().__init__(graph, taps)
         self.folder, self.every = Path(folder), every
         self.manifests: dict[str, dict[str, Any]] = {}
+        self._lock = threading.Lock()  # the threaded scheduler records from many threads
 
     def wants(self, frame: int) -> bool:
         return frame % self.every == 0
@@ -205,19 +209,25 @@ class TapRecorder(PortObserver):
             raise GraphkitError(f"cannot tap '{name}': {err} (taps write point clouds, "
                                 "meshes, arrays, plain data and the cell library's "
                                 "dataclasses)") from err
-        entry = self.manifests.setdefault(name, {"port": name, "type": type_name,
-                                                 "suffix": suffix, "every": self.every,
-                                                 "frames": []})
-        if entry["type"] != type_name:
-            raise GraphkitError(f"cannot tap '{name}': it carried {entry['type']} and now "
-                                f"{type_name}; a tap holds one type")
-        folder = self.folder / name
-        folder.mkdir(parents=True, exist_ok=True)
+        with self._lock:
+            entry = self.manifests.setdefault(name, {"port": name, "type": type_name,
+                                                     "suffix": suffix, "every": self.every,
+                                                     "frames": []})
+            if entry["type"] != type_name:
+                raise GraphkitError(f"cannot tap '{name}': it carried {entry['type']} and "
+                                    f"now {type_name}; a tap holds one type")
+            folder = self.folder / name
+            folder.mkdir(parents=True, exist_ok=True)
         write(folder / f"frame_{frame:06d}{suffix}", value)
-        entry["frames"].append(frame)
-        self.write_manifests()
+        with self._lock:
+            entry["frames"].append(frame)
+            self._write_manifests()
 
     def write_manifests(self) -> None:
+        with self._lock:
+            self._write_manifests()
+
+    def _write_manifests(self) -> None:
         for name, entry in self.manifests.items():
             atomic_write_text(self.folder / name / MANIFEST, json.dumps(entry, indent=1))
 
@@ -254,7 +264,7 @@ def _loader(manifest: dict[str, Any], where: str) -> Any:
     return codec.load
 
 
-class TapReplay(Cell):
+class TapReplay(Cell, Seekable):
     """Feed the values recorded by a tap (``--tap``), frame after frame, then end."""
 
     outputs = (Output("value", Any, "the recorded value of each recorded frame"),)

@@ -24,7 +24,7 @@ from typing import Any
 
 import yaml
 
-from graphkit.cell import Cell, EndOfStream, Params, RunContext
+from graphkit.cell import Cell, EndOfStream, Params, RunContext, Seekable
 from graphkit.errors import CellFailure
 from graphkit.graph import GraphBuilder
 from graphkit.ports import Input, Output
@@ -105,7 +105,7 @@ def check_cell(cls: type[Cell]) -> None:
 
 # -- scheduler conformance ----------------------------------------------------------------
 
-class Source(Cell):
+class Source(Cell, Seekable):
     """Emit 0, 1, 2, … and end the stream after ``count`` values."""
 
     outputs = (Output("value", int, "the frame number"),)

@@ -51,6 +51,13 @@ class KeypointCell(Cell):
     def detect(self, points: np.ndarray, normals: np.ndarray, on_model: bool) -> np.ndarray:
         raise NotImplementedError
 
+    def __init__(self, params: Any = None, **kwargs: Any):
+        super().__init__(params, **kwargs)
+        self._memo: dict[tuple[str, str], dict[str, np.ndarray]] = {}  # model keypoints
+
+    def start(self) -> None:
+        self._memo = {}
+
     def process(self, cloud: PointCloud, models: ModelSet) -> dict[str, Any]:
         recipe = {"keypoints": type(self).name, **self.params.model_dump()}
         pts, nrm = scene_arrays(cloud)
@@ -61,7 +68,7 @@ class KeypointCell(Cell):
         model_features = {}
         for m in models:
             got = models.cached(m.name, recipe, lambda m=m: {
-                "keypoints": self.detect(m.points, m.normals, True)})
+                "keypoints": self.detect(m.points, m.normals, True)}, self._memo)
             model_features[m.name] = Features(m.points, m.normals, got["keypoints"],
                                               recipe=recipe)
         return {"features": scene, "model_features": model_features}
@@ -137,6 +144,13 @@ class DescriptorCell(Cell):
     def describe(self, f: Features, frames: np.ndarray) -> np.ndarray:
         raise NotImplementedError
 
+    def __init__(self, params: Any = None, **kwargs: Any):
+        super().__init__(params, **kwargs)
+        self._memo: dict[tuple[str, str], dict[str, np.ndarray]] = {}  # model descriptors
+
+    def start(self) -> None:
+        self._memo = {}
+
     def _supported(self, f: Features) -> Features:
         """``f`` without the keypoints that have fewer than ``min_neighbors`` neighbours
         (themselves excluded) within the support radius."""
@@ -171,7 +185,7 @@ class DescriptorCell(Cell):
                 return {"keypoints": done.keypoints, "descriptors": done.descriptors,
                         "frames": done.frames}
 
-            got = models.cached(name, recipe, compute)
+            got = models.cached(name, recipe, compute, self._memo)
             out_models[name] = Features(f.points, f.normals, got["keypoints"],
                                         got["descriptors"], got["frames"], recipe)
         return {"features": self._run(features), "model_features": out_models}

@@ -77,10 +77,6 @@ class AccumulateFrames(Cell):
         """Only when fusing: one frame passes through and any scheduler may run it."""
         return params.frames > 1
 
-    def __init__(self, params: Any = None, **kwargs: Any):
-        super().__init__(params, **kwargs)
-        self.start()
-
     def start(self) -> None:
         """A new run starts with an empty buffer."""
         self._buffer: deque[tuple[np.ndarray, np.ndarray]] = deque()

@@ -120,8 +120,6 @@ class OctoMapper(Cell):
 
     def process(self, cloud: PointCloud, pose: np.ndarray) -> dict[str, Any]:
         from cells.o3d import open3d as o3d
-        if self.map is None:
-            self.start()
         pose = np.asarray(pose, np.float64)
         if pose.shape != (4, 4) or not np.isfinite(pose).all():
             raise ValueError(f"pose must be a finite 4x4 matrix; got shape {pose.shape}")

@@ -141,10 +141,6 @@ class RegisterFrames(Cell):
         min_sigma: list[float] = Field([0.005, 0.005], min_length=2, max_length=2,
                                        description="Prior 1-sigma floor: metres, radians.")
 
-    def __init__(self, params: Any = None, **kwargs: Any):
-        super().__init__(params, **kwargs)
-        self.start()
-
     def start(self) -> None:
         self._model: Any = None
         self._last_odom: np.ndarray | None = None

@@ -36,12 +36,12 @@ class Features:
 
 @dataclass(eq=False)
 class ModelSet:
-    """The models to recognize, and a cache of their features: in memory, and in the
-    model database when the models came from one (so later runs reuse them)."""
+    """The models to recognize, and the model database they came from (or None), which
+    keeps their features across runs. A value that flows along edges: cells keep their
+    own memo of what they computed from it (``cached``), never write into it."""
 
     models: list[Model]
     db: Any = None  # a cells.models.db.ModelDB, or None
-    memory: dict[tuple[str, str], dict[str, np.ndarray]] = field(default_factory=dict)
 
     def __iter__(self):
         return iter(self.models)
@@ -56,17 +56,19 @@ class ModelSet:
         raise KeyError(name)
 
     def cached(self, model: str, recipe: dict[str, Any],
-               compute: Callable[[], dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
-        """Arrays computed for ``model`` by ``recipe``, computed once and stored."""
+               compute: Callable[[], dict[str, np.ndarray]],
+               memo: dict[tuple[str, str], dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+        """Arrays computed for ``model`` by ``recipe``: from the calling cell's ``memo``,
+        else from the database, else ``compute()``d and stored in both."""
         key = (model, json.dumps(recipe, sort_keys=True))
-        found = self.memory.get(key)
+        found = memo.get(key)
         if found is None and self.db is not None:
             found = self.db.features(model, "recipe", recipe)
         if found is None:
             found = compute()
             if self.db is not None:
                 self.db.store_features(model, "recipe", recipe, found)
-        self.memory[key] = found
+        memo[key] = found
         return found
 
     def __repr__(self) -> str:

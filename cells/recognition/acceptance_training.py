@@ -85,7 +85,7 @@ def training_data(settings: AcceptanceSettings, seed: int | None = None,
         run = SequentialScheduler().run(graph, context=RunContext(out, graph.name),
                                         collect=ports)
     models = run.collected["library.models"][0]
-    cell = PPFPoses()
+    cell = PPFPoses()  # its hypotheses only: the acceptance being trained is not loaded
     samples = []
     for cloud, frame, truth in zip(*(run.collected[p] for p in ports[:3])):
         if cloud is ABSENT:

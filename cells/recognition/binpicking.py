@@ -6,7 +6,7 @@ or Hough3DGrouping → EstimatePoses (RANSAC + ICP + verification) → detection
 
 from __future__ import annotations
 
-from typing import Any, ClassVar, Literal
+from typing import Any, Literal
 
 import numpy as np
 from pydantic import Field
@@ -16,17 +16,17 @@ from cells.models.modelset import Features, ModelSet
 from cells.recognition import correspondence as cg
 from cells.recognition.verify import Hypothesis, distinct, score_hypothesis, select
 from cells.types import Detection, PointCloud, RGBDFrame
-from graphkit import Cell, Input, Output, Params
+from graphkit import Cell, Input, Output, Params, Seekable
 
 CORR_DOC = "model name -> Correspondences (model keypoint row, scene keypoint row)"
 
 
-class ModelLibrary(Cell):
+class ModelLibrary(Cell, Seekable):
     """The models to recognize, from a model database file or the simulator's parts;
     the same model set every frame (its feature cache lives for the run)."""
 
-    outputs = (Output("models", ModelSet, "the models and their feature cache"),)
-    constant: ClassVar[bool] = True  # any frame gives the same value (dask may split)
+    outputs = (Output("models", ModelSet, "the models and the database that keeps their "
+                      "features"),)
 
     class Params(Params):
         db: str = Field("sim:bin_parts", description="Path of a model database "
@@ -385,7 +385,12 @@ class PPFPoses(Cell):
                              "OMP_NUM_THREADS when set, else all cores); results do not "
                              "depend on it.")
 
+    def __init__(self, params: Any = None, **kwargs: Any):
+        super().__init__(params, **kwargs)
+        self._memo: dict[Any, Any] = {}  # model tables, faces and samples of this run
+
     def start(self) -> None:
+        self._memo = {}
         self._acceptance = None
         if self.params.acceptance == "learned":
             from cells.recognition.acceptance import load_model
@@ -472,8 +477,8 @@ class PPFPoses(Cell):
                 from cells.features.keypoints import uniform_keypoints
                 return {"index": uniform_keypoints(model.points, step)}
 
-            sub = models.cached(model.name, recipe, build)["index"]
-            table = self._table(model.name, models, model.points[sub], model.normals[sub],
+            sub = models.cached(model.name, recipe, build, self._memo)["index"]
+            table = self._table(model.name, model.points[sub], model.normals[sub],
                                 step, angle, np.radians(p.min_normal_angle),
                                 p.max_key_entries)
             s_idx = _thin(scene, step)
@@ -487,7 +492,7 @@ class PPFPoses(Cell):
                 average=True, centre=model.points.mean(0), spread=p.spread * model.diameter)
             ).reshape(-1, 4, 4)
             if patches:
-                faces = self._faces(model, models, p.flat_radius)
+                faces = self._faces(model, p.flat_radius)
                 found = np.concatenate([found, planar.flat_hypotheses(faces, patches)])
             coarse += self._screen(model, found, scene, scene_n, tree, depth, intr,
                                    mask, threads, association)
@@ -523,29 +528,28 @@ class PPFPoses(Cell):
         return [Hypothesis(model.name, pose, float(s), explained=e)
                 for pose, s, e in zip(poses, score, pixels)]
 
-    @staticmethod
-    def _faces(model: Any, models: ModelSet, radius: float) -> list[Any]:
-        """The model's planar faces (``planar.planar_patches``), kept with the models."""
+    def _faces(self, model: Any, radius: float) -> list[Any]:
+        """The model's planar faces (``planar.planar_patches``), computed once a run."""
         from cells.recognition.planar import planar_patches
-        return _remembered(models, (model.name, "planar-faces", radius),
+        return _remembered(self._memo, (model.name, "planar-faces", radius),
                            lambda: planar_patches(model.points, model.normals, radius,
                                                   min_points=30))
 
-    def _table(self, name: str, models: ModelSet, pts: np.ndarray, nrm: np.ndarray,
-               step: float, angle: float, min_normal: float, max_entries: int = 0) -> Any:
+    def _table(self, name: str, pts: np.ndarray, nrm: np.ndarray, step: float,
+               angle: float, min_normal: float, max_entries: int = 0) -> Any:
         from cells.recognition import ppf
-        return _remembered(models, (name, "ppf-table", step, angle, min_normal, max_entries),
+        return _remembered(self._memo, (name, "ppf-table", step, angle, min_normal, max_entries),
                            lambda: ppf.build_model(pts, nrm, step, angle, min_normal,
                                                    max_entries))
 
 
-def _remembered(models: ModelSet, key: tuple, compute: Any) -> Any:
-    """``compute()`` once per ``key`` in the models' memory (objects that are not
-    arrays, so not for ``ModelSet.cached``'s database)."""
-    found = models.memory.get(key)  # type: ignore[call-overload]
+def _remembered(memo: dict[Any, Any], key: tuple, compute: Any) -> Any:
+    """``compute()`` once per ``key`` in a cell's ``memo`` (objects that are not arrays,
+    so not for ``ModelSet.cached``'s database)."""
+    found = memo.get(key)
     if found is None:
         found = compute()
-        models.memory[key] = found  # type: ignore[index]
+        memo[key] = found
     return found
 
 

@@ -38,8 +38,6 @@ class JsonLinesWriter(Cell):
         self._out = open(path, "w", encoding="utf-8")  # noqa: SIM115 (open for the run)
 
     def process(self, value: Any) -> None:
-        if self._out is None:
-            self.start()
         frame = self.context.frame if self.context is not None else -1
         record = {"frame": frame if frame >= 0 else self._calls,
                   "value": to_jsonable(value, f"input 'value' of {self.node_id or 'cell'}")}

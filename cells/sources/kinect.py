@@ -17,7 +17,7 @@ from pydantic import Field
 from cells.sim.kinect_model import KinectNoise, OdometryNoise
 from cells.sources.base import FrameSource
 from cells.types import GroundTruth, PointCloud, RGBDFrame
-from graphkit import Cell, EndOfStream, Output, Params
+from graphkit import Cell, EndOfStream, Output, Params, Seekable
 
 Backend = Literal["sim", "pcd", "ply", "rgbd", "rosbag", "dataset", "freenect"]
 FILE_BACKENDS = ("pcd", "ply", "rgbd", "rosbag", "dataset")
@@ -101,7 +101,7 @@ def _one(p: KinectParams) -> str:
     return p.path
 
 
-class KinectSource(Cell):
+class KinectSource(Cell, Seekable):
     """Frames from a (simulated, recorded or live) Kinect v1, with ground truth if known."""
 
     outputs = (

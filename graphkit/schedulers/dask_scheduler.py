@@ -1,7 +1,7 @@
 """Run a graph over many frames on a Dask cluster (``distributed``); same results as the
 sequential scheduler, in frame order.
 
-Sources that can address frames by index (cells with ``frame_count()`` and ``seek(i)``:
+Sources that can address frames by index (:class:`graphkit.Seekable` cells:
 datasets, file lists, simulated seeds) are split across workers in contiguous chunks;
 other sources (bags, devices) are read on the client and their frames sent to the
 workers, a bounded number of chunks in flight.
@@ -22,7 +22,7 @@ import uuid
 from dataclasses import dataclass
 from typing import Any
 
-from graphkit.cell import RunContext
+from graphkit.cell import RunContext, Seekable
 from graphkit.errors import CellFailure, GraphkitError, UsageError
 from graphkit.graph import Graph
 from graphkit.schedulers.plan import ABSENT, compile_plan, start_steps, stop_steps
@@ -158,7 +158,7 @@ class DaskScheduler:
         counts = []
         for step in _source_steps(plan):
             cell = step.cell
-            if not (hasattr(cell, "seek") and hasattr(cell, "frame_count")):
+            if not isinstance(cell, Seekable):
                 return None
             cell.start()
             try:

@@ -24,6 +24,7 @@ def renderer():
 def test_four_frames_halve_the_noise_and_fill_dropouts(renderer):
     ideal = renderer.ideal()["depth"]
     cell = AccumulateFrames(frames=4)
+    cell.start()
     for k in range(4):
         frame, _ = renderer.render(KinectNoise(), np.random.default_rng([3, k]))
         single = frame.to_cloud()
@@ -38,6 +39,7 @@ def test_four_frames_halve_the_noise_and_fill_dropouts(renderer):
 def test_a_moved_camera_is_registered_before_fusing(renderer):
     pose = renderer.cam_pose.copy()
     cell = AccumulateFrames(frames=2)
+    cell.start()
     frame, _ = renderer.render(KinectNoise(), np.random.default_rng([3, 0]))
     cell.process(frame.to_cloud())
     moved = pose.copy()
@@ -57,6 +59,7 @@ def test_a_moved_camera_is_registered_before_fusing(renderer):
 
 def test_another_view_starts_again_and_one_frame_passes_through(renderer):
     cell = AccumulateFrames(frames=3)
+    cell.start()
     frame, _ = renderer.render(KinectNoise(), np.random.default_rng([3, 0]))
     cell.process(frame.to_cloud())
     other, _ = SceneRenderer(make_scene("tabletop", 11)).render(

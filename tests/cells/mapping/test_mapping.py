@@ -22,6 +22,7 @@ def tour():
 
 def test_registration_beats_the_drifting_odometry(tour):
     reg, smooth = RegisterFrames(), DepthSmoothing()
+    reg.start()
     errs, odo = [], []
     for s in tour:
         out = reg.process(smooth.process(s.cloud)["cloud"], s.frame)
@@ -38,6 +39,7 @@ def test_registration_beats_the_drifting_odometry(tour):
 
 def test_registration_starts_again_with_each_run(tour):
     reg = RegisterFrames()
+    reg.start()
     first = reg.process(tour[0].cloud, tour[0].frame)["pose"]
     reg.process(tour[1].cloud, tour[1].frame)
     reg.start()
@@ -47,6 +49,7 @@ def test_registration_starts_again_with_each_run(tour):
 
 def test_an_empty_frame_keeps_the_prediction_and_warns(tour):
     reg = RegisterFrames()
+    reg.start()
     warned = []
     reg.warn = warned.append
     reg.process(tour[0].cloud, tour[0].frame)
@@ -63,6 +66,7 @@ def _wall_cloud():
 
 def test_octomap_marks_hits_occupied_rays_free_and_the_rest_unknown(tmp_path):
     cell = OctoMapper(resolution=0.05, edge_margin=0)
+    cell.start()
     cell.context = RunContext(tmp_path, "t")
     cell.start()
     pose = np.eye(4)
@@ -86,6 +90,7 @@ def test_octomap_ground_filter_and_pose_checks(tmp_path):
                                  for z in np.linspace(1, 3, 20)], np.float32))
     pose = np.array([[1, 0, 0, 0], [0, 0, 1, 0], [0, -1, 0, 1.0], [0, 0, 0, 1]], float)
     cell = OctoMapper(resolution=0.05, filter_ground=True, file=None, cloud_file=None)
+    cell.start()
     cell.start()
     assert len(cell.process(floor, pose)["map"].occupied_centers()) == 0  # z = 0: floor
     with pytest.raises(ValueError, match="4x4"):

@@ -29,10 +29,14 @@ def test_models_round_trip_and_features_are_computed_once(tmp_path):
         return {"keypoints": np.arange(5)}
 
     recipe = {"keypoints": "UniformKeypoints", "scene_radius": 0.01}
-    ModelSet([back], db).cached("cube", recipe, compute)
+    memo = {}
+    models = ModelSet([back], db)
+    models.cached("cube", recipe, compute, memo)
+    models.cached("cube", recipe, compute, memo)  # the cell's memo: not computed again
+    assert calls == [1] and len(memo) == 1
     db.close()
-    again = ModelDB(tmp_path / "m.sqlite", create=False)  # a later run
-    got = ModelSet([again.get("cube")], again).cached("cube", recipe, compute)
+    again = ModelDB(tmp_path / "m.sqlite", create=False)  # a later run, a new memo
+    got = ModelSet([again.get("cube")], again).cached("cube", recipe, compute, {})
     assert calls == [1] and got["keypoints"].tolist() == [0, 1, 2, 3, 4]
     assert again.info("cube")["features"][0]["kind"] == "recipe"
     again.remove("cube")
