@@ -5,8 +5,10 @@
 * it is introspectable without an instance (ports, params model, summary);
 * it constructs with default params when every param has a default;
 * its default params round-trip through YAML and validate to the same model;
-* for each ``cls.examples()`` pair it runs ``start/process/stop``, returns only declared
-  outputs, and does not mutate its inputs;
+* on each example (``cls.examples()``, else what a registered example provider gives, as
+  the cell library's inputs recorded in its shipped graphs) it runs
+  ``start/process/stop`` twice on fresh instances, returns only declared outputs, does
+  not mutate its inputs, and gives the same outputs both times (``check_behaviour``);
 * extra checks registered by a cell library (``register_check``) also run, for example
   "handles an empty cloud" for point-cloud cells.
 
@@ -18,6 +20,7 @@ against that scheduler.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import tempfile
 from collections.abc import Callable
 from typing import Any
@@ -30,12 +33,65 @@ from graphkit.graph import GraphBuilder
 from graphkit.ports import Input, Output
 
 _EXTRA_CHECKS: list[Callable[[type[Cell]], None]] = []
+Example = tuple[dict[str, Any], dict[str, Any]]  # (params, inputs)
+_EXAMPLE_PROVIDERS: list[Callable[[type[Cell]], list[Example]]] = []
 
 
 def register_check(check: Callable[[type[Cell]], None]) -> Callable[[type[Cell]], None]:
     """Add a check that :func:`check_cell` runs on every cell (a library's own contract)."""
     _EXTRA_CHECKS.append(check)
     return check
+
+
+def register_examples(provider: Callable[[type[Cell]], list[Example]]
+                      ) -> Callable[[type[Cell]], list[Example]]:
+    """Add a source of (params, inputs) examples for cells that give none themselves."""
+    _EXAMPLE_PROVIDERS.append(provider)
+    return provider
+
+
+def examples_for(cls: type[Cell]) -> list[Example]:
+    """``cls.examples()``, else the first registered provider's examples for ``cls``."""
+    own = list(cls.examples())
+    if own:
+        return own
+    for provider in _EXAMPLE_PROVIDERS:
+        found = provider(cls)
+        if found:
+            return found
+    return []
+
+
+def check_behaviour(cls: type[Cell], params: Any, inputs: dict[str, Any]) -> None:
+    """Run ``start/process/stop`` twice, each on a fresh instance and a copy of
+    ``inputs``: only declared outputs, inputs left as they were, the same outputs."""
+    name = cls.name
+    outputs = []
+    for _ in range(2):
+        given = copy.deepcopy(inputs)
+        before = copy.deepcopy(given)
+        cell = cls(params)
+        with tempfile.TemporaryDirectory() as run_dir:  # sinks write here
+            cell.context = RunContext(run_dir, "check")
+            cell.node_id = "example"
+            cell.start()
+            try:
+                try:
+                    out = cell.process(**given)
+                except EndOfStream:
+                    out = {}
+            finally:
+                cell.stop()
+        assert _equal(given, before), f"{name}.process mutated its inputs " \
+            f"{[k for k in given if not _equal(given[k], before[k])]}"
+        if cls.outputs:
+            assert isinstance(out, dict), f"{name}.process returned {type(out).__name__}"
+            declared = {p.name for p in cls.outputs}
+            assert set(out) <= declared, f"{name} returned undeclared outputs " \
+                                         f"{sorted(set(out) - declared)}"
+        outputs.append(out)
+    differ = [k for k in outputs[0] or {} if not _equal(outputs[0][k], outputs[1].get(k))]
+    assert not differ, f"{name}: two runs on the same inputs gave different {differ}"
 
 
 def _needs_params(cls: type[Cell]) -> bool:
@@ -49,6 +105,9 @@ def _equal(a: Any, b: Any) -> bool:
             return bool(np.array_equal(a, b, equal_nan=True))
     except ImportError:  # pragma: no cover - numpy is a dependency
         pass
+    own_eq = type(a).__eq__ is not object.__eq__ and not dataclasses.is_dataclass(a)
+    if own_eq and type(a) is type(b) and hasattr(a, "__dict__"):  # the type says
+        return bool(a == b)
     if hasattr(a, "__dict__") and hasattr(b, "__dict__") and type(a) is type(b):
         return all(_equal(a.__dict__[k], b.__dict__.get(k)) for k in a.__dict__)
     if isinstance(a, dict) and isinstance(b, dict):
@@ -79,26 +138,8 @@ def check_cell(cls: type[Cell]) -> None:
         again = cls.Params.model_validate(yaml.safe_load(dumped))
         assert again == instance.params, f"{name} params do not round-trip through YAML"
 
-    for params, inputs in cls.examples():
-        cell = cls(params)
-        before = copy.deepcopy(inputs)
-        with tempfile.TemporaryDirectory() as run_dir:  # sinks write here
-            cell.context = RunContext(run_dir, "check")
-            cell.node_id = "example"
-            cell.start()
-            try:
-                try:
-                    out = cell.process(**inputs)
-                except EndOfStream:
-                    out = {}
-            finally:
-                cell.stop()
-        assert _equal(inputs, before), f"{name}.process mutated its inputs"
-        if cls.outputs:
-            assert isinstance(out, dict), f"{name}.process returned {type(out).__name__}"
-            declared = {p.name for p in cls.outputs}
-            assert set(out) <= declared, f"{name} returned undeclared outputs " \
-                                         f"{sorted(set(out) - declared)}"
+    for params, inputs in examples_for(cls):
+        check_behaviour(cls, params, inputs)
     for check in _EXTRA_CHECKS:
         check(cls)
 

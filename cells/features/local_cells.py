@@ -118,6 +118,18 @@ class SIFTKeypoints(KeypointCell):
         return kp.sift_keypoints(points, p.min_scale, p.octaves, p.scales_per_octave,
                                  p.min_contrast)
 
+    @classmethod
+    def examples(cls) -> list[tuple[dict[str, Any], dict[str, Any]]]:
+        """A wavy 12 cm patch as scene and model: the scale space of a whole bin takes
+        seconds (every scale smooths the full cloud, 3 sigma up to 19 cm wide)."""
+        from cells.models.model import Model
+        rng = np.random.default_rng(0)
+        xy = rng.uniform(-0.06, 0.06, (1500, 2))
+        pts = np.column_stack([xy, 0.01 * np.sin(50 * xy[:, 0]) * np.cos(40 * xy[:, 1])])
+        nrm = np.tile([0.0, 0.0, 1.0], (len(pts), 1))
+        cloud = PointCloud(pts.astype(np.float32), normals=nrm.astype(np.float32))
+        return [({}, {"cloud": cloud, "models": ModelSet([Model("patch", pts, nrm)])})]
+
 
 class DescriptorCell(Cell):
     """Base of descriptor cells: ``describe(points, normals, keypoints, frames)``."""

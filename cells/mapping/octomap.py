@@ -59,6 +59,17 @@ class OccupancyMap:
                if tree.isNodeOccupied(leaf.current_node)]
         return np.asarray(out, np.float64).reshape(-1, 3)
 
+    def __eq__(self, other: object) -> bool:
+        """The same resolution, frames and occupied cells."""
+        if not isinstance(other, OccupancyMap):
+            return NotImplemented
+        a, b = self.occupied_centers(), other.occupied_centers()
+        return (self.resolution == other.resolution and self.frames == other.frames
+                and a.shape == b.shape
+                and bool(np.array_equal(a[np.lexsort(a.T)], b[np.lexsort(b.T)])))
+
+    __hash__ = None  # type: ignore[assignment]  # a live, changing map
+
     def save(self, path: str | Path) -> None:
         """Write the tree as an OctoMap binary ``.bt`` file (octovis, ROS octomap)."""
         self.tree.writeBinary(str(path))

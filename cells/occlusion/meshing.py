@@ -57,12 +57,11 @@ class ObjectMesh:
     mesh: Mesh
     holes: list[int] = field(default_factory=list)
     left_open: list[int] = field(default_factory=list)
-    fill_ms: float = 0.0
 
     def as_dict(self) -> dict[str, Any]:
         return {"label": self.label, "vertices": len(self.mesh.vertices),
                 "triangles": len(self.mesh.triangles), "holes": self.holes,
-                "left_open": self.left_open, "fill_ms": round(self.fill_ms, 2)}
+                "left_open": self.left_open}
 
 
 def reconstruct(points: np.ndarray, method: Method, spacing: float) -> Mesh:
@@ -134,7 +133,6 @@ class MeshObjects(Cell):
 
     def process(self, cloud: PointCloud, labels: np.ndarray, completions: list | None
                 ) -> dict[str, Any]:
-        import time
         p = self.params
         added = {c.label: c.added for c in completions or []}
         out = []
@@ -155,15 +153,13 @@ class MeshObjects(Cell):
             if not len(mesh.triangles):
                 continue
             holes = [len(loop) for loop in boundary_loops(mesh.triangles)]
-            left, ms = holes, 0.0
+            left = holes
             if p.fill and holes:
                 import pymeshlab
-                t0 = time.perf_counter()
                 try:
                     mesh = fill_holes(mesh, p.max_hole_edges, p.fair_steps)
                 except pymeshlab.PyMeshLabException as err:
                     self.warn(f"object {int(label)}: holes left open ({err})")
-                ms = (time.perf_counter() - t0) * 1e3
                 left = [len(loop) for loop in boundary_loops(mesh.triangles)]
-            out.append(ObjectMesh(int(label), mesh, holes, left, ms))
+            out.append(ObjectMesh(int(label), mesh, holes, left))
         return {"meshes": out}
