@@ -70,11 +70,16 @@ def source_path(name: str) -> Path:
 
 
 def data_key(settings: Mapping[str, Any], sources: Iterable[str]) -> str:
-    """16 hex digits over the settings (as sorted JSON) and the bytes of ``sources``."""
+    """16 hex digits over the settings (as sorted JSON) and the bytes of ``sources`` (of a
+    graph file, its data: its comments do not shape the training data)."""
+    import yaml
     digest = hashlib.sha256(json.dumps(dict(settings), sort_keys=True).encode())
     for name in sources:
         digest.update(name.encode())
-        digest.update(source_path(name).read_bytes())
+        data = source_path(name).read_bytes()
+        if name.endswith(".yaml"):
+            data = json.dumps(yaml.safe_load(data), sort_keys=True).encode()
+        digest.update(data)
     return digest.hexdigest()[:16]
 
 

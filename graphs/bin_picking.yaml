@@ -14,40 +14,40 @@ args:
 cells:
   kinect:
     cell: KinectSource
-    params: {family: bin}
+    params: {family: bin}  # simulated bins of the simulator's parts by default
   library:
     cell: ModelLibrary
-    params: {db: "${models}"}
+    params: {db: "${models}"}  # --arg models=M.sqlite for your own parts
   floor:
     cell: RemovePlane
   clean:
     cell: StatisticalOutlierRemoval
   voxel:
     cell: VoxelGrid
-    params: {leaf: 0.003}
+    params: {leaf: 0.003}  # parts are 5–8 cm with 8 mm walls: keep 3 mm detail
   normals:
     cell: Normals
-    params: {k: 15, radius: 0.01}
+    params: {k: 15, radius: 0.01}  # local normals: 15 neighbours within 1 cm (3 mm spacing)
   keypoints:
     cell: UniformKeypoints
   describe:
     cell: SHOTDescriptors
-    params: {radius: 0.03}
+    params: {radius: 0.03}  # 3 cm support: about half a part
   match:
     cell: MatchDescriptors
   group:
     cell: GeometricConsistencyGrouping
-    params: {size: 0.006, threshold: 4}
+    params: {size: 0.006, threshold: 4}  # 2 voxels of slack; small parts give few matches
   poses:
     cell: EstimatePoses
   score:
     cell: PoseScore
   write:
     cell: DetectionsJsonWriter
-    params: {prefix: "detections/frame_"}
+    params: {prefix: "detections/frame_"}  # one folder per output kind
   log:
     cell: JsonLinesWriter
-    params: {file: scores.jsonl}
+    params: {file: scores.jsonl}  # recall and precision, a line per frame
 connections:
   - kinect.cloud -> floor.cloud
   - kinect.frame -> [floor.frame, poses.frame]

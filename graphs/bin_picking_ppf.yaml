@@ -12,34 +12,36 @@ args:
 cells:
   kinect:
     cell: KinectSource
-    params: {family: bin}
+    params: {family: bin}  # simulated bins of the simulator's parts by default
   library:
     cell: ModelLibrary
-    params: {db: "${models}"}
+    params: {db: "${models}"}  # --arg models=M.sqlite for your own parts
   crop:
     cell: CropBox
+    # the simulated bin's interior (0.40 × 0.30 m at the world origin) less 5 mm: its
+    # walls out, so voting pairs part with part (world frame: needs the camera pose)
     params: {min: [-0.195, -0.145, -0.05], max: [0.195, 0.145, 0.3]}
   floor:
     cell: RemovePlane
-    params: {threshold: 0.006}
+    params: {threshold: 0.006}  # the floor within 6 mm: a flat bracket is 8 mm thick
   voxel:
     cell: VoxelGrid
-    params: {leaf: 0.003}
+    params: {leaf: 0.003}  # parts are 5–8 cm with 8 mm walls: keep 3 mm detail
   clean:
     cell: StatisticalOutlierRemoval
   normals:
     cell: Normals
-    params: {k: 30, radius: 0.015}
+    params: {k: 30, radius: 0.015}  # smooth normals for the pair features, 1.5 cm
   poses:
     cell: PPFPoses
   score:
     cell: PoseScore
   write:
     cell: DetectionsJsonWriter
-    params: {prefix: "detections/frame_"}
+    params: {prefix: "detections/frame_"}  # one folder per output kind
   log:
     cell: JsonLinesWriter
-    params: {file: scores.jsonl}
+    params: {file: scores.jsonl}  # recall and precision, a line per frame
 connections:
   - kinect.cloud -> crop.cloud
   - crop.cloud -> floor.cloud

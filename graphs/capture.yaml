@@ -8,10 +8,10 @@ args:
 cells:
   kinect:
     cell: KinectSource
-    params: {scenes: "${scenes}"}
+    params: {scenes: "${scenes}"}  # how many frames to record: --arg scenes=N
     discard: [frame, truth]
   write:
     cell: PcdWriter
-    params: {prefix: "clouds/frame_"}
+    params: {prefix: "clouds/frame_"}  # one folder per output kind
 connections:
   - kinect.cloud -> write.cloud

@@ -16,7 +16,7 @@ outputs:
 cells:
   kinect:
     cell: KinectSource
-    params: {family: office_tour, scenes: 1, frames_per_scene: 50}
+    params: {family: office_tour, scenes: 1, frames_per_scene: 50}  # one 50-frame tour
     discard: [truth]
   smooth:
     cell: DepthSmoothing
@@ -28,7 +28,7 @@ cells:
     discard: [map]
   log_poses:
     cell: JsonLinesWriter
-    params: {file: poses.jsonl}
+    params: {file: poses.jsonl}  # the registered poses, a line per frame
 connections:
   - kinect.cloud -> smooth.cloud
   - smooth.cloud -> [register.cloud, octomap.cloud]

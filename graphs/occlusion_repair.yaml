@@ -31,7 +31,7 @@ cells:
     cell: CompletionWriter
   log:
     cell: JsonLinesWriter
-    params: {file: boundaries.jsonl}
+    params: {file: boundaries.jsonl}  # the boundary counts, a line per frame
 connections:
   - tabletop.cloud -> [classify.cloud, complete.cloud, write.cloud]
   - tabletop.labels -> [classify.labels, complete.labels, write.labels]

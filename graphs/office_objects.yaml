@@ -14,11 +14,10 @@ outputs:
 cells:
   kinect:
     cell: KinectSource
-    params: {family: office}
+    params: {family: office}  # simulated office scenes by default
     discard: [truth]
   half:
-    cell: OrganizedDownsample
-    params: {stride: 2}
+    cell: OrganizedDownsample  # stride 2: furniture needs no full resolution
   smooth:
     cell: DepthSmoothing
   planes:
@@ -31,7 +30,7 @@ cells:
     cell: RecognizeFurniture
   write_objects:
     cell: ObjectsJsonWriter
-    params: {prefix: "objects/frame_"}
+    params: {prefix: "objects/frame_"}  # one folder per output kind
 connections:
   - kinect.cloud -> half.cloud
   - kinect.frame -> structure.frame

@@ -22,27 +22,33 @@ outputs:
 cells:
   kinect:
     cell: KinectSource
-    params: {family: "${family}"}
+    params: {family: "${family}"}  # the scene family: --arg family=occlusion …
     discard: [truth]
   capture:
     cell: AccumulateFrames
-    params: {frames: "${frames}"}
+    params: {frames: "${frames}"}  # 1 (the default argument): each frame alone
     discard: [frames]
   half:
-    cell: OrganizedDownsample
-    params: {stride: 2}
+    cell: OrganizedDownsample  # stride 2: a quarter of the pixels, labels upsampled back
   normals:
     cell: OrganizedNormals
-    params: {step: 2, smooth: 1}
+    params:
+      step: 2  # tangents across 2 px of the half image: 4 px of the sensor's, past its
+               # disparity steps
   plane:
     cell: SupportPlane
   prism:
     cell: PrismExtraction
   segment:
     cell: OrganizedObjectSegmentation
-    params: {curvature: 40.0, crease_step: 1, depth_jump: 0.01, jump_depth: 0.75, slope_ratio: 3.0,
-             min_size: 60, regrow: 4,
-             cut_dilation: 1}
+    params:
+      curvature: 40.0   # only sharp concave creases cut, not the bends of curved objects
+      crease_step: 1    # half-image pixels are 2 sensor pixels: test the crease at 1
+      depth_jump: 0.01  # a 1 % depth step separates surfaces at jump_depth …
+      jump_depth: 0.75  # … and grows with depth² beyond, as the Kinect's noise does
+      slope_ratio: 3.0  # a step is a break only if 3× the steps beside it: the steep
+                        # flank of a distant cylinder changes depth evenly
+      regrow: 4         # cut pixels rejoin a part up to 4 px away on its own surface
   objects:
     cell: MergeParts
   full_labels:
@@ -55,10 +61,10 @@ cells:
     cell: AttachLabels
   write_labels:
     cell: PcdWriter
-    params: {prefix: "labels/frame_"}
+    params: {prefix: "labels/frame_"}  # one folder per output kind
   write_objects:
     cell: ObjectsJsonWriter
-    params: {prefix: "objects/frame_"}
+    params: {prefix: "objects/frame_"}  # one folder per output kind
 connections:
   - kinect.cloud -> capture.cloud
   - capture.cloud -> [half.cloud, full_labels.cloud, labelled.cloud]

@@ -12,7 +12,7 @@ cells:
     cell: SegmentationScore
   log:
     cell: JsonLinesWriter
-    params: {file: scores.jsonl}
+    params: {file: scores.jsonl}  # the per-frame scores, a line per frame
 connections:
   - tabletop.labels -> score.labels
   - tabletop.truth -> score.truth

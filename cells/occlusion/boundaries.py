@@ -11,9 +11,9 @@ from pydantic import Field
 
 from cells.occlusion.codes import Boundaries
 from cells.occlusion.learned import classify_learned, load_model
-from cells.occlusion.rules import classify_boundaries
+from cells.occlusion.rules import BoundaryRules, classify_boundaries
 from cells.types import PointCloud
-from graphkit import Cell, Input, Output, Params
+from graphkit import Cell, Input, Output
 
 
 class ClassifyBoundaries(Cell):
@@ -26,21 +26,7 @@ class ClassifyBoundaries(Cell):
                       "2 occluded, 3 missing) and the objects they belong to"),
                Output("summary", list, "per object: label and pixels of each class"))
 
-    class Params(Params):
-        jump: float = Field(0.01, gt=0, lt=1, description="Relative depth step that makes "
-                            "a surface nearer.")
-        look: int = Field(6, ge=1, le=50, description="Pixels beyond the boundary over "
-                          "which another object's nearest depth counts.")
-        max_gap: int = Field(30, ge=1, description="Longest walk across missing data, px.")
-        min_missing: int = Field(3, ge=1, description="Narrower missing gaps are lost "
-                                 "edge pixels, not hidden surface, px.")
-        shadow_side: Literal["left", "right"] = Field(
-            "left", description="Image side of a near edge where projector shadows fall "
-            "(left for a Kinect).")
-        registered: bool = Field(False, description="The depth is registered to the "
-                                 "colour camera (a Kinect's registered mode, the mOSD "
-                                 "clouds): strips beside near edges on the side away "
-                                 "from the shadows are unseen data too.")
+    class Params(BoundaryRules):
         method: Literal["rules", "learned"] = Field(
             "learned", description="'learned': trees trained on simulated scenes decide "
             "each boundary pixel the rules find, where the measured depth does not speak "
@@ -59,11 +45,10 @@ class ClassifyBoundaries(Cell):
             shape = labels.shape if labels.ndim == 2 else (0, 0)
             empty = Boundaries(np.zeros(shape, np.uint8), np.zeros(shape, np.int64))
             return {"boundaries": empty, "summary": []}
-        p = self.params
-        rules = {"jump": p.jump, "max_gap": p.max_gap, "shadow_side": p.shadow_side,
-                 "look": p.look, "min_missing": p.min_missing}
-        if p.method == "learned":
-            b = classify_learned(cloud.points, labels, self._model, p.registered, **rules)
+        rules = self.params.model_dump(exclude={"method", "registered"})
+        registered = self.params.registered
+        if self.params.method == "learned":
+            b = classify_learned(cloud.points, labels, self._model, registered, **rules)
         else:
-            b = classify_boundaries(cloud.points, labels, registered=p.registered, **rules)
+            b = classify_boundaries(cloud.points, labels, registered=registered, **rules)
         return {"boundaries": b, "summary": b.summary()}

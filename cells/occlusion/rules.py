@@ -36,8 +36,10 @@ a mesh a true edge and an occlusion edge look the same.
 from __future__ import annotations
 
 import warnings
+from typing import Any, Literal
 
 import numpy as np
+from pydantic import Field
 from scipy import ndimage
 
 from cells.geometry.image import shift
@@ -50,6 +52,7 @@ from cells.occlusion.codes import (
     Boundaries,
 )
 from cells.types import Intrinsics
+from graphkit import Params
 
 
 def focal_length(points: np.ndarray) -> float:
@@ -58,27 +61,48 @@ def focal_length(points: np.ndarray) -> float:
     return Intrinsics.from_cloud(points).fx
 
 
-def classify_boundaries(points: np.ndarray, objects: np.ndarray, jump: float = 0.01,
-                        max_gap: int = 30, enclosed_share: float = 0.6,
-                        shadow_side: str = "left", look: int = 6, min_missing: int = 3,
-                        continues: int = 3, reappear: int = 2, touch: float = 0.002,
-                        contact: float = 0.002, registered: bool = False) -> Boundaries:
-    """Boundary classes of the objects (labels ≥ 2) of an organized cloud (H, W, 3).
+class BoundaryRules(Params):
+    """The rules' params (the module doc says how each is used); ``ClassifyBoundaries``
+    takes them as its own, so their defaults are written once, here."""
 
-    min_missing : a missing gap at least this wide can hide part of the object (narrower:
-    lost edge pixels). continues : pixels
-    the object must go on beyond a boundary to hide surface there. reappear : pixels after
-    a foreign measured pixel within which the object coming back makes that pixel a wrong
-    reading of it. touch : relative depth margin by which another object right beyond the
-    boundary (medians of 3 pixels each side) must be nearer to occlude; contact : relative
-    depth difference of the two pixels in contact within which they decide instead (the
-    objects meet there at the same depth, and the medians reach past the contact line).
-    jump : relative depth step that makes a surface nearer. look : pixels beyond the
-    boundary over which another object's nearest depth counts. max_gap : longest walk across
-    missing data, pixels. shadow_side : where projector shadows fall beside a near edge in
-    the image ("left" for a Kinect, whose projector is to the right of the camera).
-    registered : the cloud is registered to the colour camera (beside the depth camera on
-    the projector's side), so strips beside a near edge on the other side are unseen too."""
+    jump: float = Field(0.01, gt=0, lt=1, description="Relative depth step that makes a "
+                        "surface nearer.")
+    look: int = Field(6, ge=1, le=50, description="Pixels beyond the boundary over which "
+                      "another object's nearest depth counts.")
+    max_gap: int = Field(30, ge=1, description="Longest walk across missing data, px.")
+    min_missing: int = Field(3, ge=1, description="Narrower missing gaps are lost edge "
+                             "pixels, not hidden surface, px.")
+    shadow_side: Literal["left", "right"] = Field(
+        "left", description="Image side of a near edge where projector shadows fall (left "
+        "for a Kinect, whose projector is to the right of the camera).")
+    registered: bool = Field(False, description="The depth is registered to the colour "
+                             "camera (a Kinect's registered mode, the mOSD clouds): strips "
+                             "beside near edges on the side away from the shadows are "
+                             "unseen data too.")
+    enclosed_share: float = Field(0.6, gt=0, le=1, description="A missing region whose "
+                                  "rim is at least this share on the object is a hole in "
+                                  "it (missing), else beyond it (contour).")
+    continues: int = Field(3, ge=1, description="Pixels the object must go on beyond a "
+                           "boundary to hide surface there.")
+    reappear: int = Field(2, ge=0, description="Pixels after a foreign measured pixel "
+                          "within which the object coming back makes that pixel a wrong "
+                          "reading of it.")
+    touch: float = Field(0.002, ge=0, description="Relative depth margin by which another "
+                         "object right beyond the boundary (medians of 3 pixels each "
+                         "side) must be nearer to occlude.")
+    contact: float = Field(0.002, ge=0, description="Relative depth difference of the two "
+                           "pixels in contact within which they decide instead (the "
+                           "objects meet at the same depth there).")
+
+
+def classify_boundaries(points: np.ndarray, objects: np.ndarray, **rules: Any) -> Boundaries:
+    """Boundary classes of the objects (labels ≥ 2) of an organized cloud (H, W, 3);
+    ``rules``: fields of :class:`BoundaryRules` (its defaults for the others)."""
+    r = BoundaryRules(**rules)
+    jump, max_gap, enclosed_share, shadow_side = r.jump, r.max_gap, r.enclosed_share, \
+        r.shadow_side
+    look, min_missing, continues, reappear = r.look, r.min_missing, r.continues, r.reappear
+    touch, contact, registered = r.touch, r.contact, r.registered
     toward_shadow_edge = 1 if shadow_side == "left" else -1  # walking +x from the shadow
     z = points[..., 2].astype(np.float32)
     valid = np.isfinite(z)

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 from pydantic import Field, field_validator
 
-from cells.office.parts import PartSet, extract_parts
+from cells.office.parts import PartParams, PartSet, extract_parts
 from cells.office.patterns import load_patterns, match_all
 from cells.office.structure import Structure, remove_structure
 from cells.segmentation.range_planes import (
@@ -167,25 +167,11 @@ class ExtractParts(Cell):
     outputs = (Output("parts", PartSet, "parts with attributes (world frame) and their "
                       "label image"),)
 
-    class Params(Params):
-        min_plane_area: float = Field(0.04, gt=0, description="A planar region smaller "
-                                      "than this (m²) is left to clustering.")
-        voxel: float = Field(0.02, gt=0, description="Cell size for the local shape "
-                             "classes, metres.")
-        radius: float = Field(0.06, gt=0, description="Neighbourhood of the local shape "
-                              "classes, metres.")
-        linearity: float = Field(3.5, gt=1, description="Largest/second eigenvalue above "
-                                 "this: a stick or strip.")
-        tolerance: float = Field(0.035, gt=0, description="Euclidean cluster link "
-                                 "distance, metres.")
-        min_size: int = Field(15, ge=1, description="Smallest part, points.")
+    Params = PartParams
 
     def process(self, cloud: PointCloud, planes: PlaneSegments, structure: Structure
                 ) -> dict[str, Any]:
-        p = self.params
-        return {"parts": extract_parts(cloud.points, planes, structure, p.min_plane_area,
-                                       p.voxel, p.radius, p.linearity, tolerance=p.tolerance,
-                                       min_size=p.min_size)}
+        return {"parts": extract_parts(cloud.points, planes, structure, self.params)}
 
 
 @dataclass(eq=False)

@@ -15,12 +15,14 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from pydantic import Field
 from scipy.sparse import coo_matrix
 from scipy.spatial import cKDTree
 
 from cells.office.structure import Structure
 from cells.segmentation.clusters import euclidean_clusters
 from cells.segmentation.range_planes import PlaneSegments
+from graphkit import Params
 
 KINDS = ("vertical_plane", "horizontal_plane", "vertical_stick", "horizontal_strip", "blob")
 
@@ -206,13 +208,40 @@ def plane_area(points: np.ndarray) -> float:
     return float(ext[0] * ext[1])
 
 
+class PartParams(Params):
+    """How parts are cut (the module doc says how); ``ExtractParts`` takes them as its
+    own params, so their defaults are written once, here."""
+
+    min_plane_area: float = Field(0.04, gt=0, description="A planar region smaller than "
+                                  "this (m²) is left to clustering.")
+    voxel: float = Field(0.02, gt=0, description="Cell size for the local shape classes, "
+                         "metres.")
+    radius: float = Field(0.06, gt=0, description="Neighbourhood of the local shape "
+                          "classes, metres.")
+    linearity: float = Field(3.5, gt=1, description="Largest/second eigenvalue above this: "
+                             "a stick or strip.")
+    max_tilt_deg: float = Field(25.0, gt=0, lt=90, description="A plane or stick within "
+                                "this of horizontal (vertical) counts as one, degrees.")
+    tolerance: float = Field(0.035, gt=0, description="Euclidean cluster link distance, "
+                             "metres.")
+    fringe: int = Field(2, ge=0, description="Pixels of a planar region's ragged border "
+                        "given to it when near its plane (0: none).")
+    fringe_distance: float = Field(0.025, gt=0, description="How near its plane a fringe "
+                                   "pixel must be, metres.")
+    min_size: int = Field(15, ge=1, description="Smallest part, points.")
+    max_points: int = Field(1000, ge=10, description="Points of a part kept to describe "
+                            "it (a seeded sample).")
+
+
 def extract_parts(points: np.ndarray, planes: PlaneSegments, structure: Structure,
-                  min_plane_area: float = 0.04, voxel: float = 0.02, radius: float = 0.06,
-                  linearity: float = 3.5, max_tilt_deg: float = 25.0,
-                  tolerance: float = 0.035, fringe: int = 2,
-                  fringe_distance: float = 0.025,
-                  min_size: int = 15, max_points: int = 1000) -> PartSet:
+                  params: PartParams | None = None) -> PartSet:
     """The parts of an organized cloud (H, W, 3), camera frame (see module doc)."""
+    p = params or PartParams()
+    min_plane_area, voxel, radius, linearity = p.min_plane_area, p.voxel, p.radius, \
+        p.linearity
+    max_tilt_deg, tolerance, fringe, fringe_distance = p.max_tilt_deg, p.tolerance, \
+        p.fringe, p.fringe_distance
+    min_size, max_points = p.min_size, p.max_points
     shape = points.shape[:-1]
     flat = points.reshape(-1, 3)
     rest = structure.rest.reshape(-1).copy()

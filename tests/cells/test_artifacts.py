@@ -55,6 +55,17 @@ def test_other_settings_make_a_model_stale():
         artifacts.check_fresh(card, other)
 
 
+def test_a_graph_source_keys_by_its_data_not_its_comments(tmp_path, monkeypatch):
+    graph = tmp_path / "g.yaml"
+    monkeypatch.setattr(artifacts, "source_path", lambda name: graph)
+    graph.write_text("cells:\n  a: {cell: Counter, params: {stop: 3}}\n")
+    key = artifacts.data_key({}, ["graphs/g.yaml"])
+    graph.write_text("# a comment\ncells:\n  a: {cell: Counter, params: {stop: 3}}  # why\n")
+    assert artifacts.data_key({}, ["graphs/g.yaml"]) == key
+    graph.write_text("cells:\n  a: {cell: Counter, params: {stop: 4}}\n")
+    assert artifacts.data_key({}, ["graphs/g.yaml"]) != key
+
+
 def test_the_check_tool_reports_fresh_models():
     proc = subprocess.run([sys.executable, str(REPO / "tools" / "train_models.py"), "--check",
                            "--json"], check=False, capture_output=True, text=True,
