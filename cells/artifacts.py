@@ -154,8 +154,12 @@ def _commit() -> str:
 
 def fit_trees(x: Any, y: Any, iterations: int, leaves: int, learning_rate: float) -> Any:
     """scikit-learn's ``HistGradientBoostingClassifier`` (Ke et al. 2017's histogram
-    boosting) fitted to features ``x`` (N, F) and labels ``y`` (N,), seeded."""
+    boosting) fitted to features ``x`` (N, F) and labels ``y`` (N,), seeded, on one
+    thread: its histograms sum in an order that depends on the threads, so the same data
+    gave trees a little apart on machines with other core counts."""
     from sklearn.ensemble import HistGradientBoostingClassifier
-    return HistGradientBoostingClassifier(
-        max_iter=iterations, max_leaf_nodes=leaves, learning_rate=learning_rate,
-        random_state=0).fit(x, y)
+    from threadpoolctl import threadpool_limits
+    with threadpool_limits(limits=1):
+        return HistGradientBoostingClassifier(
+            max_iter=iterations, max_leaf_nodes=leaves, learning_rate=learning_rate,
+            random_state=0).fit(x, y)
