@@ -155,8 +155,8 @@ def _commit() -> str:
 def fit_trees(x: Any, y: Any, iterations: int, leaves: int, learning_rate: float) -> Any:
     """scikit-learn's ``HistGradientBoostingClassifier`` (Ke et al. 2017's histogram
     boosting) fitted to features ``x`` (N, F) and labels ``y`` (N,), seeded, on one
-    thread: its histograms sum in an order that depends on the threads, so the same data
-    gave trees a little apart on machines with other core counts."""
+    thread: its histograms are summed in parallel, in an order that may depend on the
+    threads, and the trees must depend on the data alone."""
     from sklearn.ensemble import HistGradientBoostingClassifier
     from threadpoolctl import threadpool_limits
     with threadpool_limits(limits=1):
