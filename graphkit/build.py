@@ -243,6 +243,7 @@ def _add_cell(ctx: _Context, sourced: SourcedData, cid: str, full: str, cspec: A
                 "param-dropped", f"param '{name}' of cell '{full}' does not apply to "
                 f"{type_name} (set by --set {full}.cell={type_name}); dropped",
                 sourced.where(("cells", cid, "params", name)), severity="warning"))
+    _refuse_inapplicable(ctx, sourced, cid, full, cls, params, set_params)
     if unresolved:  # already reported; params are checked once the argument is fixed
         ctx.nodes[full] = Node(full, cls, cls.Params.model_construct(), where, cspec.doc,
                                discard)
@@ -263,6 +264,27 @@ def _add_cell(ctx: _Context, sourced: SourcedData, cid: str, full: str, cspec: A
         # Keep the node (unvalidated) so its wiring is still checked and reported.
         model = cls.Params.model_construct()
     ctx.nodes[full] = Node(full, cls, model, where, cspec.doc, discard)
+
+
+def _refuse_inapplicable(ctx: _Context, sourced: SourcedData, cid: str, full: str, cls: Any,
+                         params: dict[str, Any], set_params: set[str]) -> None:
+    """Params that do not apply with the others (``Params.inapplicable``, as a source's
+    other backends' params): the file's are dropped with a warning when ``--set`` chose
+    the mode that decides, else each is an error at its own line. Removed from
+    ``params`` either way, so validation reports nothing twice."""
+    for name, (why, decider) in cls.Params.inapplicable(params).items():
+        del params[name]
+        if decider in set_params and name not in set_params:
+            ctx.problems.append(Problem(
+                "param-dropped", f"param '{name}' of cell '{full}' {why} (set by --set "
+                f"{full}.{decider}); dropped", sourced.where(("cells", cid, "params", name)),
+                severity="warning"))
+            continue
+        where = (next(o.location for o in ctx.overrides
+                      if o.cell_id == full and o.key[0] == name)
+                 if name in set_params else sourced.where(("cells", cid, "params", name)))
+        ctx.problems.append(Problem("invalid-param", f"param '{name}' of cell '{full}' "
+                                    f"({cls.name}) {why}", where))
 
 
 def _allowed_keys(loc: tuple[Any, ...]) -> list[str]:

@@ -42,6 +42,22 @@ class Params(pydantic.BaseModel):
 
     model_config = pydantic.ConfigDict(extra="forbid", frozen=True)
 
+    @classmethod
+    def inapplicable(cls, values: Mapping[str, Any]) -> dict[str, tuple[str, str]]:
+        """The params given in ``values`` that do not apply with the others, as name →
+        (why, the param that decides): a model whose params depend on a mode (a source's
+        ``backend``) says so here, and graph loading refuses them with their location
+        (or drops those of the file when ``--set`` changed the mode). None by default."""
+        return {}
+
+    @pydantic.model_validator(mode="after")
+    def _applicable(self) -> Params:
+        wrong = type(self).inapplicable({k: getattr(self, k) for k in self.model_fields_set})
+        if wrong:
+            raise ValueError("; ".join(f"param '{name}' {why}"
+                                       for name, (why, _) in wrong.items()))
+        return self
+
 
 class Signal(Exception):
     """Base of the control-flow signals a cell may raise from ``process``."""

@@ -66,6 +66,29 @@ class KinectParams(Params):
             raise ValueError(f"backend '{self.backend}' needs 'path'")
         return self
 
+    @classmethod
+    def inapplicable(cls, values: Any) -> dict[str, tuple[str, str]]:
+        """The given params that belong to other backends than ``backend``'s."""
+        backend = values.get("backend", "sim")
+        out = {}
+        for name in values:
+            owners = [b for b, names in BACKEND_PARAMS.items() if name in names]
+            if owners and backend not in owners:
+                out[name] = (f"does not apply to backend '{backend}' (it is for "
+                             f"{' and '.join(owners)})", "backend")
+        return out
+
+
+# the params that only some backends read (backend, loop, realtime and rate: all of them)
+BACKEND_PARAMS: dict[str, set[str]] = {
+    "sim": {"family", "seed", "scenes", "frames_per_scene", "scene_file", "noise", "odometry",
+            "width", "height", "truth"},
+    "pcd": {"path"}, "ply": {"path"}, "dataset": {"path"},
+    "rgbd": {"path", "depth_scale", "intrinsics"},
+    "rosbag": {"path", "topic", "info_topic"},
+    "freenect": {"device"},
+}
+
 
 def make_backend(p: KinectParams) -> FrameSource:
     """The backend object for validated params (no I/O until ``open``)."""

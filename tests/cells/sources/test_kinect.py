@@ -231,3 +231,30 @@ def test_a_hostile_file_among_good_ones_is_refused_before_the_first_frame(
     assert code == 2, err
     assert "cell 'kinect' (KinectSource) failed in start" in err and message in err
     assert json.loads(stats.read_text())["frames"] == 0  # refused before frame 0 ran
+
+
+def test_a_param_of_another_backend_is_refused_where_it_is_written(tmp_path, capsys):
+    from graphkit.cli import main
+    graph = tmp_path / "g.yaml"
+    graph.write_text("cells:\n  kinect:\n    cell: KinectSource\n"
+                     "    params: {backend: pcd, path: x.pcd, topic: /points}\n")
+    assert main(["check", str(graph)]) == 2
+    err = capsys.readouterr().err
+    assert f"{graph}:4:41: param 'topic' of cell 'kinect' (KinectSource) does not apply " \
+           "to backend 'pcd' (it is for rosbag)" in err
+    with pytest.raises(pydantic.ValidationError, match="'family' does not apply to "
+                       "backend 'pcd'"):
+        KinectSource(backend="pcd", path="x.pcd", family="bin")
+
+
+def test_choosing_another_backend_drops_the_files_params_of_the_old_one(capsys):
+    from graphkit.cli import main
+    from tests.conftest import REPO
+    graph = str(REPO / "graphs" / "bin_picking.yaml")
+    assert main(["check", graph, "--set", "kinect.backend=pcd", "--set",
+                 "kinect.path=x.pcd"]) == 0
+    assert "param 'family' of cell 'kinect' does not apply to backend 'pcd' (it is for " \
+           "sim) (set by --set kinect.backend); dropped" in capsys.readouterr().err
+    assert main(["check", graph, "--set", "kinect.backend=pcd", "--set", "kinect.path=x.pcd",
+                 "--set", "kinect.seed=3"]) == 2  # given with the new backend: an error
+    assert "--set kinect.seed=3: param 'seed' of cell 'kinect'" in capsys.readouterr().err
