@@ -67,13 +67,24 @@ class KinectParams(Params):
         return self
 
     @classmethod
+    def _is_default(cls, name: str, value: Any) -> bool:
+        default = cls.model_fields[name].get_default(call_default_factory=True)
+        if isinstance(default, pydantic.BaseModel) and isinstance(value, dict):
+            try:
+                value = type(default).model_validate(value)
+            except pydantic.ValidationError:
+                return False
+        return bool(value == default)
+
+    @classmethod
     def inapplicable(cls, values: Any) -> dict[str, tuple[str, str]]:
-        """The given params that belong to other backends than ``backend``'s."""
+        """The given params that belong to other backends than ``backend``'s, unless at
+        their defaults (a full dump of the params loads again)."""
         backend = values.get("backend", "sim")
         out = {}
-        for name in values:
+        for name, value in values.items():
             owners = [b for b, names in BACKEND_PARAMS.items() if name in names]
-            if owners and backend not in owners:
+            if owners and backend not in owners and not cls._is_default(name, value):
                 out[name] = (f"does not apply to backend '{backend}' (it is for "
                              f"{' and '.join(owners)})", "backend")
         return out
