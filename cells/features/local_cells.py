@@ -124,7 +124,7 @@ class SIFTKeypoints(KeypointCell):
         seconds (every scale smooths the full cloud, 3 sigma up to 19 cm wide)."""
         from cells.models.model import Model
         rng = np.random.default_rng(0)
-        xy = rng.uniform(-0.06, 0.06, (1500, 2))
+        xy = rng.uniform(-0.06, 0.06, (500, 2))
         pts = np.column_stack([xy, 0.01 * np.sin(50 * xy[:, 0]) * np.cos(40 * xy[:, 1])])
         nrm = np.tile([0.0, 0.0, 1.0], (len(pts), 1))
         cloud = PointCloud(pts.astype(np.float32), normals=nrm.astype(np.float32))
