@@ -27,7 +27,7 @@ FLAGS = ["--headless=new", "--no-sandbox", "--disable-dev-shm-usage",
 
 
 def _chromium(*args, cwd):
-    done = subprocess.run([CHROMIUM, *FLAGS, *args], capture_output=True, text=True,
+    done = subprocess.run([CHROMIUM, *FLAGS, *args], check=False, capture_output=True, text=True,
                           timeout=120, cwd=cwd)
     assert done.returncode == 0, done.stderr[-2000:]
     return done.stdout
@@ -45,7 +45,8 @@ def report(tmp_path_factory):
 def test_report_shows_cells_timings_and_3d_clusters(report):
     graph, path = report
     url = f"file://{path}#edge=labelled.cloud&frame=1"
-    dom = _chromium("--dump-dom", url, cwd=path.parent)
+    shot = path.parent / "shot.png"
+    dom = _chromium("--dump-dom", f"--screenshot={shot}", url, cwd=path.parent)  # one load
     assert 'data-ready="1"' in dom  # the page's script ran to the end
     for cell in graph.nodes:
         assert f'data-cell="{cell}"' in dom
@@ -55,11 +56,9 @@ def test_report_shows_cells_timings_and_3d_clusters(report):
     assert "5 frame(s) run" in dom
     assert "js-plotly-plot" in dom and "gl-container" in dom  # the 3D scatter was drawn
 
-    shot = path.parent / "shot.png"
-    _chromium(f"--screenshot={shot}", url, cwd=path.parent)
     from PIL import Image
     image = np.asarray(Image.open(shot).convert("RGB")).astype(int)
-    h, w, _ = image.shape
+    w = image.shape[1]
     graph_area = image[150:, : w // 2]
     plot_area = image[300:750, w - 560:]
     assert (np.abs(graph_area - 255).sum(axis=2) > 30).mean() > 0.03  # boxes and edges

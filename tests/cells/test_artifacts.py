@@ -1,8 +1,8 @@
 """The shipped trained models: present, fresh for the current code (else "stale: retrain
 with …"), read safely, and refused with a clear message when damaged or foreign."""
 
+import json
 import shutil
-import subprocess
 import sys
 from dataclasses import replace
 
@@ -66,12 +66,15 @@ def test_a_graph_source_keys_by_its_data_not_its_comments(tmp_path, monkeypatch)
     assert artifacts.data_key({}, ["graphs/g.yaml"]) != key
 
 
-def test_the_check_tool_reports_fresh_models():
-    proc = subprocess.run([sys.executable, str(REPO / "tools" / "train_models.py"), "--check",
-                           "--json"], check=False, capture_output=True, text=True,
-                          timeout=120)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    assert "boundary-classifier: fresh" in proc.stdout
+def test_the_check_tool_reports_fresh_models(capsys, monkeypatch):
+    import runpy
+    monkeypatch.setattr(sys, "argv", ["train_models.py", "--check", "--json"])
+    with pytest.raises(SystemExit) as done:
+        runpy.run_path(str(REPO / "tools" / "train_models.py"), run_name="__main__")
+    out = capsys.readouterr().out
+    assert done.value.code == 0, out
+    assert "boundary-classifier: fresh" in out
+    assert json.loads(out.splitlines()[-1])["pose-acceptance"]["fresh"] is True
 
 
 def test_a_saved_model_reads_back_the_same(tmp_path):
