@@ -18,9 +18,8 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-import scipy  # scipy.ndimage loads on first use, not at graph load
+import scipy  # scipy.ndimage and .spatial load on first use, not at graph load
 from pydantic import Field
-from scipy.spatial import cKDTree
 
 from cells.geometry.fits import fit_circle
 from cells.geometry.plane import Plane, inside_hull, plane_basis, plane_hull
@@ -64,7 +63,7 @@ def _touching(part: dict[str, Any], points: np.ndarray, contact: float) -> int:
     """How many of ``points`` (N, 3) lie within ``contact`` metres of ``part``'s points
     (its KD-tree is built once and kept in the part's record)."""
     if "tree" not in part:
-        part["tree"] = cKDTree(part["all"])
+        part["tree"] = scipy.spatial.cKDTree(part["all"])
     d, _ = part["tree"].query(points, distance_upper_bound=contact)
     return int(np.isfinite(d).sum())
 
