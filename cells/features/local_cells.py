@@ -11,7 +11,6 @@ from typing import Any
 
 import numpy as np
 from pydantic import Field
-from scipy.spatial import cKDTree
 
 from cells.features import descriptors as desc
 from cells.features import keypoints as kp
@@ -168,6 +167,7 @@ class DescriptorCell(Cell):
         (themselves excluded) within the support radius."""
         if not len(f.keypoints) or self.params.min_neighbors == 0:
             return f
+        from scipy.spatial import cKDTree
         counts = cKDTree(f.points).query_ball_point(f.points[f.keypoints],
                                                     self.params.radius, return_length=True)
         keep = counts - 1 >= self.params.min_neighbors

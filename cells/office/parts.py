@@ -16,8 +16,6 @@ from typing import Any
 
 import numpy as np
 from pydantic import Field
-from scipy.sparse import coo_matrix
-from scipy.spatial import cKDTree
 
 from cells.office.structure import Structure
 from cells.segmentation.clusters import euclidean_clusters
@@ -100,6 +98,8 @@ def local_classes(points: np.ndarray, radius: float, linearity: float,
     from the eigenvectors of the covariance of the points within ``radius``."""
     from scipy.sparse import identity
     n = len(points)
+    from scipy.sparse import coo_matrix
+    from scipy.spatial import cKDTree
     pairs = cKDTree(points).query_pairs(radius, output_type="ndarray")
     adj = coo_matrix((np.ones(2 * len(pairs)), (np.r_[pairs[:, 0], pairs[:, 1]],
                                                  np.r_[pairs[:, 1], pairs[:, 0]])),
