@@ -243,11 +243,11 @@ def _add_cell(ctx: _Context, sourced: SourcedData, cid: str, full: str, cspec: A
                 "param-dropped", f"param '{name}' of cell '{full}' does not apply to "
                 f"{type_name} (set by --set {full}.cell={type_name}); dropped",
                 sourced.where(("cells", cid, "params", name)), severity="warning"))
-    _refuse_inapplicable(ctx, sourced, cid, full, cls, params, set_params)
     if unresolved:  # already reported; params are checked once the argument is fixed
         ctx.nodes[full] = Node(full, cls, cls.Params.model_construct(), where, cspec.doc,
                                discard)
         return
+    _refuse_inapplicable(ctx, sourced, cid, full, cls, params, set_params)
     try:
         model = cls.Params.model_validate(params)
     except pydantic.ValidationError as err:

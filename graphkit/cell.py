@@ -47,7 +47,7 @@ class Params(pydantic.BaseModel):
         """The params given in ``values`` that do not apply with the others, as name →
         (why, the param that decides): a model whose params depend on a mode (a source's
         ``backend``) says so here, and graph loading refuses them with their location
-        (or drops those of the file when ``--set`` changed the mode). None by default."""
+        (or drops those of the file when ``--set`` changed the mode). Nothing by default."""
         return {}
 
     @pydantic.model_validator(mode="after")

@@ -81,6 +81,8 @@ class KinectParams(Params):
         """The given params that belong to other backends than ``backend``'s, unless at
         their defaults (a full dump of the params loads again)."""
         backend = values.get("backend", "sim")
+        if backend not in BACKEND_PARAMS:  # not a backend: validation says so
+            return {}
         out = {}
         for name, value in values.items():
             owners = [b for b, names in BACKEND_PARAMS.items() if name in names]
