@@ -221,6 +221,7 @@ class TapRecorder(PortObserver):
         write(folder / f"frame_{frame:06d}{suffix}", value)
         with self._lock:
             entry["frames"].append(frame)
+            entry["frames"].sort()  # threads may finish frames out of order
             self._write_manifests()
 
     def write_manifests(self) -> None:
