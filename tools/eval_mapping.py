@@ -88,6 +88,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--tolerance", type=float, default=0.025)
     parser.add_argument("--set", dest="sets", action="append", default=[])
     parser.add_argument("--json", action="store_true")
+    parser.add_argument("--results", action="store_true", help="also write the JSON "
+                        "result, stamped, to docs/results/ (the figures the docs cite)")
     opts = parser.parse_args(argv)
     r = evaluate(opts.seed, opts.frames, opts.tolerance, opts.sets)
     print(f"{r['frames']} frames: registered position error {100 * r['drift_m']:.1f} cm "
@@ -99,6 +101,9 @@ def main(argv: list[str] | None = None) -> int:
     print("ms per frame: " + ", ".join(f"{k} {v:.0f}" for k, v in r["ms_per_frame"].items()))
     if opts.json:
         print(json.dumps(r))
+    if opts.results:
+        from results import save_results
+        save_results("eval_mapping", r)
     return 0
 
 

@@ -291,6 +291,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--graph-frames", type=int, default=10,
                         help="simulated frames the whole graph is timed on (0: not timed)")
     parser.add_argument("--json", action="store_true")
+    parser.add_argument("--results", action="store_true", help="also write the JSON "
+                        "result, stamped, to docs/results/ (the figures the docs cite)")
     opts = parser.parse_args(argv)
     if opts.graph_frames < 0 or opts.scenes < 1:
         parser.error("--scenes must be at least 1 and --graph-frames at least 0")
@@ -322,17 +324,19 @@ def main(argv: list[str] | None = None) -> int:
         print(f"whole graph (occlusion_repair.yaml), {graph_stats['frames']} simulated "
               f"frames: median {graph_stats['median']:.0f} ms, max {graph_stats['max']:.0f} "
               "ms per frame")
+    out = {"hole_fill_ms": holes, "graph_ms_per_frame": graph_stats,
+           "boundary_f": {k: v["F"] for k, v in sim.items()}, "classifier": opts.classifier,
+           "boundary": sim, "mosd_occluded": mosd, "ms_per_frame": ms,
+           "chamfer_before": comp["chamfer_before"], "chamfer_after": comp["chamfer_after"],
+           "false_fill_area": comp["false_fill_area"],
+           "behind_contours_area": comp["behind_contours_area"],
+           "completion": {k: v for k, v in comp.items() if k != "rows"},
+           "objects": comp["rows"]}
     if opts.json:
-        print(json.dumps({"hole_fill_ms": holes, "graph_ms_per_frame": graph_stats,
-                          "boundary_f": {k: v["F"] for k, v in sim.items()},
-                          "classifier": opts.classifier,
-                          "boundary": sim, "mosd_occluded": mosd, "ms_per_frame": ms,
-                          "chamfer_before": comp["chamfer_before"],
-                          "chamfer_after": comp["chamfer_after"],
-                          "false_fill_area": comp["false_fill_area"],
-                          "behind_contours_area": comp["behind_contours_area"],
-                          "completion": {k: v for k, v in comp.items() if k != "rows"},
-                          "objects": comp["rows"]}))
+        print(json.dumps(out))
+    if opts.results:
+        from results import save_results
+        save_results("eval_occlusion", out)
     return 0
 
 

@@ -143,6 +143,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--reach", type=float, default=0.35)
     parser.add_argument("--set", dest="sets", action="append", default=[])
     parser.add_argument("--json", action="store_true")
+    parser.add_argument("--results", action="store_true", help="also write the JSON "
+                        "result, stamped, to docs/results/ (the figures the docs cite)")
     opts = parser.parse_args(argv)
     chosen = select(opts.seed, opts.min_pixels, opts.tables, opts.empty, opts.chairs)
     table_seeds = chosen["table"] + chosen["empty"]
@@ -180,6 +182,9 @@ def main(argv: list[str] | None = None) -> int:
         f"{k} {v:.1f}" for k, v in out["stages_ms"].items()))
     if opts.json:
         print(json.dumps(out))
+    if opts.results:
+        from results import save_results
+        save_results("eval_office", out)
     return 0
 
 

@@ -116,6 +116,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="also every keypoint × descriptor × grouping combination")
     parser.add_argument("--table-scenes", type=int, default=3)
     parser.add_argument("--json", action="store_true")
+    parser.add_argument("--results", action="store_true", help="also write the JSON "
+                        "result, stamped, to docs/results/ (the figures the docs cite)")
     opts = parser.parse_args(argv)
     best = evaluate(opts.sets, opts.scenes, opts.seed, opts.graph)
     print(f"{best['scenes']} simulated bins ({' '.join(opts.sets) or 'defaults'}): recall "
@@ -143,6 +145,9 @@ def main(argv: list[str] | None = None) -> int:
         out["table"] = rows
     if opts.json:
         print(json.dumps(out))
+    if opts.results:
+        from results import save_results
+        save_results(f"eval_poses-{opts.graph.stem}", out)
     return 0
 
 

@@ -125,6 +125,8 @@ def main(argv: list[str] | None = None) -> int:
                         "(as graphkit run --set); repeatable")
     parser.add_argument("--no-mosd", action="store_true", help="simulated scenes only")
     parser.add_argument("--json", action="store_true")
+    parser.add_argument("--results", action="store_true", help="also write the JSON "
+                        "result, stamped, to docs/results/ (the figures the docs cite)")
     opts = parser.parse_args(argv)
     mosd = (eval_mosd(opts.graph, opts.labels, opts.part_labels, opts.mosd, opts.sets)
             if not opts.no_mosd
@@ -142,11 +144,14 @@ def main(argv: list[str] | None = None) -> int:
         if s:
             print(f"{name:<16} F {s['F']:.3f}  P {s['P']:.3f}  R {s['R']:.3f}  "
                   f"f75 {s['f75']:.3f}  ({s['scenes']} scenes, {s['objects']} objects)")
+    out = dict(mosd["part"] or {})
+    out.update({"mosd_object": mosd["object"], "sim": sim,
+                "per_scene": mosd["per_scene"], "per_category": mosd["per_category"]})
     if opts.json:
-        out = dict(mosd["part"] or {})
-        out.update({"mosd_object": mosd["object"], "sim": sim,
-                    "per_scene": mosd["per_scene"], "per_category": mosd["per_category"]})
         print(json.dumps(out))
+    if opts.results:
+        from results import save_results
+        save_results("eval_segmentation", out)
     return 0
 
 
