@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from cells.models.model import Model
+from graphkit.errors import InputError
 
 SCHEMA_VERSION = 1
 _SCHEMA = """
@@ -37,8 +38,9 @@ CREATE TABLE IF NOT EXISTS features (
 """
 
 
-class ModelDBError(ValueError):
-    """A model database that cannot be used: wrong file, newer schema, unknown model."""
+class ModelDBError(InputError, ValueError):
+    """A model database that cannot be used: wrong file, newer schema, unknown model (bad
+    input: a run it stops exits 2)."""
 
 
 def _pack(arrays: dict[str, np.ndarray]) -> bytes:
@@ -58,8 +60,12 @@ class ModelDB:
     def __init__(self, path: str | Path, create: bool = True):
         self.path = Path(path)
         if not create and not self.path.is_file():
+            from cells.models.sets import model_set_names
+            sets = model_set_names()
+            hint = (f"; or a model set: {', '.join(sets)}" if ":" in str(path) and sets
+                    else "")
             raise ModelDBError(f"{self.path}: no model database (create one with "
-                               f"'graphkit models add NAME FILE --db {self.path}')")
+                               f"'graphkit models add NAME FILE --db {self.path}'){hint}")
         try:
             self.conn = sqlite3.connect(str(self.path), check_same_thread=False)
             version = self.conn.execute("PRAGMA user_version").fetchone()[0]

@@ -132,3 +132,13 @@ def test_models_that_recognition_cannot_use_are_refused(tmp_path, capsys):
     o3d.io.write_triangle_mesh(str(tiny), o3d.geometry.TriangleMesh.create_box())
     assert main(["models", "add", "cube", str(tiny), "--db", db, "--units", "mm"]) == 2
     assert "less than twice the resolution 0.003 m" in capsys.readouterr().err
+
+
+def test_a_missing_database_says_how_to_make_one_and_names_the_model_sets(tmp_path):
+    from cells.models.db import ModelDBError
+    from graphkit.errors import InputError
+    with pytest.raises(ModelDBError, match=r"nope.sqlite: no model database \(create one "
+                       r"with 'graphkit models add NAME FILE --db .*nope.sqlite'\)$"):
+        ModelDB(tmp_path / "nope.sqlite", create=False)
+    with pytest.raises(InputError, match=r"or a model set: sim:bin_parts"):
+        ModelDB("sim:nope", create=False)  # a typo of a model set's name
