@@ -25,6 +25,7 @@ Example
 
 from __future__ import annotations
 
+import abc
 import inspect
 import threading
 from collections.abc import Mapping
@@ -71,19 +72,20 @@ class SkipIteration(Signal):
     """Raised by any cell to drop the rest of the current iteration and go to the next."""
 
 
-class Seekable:
+class Seekable(abc.ABC):
     """A source that can address its frames by index, so a scheduler may spread frames
     over workers (the Dask scheduler seeks each worker's copy to its frame). Mix it into
-    a source cell and define both methods; both are called after ``start()``."""
+    a source cell and define both methods (a cell that does not cannot be created); both
+    are called after ``start()``."""
 
+    @abc.abstractmethod
     def frame_count(self) -> int | None:
         """Frames the source will give; None when endless or unknown (then the scheduler
         streams the frames in order instead)."""
-        raise NotImplementedError
 
+    @abc.abstractmethod
     def seek(self, index: int) -> None:
         """Make the next ``process`` give frame ``index``."""
-        raise NotImplementedError
 
 
 class RunContext:
