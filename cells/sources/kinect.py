@@ -20,7 +20,16 @@ from cells.types import GroundTruth, PointCloud, RGBDFrame
 from graphkit import Cell, EndOfStream, Output, Params, Seekable
 
 Backend = Literal["sim", "pcd", "ply", "rgbd", "rosbag", "dataset", "freenect"]
-FILE_BACKENDS = ("pcd", "ply", "rgbd", "rosbag", "dataset")
+# the params that only some backends read (backend, loop, realtime and rate: all of them)
+BACKEND_PARAMS: dict[str, set[str]] = {
+    "sim": {"family", "seed", "scenes", "frames_per_scene", "scene_file", "noise", "odometry",
+            "width", "height", "truth"},
+    "pcd": {"path"}, "ply": {"path"}, "dataset": {"path"},
+    "rgbd": {"path", "depth_scale", "intrinsics"},
+    "rosbag": {"path", "topic", "info_topic"},
+    "freenect": {"device"},
+}
+FILE_BACKENDS = tuple(b for b, names in BACKEND_PARAMS.items() if "path" in names)
 
 
 class KinectParams(Params):
@@ -91,16 +100,6 @@ class KinectParams(Params):
                              f"{' and '.join(owners)})", "backend")
         return out
 
-
-# the params that only some backends read (backend, loop, realtime and rate: all of them)
-BACKEND_PARAMS: dict[str, set[str]] = {
-    "sim": {"family", "seed", "scenes", "frames_per_scene", "scene_file", "noise", "odometry",
-            "width", "height", "truth"},
-    "pcd": {"path"}, "ply": {"path"}, "dataset": {"path"},
-    "rgbd": {"path", "depth_scale", "intrinsics"},
-    "rosbag": {"path", "topic", "info_topic"},
-    "freenect": {"device"},
-}
 
 
 def make_backend(p: KinectParams) -> FrameSource:
