@@ -57,10 +57,12 @@ class PoseScore(Cell):
     precision of one frame's detections; emits ``metrics`` for graphkit compare."""
 
     inputs = (Input("detections", list, "Detection per object (model, pose, score)"),
-              Input("truth", GroundTruth | None, "the frame's truth; None: not scored"),
+              Input("truth", GroundTruth | None, "the frame's truth; None, or labels "
+                    "without object poses: not scored"),
               Input("models", ModelSet, "the models (points, diameters)"))
     outputs = (Output("metrics", dict, "{'recall', 'precision' in [0, 1], 'objects', "
-                      "'detections', 'correct', 'found'}"),)
+                      "'detections', 'correct', 'found'}; absent for a frame with no "
+                      "pose truth"),)
 
     class Params(Params):
         min_visible: float = Field(0.5, ge=0, le=1, description="Share of an object that "
@@ -70,8 +72,9 @@ class PoseScore(Cell):
 
     def process(self, detections: list, truth: GroundTruth | None,
                 models: ModelSet) -> dict[str, Any]:
-        if truth is None:
-            self.warn("no ground truth for this frame: not scored")
+        if truth is None or not truth.objects:
+            # a recording's labels (mOSD) say nothing of poses: no recall, no precision
+            self.warn("no pose truth for this frame: not scored")
             return {}
         return {"metrics": score_poses(detections, truth, models, self.params.min_visible,
                                        self.params.max_error)}
