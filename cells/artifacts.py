@@ -87,18 +87,45 @@ def _paths(name: str, folder: Path) -> tuple[Path, Path]:
     return folder / f"{name}.skops", folder / f"{name}.json"
 
 
+def stamp(card: Card) -> Card:
+    """The card with the scikit-learn version and the current commit filled in."""
+    import sklearn
+    card.sklearn, card.commit = sklearn.__version__, _commit()
+    return card
+
+
+def dumps(model: Any) -> bytes:
+    """``model`` (an estimator or a dict of them) as skops bytes (compressed)."""
+    import zipfile
+
+    import skops.io as sio
+    return sio.dumps(model, compression=zipfile.ZIP_DEFLATED, compresslevel=9)
+
+
+def loads(data: bytes, where: str, again: str) -> Any:
+    """The trees in skops bytes ``data``; a ``DataError`` naming ``where`` and the
+    command ``again`` that makes them when the bytes are damaged or hold other types."""
+    import skops.io as sio
+    try:
+        untrusted = set(sio.get_untrusted_types(data=data)) - set(TRUSTED_TYPES)
+        model = None if untrusted else sio.loads(data, trusted=list(TRUSTED_TYPES))
+    except Exception as e:  # skops raises many kinds on damaged bytes
+        raise DataError(f"{where}: not a readable trained model ({e}); make it "
+                        f"again with `{again}`") from e
+    if untrusted:
+        raise DataError(f"{where}: holds types a trained model may not "
+                        f"({', '.join(sorted(untrusted))}); make it again with `{again}`")
+    return model
+
+
 def save(name: str, model: Any, card: Card, folder: Path = TRAINED) -> Path:
     """Write ``model`` (an estimator or a dict of them) and its card, each atomically;
     the card gains the scikit-learn version and the current commit."""
-    import zipfile
 
-    import sklearn
-    import skops.io as sio
     folder.mkdir(parents=True, exist_ok=True)
-    card.sklearn, card.commit = sklearn.__version__, _commit()
+    stamp(card)
     model_path, card_path = _paths(name, folder)
-    for path, data in ((model_path, sio.dumps(model, compression=zipfile.ZIP_DEFLATED,
-                                            compresslevel=9)),
+    for path, data in ((model_path, dumps(model)),
                        (card_path, (json.dumps(asdict(card), indent=2) + "\n").encode())):
         with tempfile.NamedTemporaryFile("wb", dir=folder, delete=False) as f:
             f.write(data)
@@ -121,16 +148,7 @@ def load(name: str, folder: Path = TRAINED) -> tuple[Any, Card]:
     if card is None or not model_path.exists():
         raise DataError(f"{model_path}: the trained model is missing; make it with "
                         f"`{again}`")
-    import skops.io as sio
-    try:
-        untrusted = set(sio.get_untrusted_types(file=model_path)) - set(TRUSTED_TYPES)
-        model = None if untrusted else sio.load(model_path, trusted=list(TRUSTED_TYPES))
-    except Exception as e:  # skops raises many kinds on a damaged file
-        raise DataError(f"{model_path}: not a readable trained model ({e}); make it "
-                        f"again with `{again}`") from e
-    if untrusted:
-        raise DataError(f"{model_path}: holds types a trained model may not "
-                        f"({', '.join(sorted(untrusted))}); make it again with `{again}`")
+    model = loads(model_path.read_bytes(), str(model_path), again)
     _LOADED[(name, str(folder))] = (model, card)
     return model, card
 

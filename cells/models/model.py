@@ -14,6 +14,8 @@ from typing import Any
 
 import numpy as np
 
+from cells.types import Mesh
+
 UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254}
 
 
@@ -28,6 +30,7 @@ class Model:
     diameter: float = 0.0
     symmetric: bool = False
     source: str = ""
+    mesh: Mesh | None = field(default=None, repr=False)  # the surface sampled, if a mesh
     cache: dict[str, Any] = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
@@ -151,7 +154,10 @@ def load_model_file(name: str, path: str | Path, units: str = "m",
         points, normals = np.asarray(pcd.points), np.asarray(pcd.normals)
         outward = np.einsum("ij,ij->i", normals, points - points.mean(axis=0)) < 0
         normals[outward] *= -1
-    model = Model(name, points, normals, symmetric=symmetric, source=str(path))
+    surface = None if mesh is None else Mesh(np.asarray(mesh.vertices),
+                                             np.asarray(mesh.triangles))
+    model = Model(name, points, normals, symmetric=symmetric, source=str(path),
+                  mesh=surface)
     _check_usable(model, path, resolution)
     return model
 

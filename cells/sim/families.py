@@ -239,8 +239,9 @@ def _drop(part_mesh_vertices: np.ndarray, scene: object, others: list[np.ndarray
     return best
 
 
-def bin_scene(seed: int) -> Scene:
-    """A bin holding 5–20 parts of 2–4 part models, randomly posed, resting on each other."""
+def bin_scene(seed: int, parts: dict[str, list[Part]] | None = None) -> Scene:
+    """A bin holding 5–20 parts of 2–4 part models (of ``parts``, model name → its
+    pieces; default the simulator's own), randomly posed, resting on each other."""
     from scipy.spatial.transform import Rotation
 
     from cells.o3d import open3d as o3d
@@ -257,8 +258,9 @@ def bin_scene(seed: int) -> Scene:
               for s in (-1, 1)]
     objs.append(_obj("bin_walls", walls, np.eye(4), [0.3, 0.35, 0.4], "background",
                      "bin_walls", "bin"))
-    models = _part_models()
-    names = list(rng.choice(sorted(models), size=int(rng.integers(2, 5)), replace=False))
+    models = _part_models() if parts is None else parts
+    kinds = int(rng.integers(2, 5))
+    names = list(rng.choice(sorted(models), size=min(kinds, len(models)), replace=False))
     colors = {n: _color(rng) for n in names}
     rc = o3d.t.geometry.RaycastingScene()
     for o in objs:
@@ -419,11 +421,17 @@ FAMILIES: dict[str, Callable[[int], Scene]] = {
     "office_tour": office_tour}
 
 
-def make_scene(family: str, seed: int) -> Scene:
-    """The scene of ``family`` for ``seed``; ``ValueError`` naming the families if unknown."""
+def make_scene(family: str, seed: int, parts: dict[str, list[Part]] | None = None
+               ) -> Scene:
+    """The scene of ``family`` for ``seed`` (a bin of ``parts`` when given);
+    ``ValueError`` naming the families if unknown."""
     try:
         gen = FAMILIES[family]
     except KeyError:
         raise ValueError(f"unknown scene family '{family}'; families: "
                          f"{', '.join(FAMILIES)}") from None
-    return gen(seed)
+    if parts is None:
+        return gen(seed)
+    if family != "bin":
+        raise ValueError(f"only the bin family takes parts; family '{family}' does not")
+    return bin_scene(seed, parts)

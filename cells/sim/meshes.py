@@ -23,8 +23,11 @@ def part_mesh(part: Part) -> Any:
     elif part.kind == "cylinder":
         r, h = part.size
         m = o3d.geometry.TriangleMesh.create_cylinder(r, h, resolution=CYLINDER_RESOLUTION)
-    else:
+    elif part.kind == "sphere":
         m = o3d.geometry.TriangleMesh.create_sphere(part.size[0], resolution=SPHERE_RESOLUTION)
+    else:
+        m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(np.asarray(part.vertices)),
+                                      o3d.utility.Vector3iVector(np.asarray(part.triangles)))
     m.transform(np.asarray(part.offset, dtype=np.float64))
     return m
 

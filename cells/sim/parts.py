@@ -4,9 +4,12 @@ parts never import the simulator."""
 
 from __future__ import annotations
 
+import numpy as np
+
 from cells.models.model import Model, sample_mesh
 from cells.sim.families import _part_models
 from cells.sim.meshes import part_mesh
+from cells.types import Mesh
 
 
 def bin_part_models(resolution: float = 0.003) -> list[Model]:
@@ -17,6 +20,7 @@ def bin_part_models(resolution: float = 0.003) -> list[Model]:
         mesh = o3d.geometry.TriangleMesh()
         for part in parts:
             mesh += part_mesh(part)
+        surface = Mesh(np.asarray(mesh.vertices), np.asarray(mesh.triangles))
         points, normals = sample_mesh(mesh, resolution)
-        out.append(Model(name, points, normals, source=f"sim:{name}"))
+        out.append(Model(name, points, normals, source=f"sim:{name}", mesh=surface))
     return out

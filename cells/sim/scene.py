@@ -27,15 +27,27 @@ class _Model(pydantic.BaseModel):
 
 
 class Part(_Model):
-    """One primitive of a shape, placed in the object frame by ``offset`` (4×4)."""
+    """One piece of a shape, placed in the object frame by ``offset`` (4×4): a primitive
+    (box, cylinder, sphere) of ``size``, or a triangle ``mesh`` (a CAD part's surface)."""
 
-    kind: Literal["box", "cylinder", "sphere"]
-    size: list[float] = Field(description="box: [x, y, z] extents; cylinder: [radius, "
-                              "height] (axis z); sphere: [radius]; metres")
+    kind: Literal["box", "cylinder", "sphere", "mesh"]
+    size: list[float] = Field(default_factory=list, description="box: [x, y, z] extents; "
+                              "cylinder: [radius, height] (axis z); sphere: [radius]; "
+                              "metres; mesh: none")
     offset: list[list[float]] = Field(default_factory=lambda: np.eye(4).tolist())
+    vertices: list[list[float]] | None = Field(None, description="mesh: (V, 3) metres")
+    triangles: list[list[int]] | None = Field(None, description="mesh: (T, 3) vertex rows")
 
     @pydantic.model_validator(mode="after")
     def _sizes(self) -> Part:
+        if self.kind == "mesh":
+            if not self.vertices or not self.triangles:
+                raise ValueError("a mesh part needs vertices and triangles")
+            if max(max(t) for t in self.triangles) >= len(self.vertices) or \
+                    min(min(t) for t in self.triangles) < 0:
+                raise ValueError(f"a mesh part's triangles name vertices it does not have "
+                                 f"({len(self.vertices)} vertices)")
+            return self
         need = {"box": 3, "cylinder": 2, "sphere": 1}[self.kind]
         if len(self.size) != need or min(self.size) <= 0:
             raise ValueError(f"{self.kind} needs {need} positive sizes; got {self.size}")
@@ -164,3 +176,9 @@ def cylinder_part(r: float, h: float, at: Any = (0, 0, 0)) -> Part:
 
 def sphere_part(r: float, at: Any = (0, 0, 0)) -> Part:
     return Part(kind="sphere", size=[r], offset=translation(*at).tolist())
+
+
+def mesh_part(vertices: np.ndarray, triangles: np.ndarray) -> Part:
+    """A triangle mesh (V, 3) metres and (T, 3) rows, in the object frame."""
+    return Part(kind="mesh", vertices=np.asarray(vertices, float).tolist(),
+                triangles=np.asarray(triangles, int).tolist())

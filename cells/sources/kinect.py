@@ -23,7 +23,7 @@ Backend = Literal["sim", "pcd", "ply", "rgbd", "rosbag", "dataset", "freenect"]
 # the params that only some backends read (backend, loop, realtime and rate: all of them)
 BACKEND_PARAMS: dict[str, set[str]] = {
     "sim": {"family", "seed", "scenes", "frames_per_scene", "scene_file", "noise", "odometry",
-            "width", "height", "truth"},
+            "width", "height", "truth", "bin_models"},
     "pcd": {"path"}, "ply": {"path"}, "dataset": {"path"},
     "rgbd": {"path", "depth_scale", "intrinsics"},
     "rosbag": {"path", "topic", "info_topic"},
@@ -58,6 +58,9 @@ class KinectParams(Params):
     width: int = Field(640, ge=16, le=4096, description="sim: image width (px).")
     height: int = Field(480, ge=16, le=4096, description="sim: image height (px).")
     truth: bool = Field(True, description="sim: compute ground truth.")
+    bin_models: str | None = Field(None, description="sim, family bin: fill the bins with "
+                                   "the models of this model database (graphkit models "
+                                   "add …) instead of the simulator's parts.")
     depth_scale: float | Literal["mm", "tum"] = Field(
         "mm", description="rgbd: depth PNG units: 'mm' (1/1000 m), 'tum' (1/5000 m) or "
         "units per metre.")
@@ -73,6 +76,9 @@ class KinectParams(Params):
     def _consistent(self) -> KinectParams:
         if self.backend in FILE_BACKENDS and self.path is None:
             raise ValueError(f"backend '{self.backend}' needs 'path'")
+        if self.bin_models is not None and self.family != "bin":
+            raise ValueError(f"'bin_models' fills simulated bins: it needs family 'bin', "
+                             f"not '{self.family}'")
         return self
 
     @classmethod
@@ -108,7 +114,7 @@ def make_backend(p: KinectParams) -> FrameSource:
         from cells.sources.sim import SimSource
         files = [p.scene_file] if isinstance(p.scene_file, str) else p.scene_file
         return SimSource(p.family, p.seed, p.scenes, p.frames_per_scene, p.noise, p.truth,
-                         files, p.width, p.height, p.rate, p.odometry)
+                         files, p.width, p.height, p.rate, p.odometry, p.bin_models)
     if p.backend == "pcd":
         from cells.sources.files import PcdSource
         return PcdSource(p.path)

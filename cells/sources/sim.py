@@ -18,13 +18,14 @@ class SimSource(FrameSource):
     seed sequence (seed + k, j), so any frame is reproducible on its own. With
     ``scene_files`` the listed scene descriptions are rendered instead. A scene with a
     ``trajectory`` moves the camera along it (frame j: pose j); the frames then carry
-    drifting odometry as their pose (``odometry``), the truth the true pose.
+    drifting odometry as their pose (``odometry``), the truth the true pose. With
+    ``bin_models`` (a model database) the bins hold its models (``model_parts``).
     """
 
     def __init__(self, family: str, seed: int, scenes: int | None, frames_per_scene: int,
                  noise: KinectNoise, truth: bool = True, scene_files: list[str] | None = None,
                  width: int = 640, height: int = 480, rate: float = 30.0,
-                 odometry: OdometryNoise | None = None):
+                 odometry: OdometryNoise | None = None, bin_models: str | None = None):
         self.family, self.seed, self.scenes = family, seed, scenes
         self.frames_per_scene, self.noise, self.truth = frames_per_scene, noise, truth
         self.scene_files = scene_files
@@ -33,8 +34,13 @@ class SimSource(FrameSource):
         self._renderer: tuple[int, SceneRenderer] | None = None
         self._odometry: np.ndarray | None = None
         self._loaded: list[Scene] = []
+        self.bin_models = bin_models
+        self._parts: dict | None = None
 
     def open(self) -> None:
+        if self.bin_models is not None:
+            from cells.sim.model_parts import database_parts
+            self._parts = database_parts(self.bin_models)
         if self.scene_files:
             self._loaded = [Scene.load(f) for f in self.scene_files]
             self.scenes = len(self._loaded)
@@ -43,7 +49,8 @@ class SimSource(FrameSource):
         return None if self.scenes is None else self.scenes * self.frames_per_scene
 
     def scene(self, k: int) -> Scene:
-        scene = self._loaded[k] if self._loaded else make_scene(self.family, self.seed + k)
+        scene = self._loaded[k] if self._loaded else make_scene(self.family, self.seed + k,
+                                                                self._parts)
         if (scene.camera.width, scene.camera.height) != (self.width, self.height):
             cam = scene.camera.model_copy(update={
                 "width": self.width, "height": self.height,
