@@ -48,6 +48,7 @@ class Card:
     retrain: str  # the command that makes it again
     scores: dict[str, Any] = field(default_factory=dict)
     trained_on: str = ""
+    models_key: str = ""  # of a model database's models (ModelDB.models_key), if any
     sklearn: str = ""
     commit: str = ""
     format: int = FORMAT

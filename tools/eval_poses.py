@@ -104,6 +104,55 @@ def evaluate(sets: list[str], scenes: int, seed: int,
             "failures": [str(f) for f in result.failures]}
 
 
+PARTS = ROOT / "tests" / "data" / "parts"
+PART_DBS = ROOT / "runs" / "parts"  # ignored: built and trained here, reused while fresh
+
+
+def part_database(name: str, quiet: bool = False) -> tuple[Path, dict[str, Any]]:
+    """The model database of the part set ``name`` (``tests/data/parts/NAME``: STL files
+    and ``parts.json``, their units and symmetries), its pose acceptance trained on
+    simulated bins of those parts (``graphkit models train``; seeds disjoint from the
+    evaluated ones), and that acceptance's card. Built once per set, code and settings,
+    then reused."""
+    import hashlib
+    import shutil
+    from dataclasses import asdict
+
+    from cells.models.db import ModelDB
+    from cells.models.model import load_model_file
+    from cells.recognition import acceptance_training as training
+    folder = PARTS / name
+    sets = sorted(p.name for p in PARTS.iterdir() if (p / "parts.json").is_file())
+    if not (folder / "parts.json").is_file():
+        raise SystemExit(f"error: no part set '{name}' in {PARTS} (sets: "
+                         f"{', '.join(sets)})")
+    manifest = json.loads((folder / "parts.json").read_text())
+    files = sorted(folder.glob("*.stl"))
+    settings = training.AcceptanceSettings()
+    digest = hashlib.sha256(training.data_key(settings).encode())
+    for f in [folder / "parts.json", *files]:
+        digest.update(f.name.encode() + f.read_bytes())
+    db = PART_DBS / f"{name}-{digest.hexdigest()[:12]}.sqlite"
+    if not db.exists():
+        PART_DBS.mkdir(parents=True, exist_ok=True)
+        building = db.with_suffix(".building")
+        building.unlink(missing_ok=True)
+        store = ModelDB(building)
+        for f in files:
+            store.add(load_model_file(f.stem, f, manifest["units"],
+                                      symmetric=f.stem in manifest.get("symmetric", ())))
+        store.close()
+        with progress(settings.scenes + settings.held_out, f"training on {name}",
+                      quiet) as step:
+            training.train_database(str(building), settings, step)
+        shutil.move(building, db)
+    store = ModelDB(db, create=False)
+    card = store.trained(training.NAME)[0]
+    store.close()
+    return db, {k: card[k] for k in ("trained_on", "scores", "data_key", "models_key")
+                if k in card} | {"settings": card.get("settings", asdict(settings))}
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenes", type=int, default=30)
@@ -112,6 +161,10 @@ def main(argv: list[str] | None = None) -> int:
                         help="the graph evaluated (e.g. graphs/bin_picking_ppf.yaml)")
     parser.add_argument("--set", dest="sets", action="append", default=[],
                         help="override of the evaluated variant (as graphkit run --set)")
+    parser.add_argument("--parts", metavar="NAME", help="bins of the part set NAME "
+                        "(tests/data/parts/NAME, e.g. machined) instead of the "
+                        "simulator's parts: its database is built and its acceptance "
+                        "trained first (on bin seeds disjoint from the scored ones)")
     parser.add_argument("--table", action="store_true",
                         help="also every keypoint × descriptor × grouping combination")
     parser.add_argument("--table-scenes", type=int, default=3)
@@ -119,7 +172,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--results", action="store_true", help="also write the JSON "
                         "result, stamped, to docs/results/ (the figures the docs cite)")
     opts = parser.parse_args(argv)
-    best = evaluate(opts.sets, opts.scenes, opts.seed, opts.graph)
+    sets, card = list(opts.sets), None
+    if opts.parts:
+        db, card = part_database(opts.parts)
+        sets += [f"kinect.bin_models={db}", f"library.db={db}"]
+        print(f"part set '{opts.parts}': {db}, pose acceptance trained on "
+              f"{card['trained_on']} (held-out AUC {card['scores']['auc_both_stages']})")
+    best = evaluate(sets, opts.scenes, opts.seed, opts.graph)
+    best["sets"] = opts.sets
+    if card is not None:
+        best["parts"] = {"name": opts.parts, "acceptance": card}
     print(f"{best['scenes']} simulated bins ({' '.join(opts.sets) or 'defaults'}): recall "
           f"{best['recall']:.3f}, precision {best['precision']:.3f} "
           f"({best['detections']} detections, {best['objects']} objects), "
@@ -147,7 +209,8 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(out))
     if opts.results:
         from results import save_results
-        save_results(f"eval_poses-{opts.graph.stem}", out)
+        save_results(f"eval_poses-{opts.graph.stem}" +
+                     (f"-{opts.parts}" if opts.parts else ""), out)
     return 0
 
 

@@ -89,6 +89,11 @@ def main(argv: list[str] | None = None) -> int:
         made[name] = {"triangles": len(triangles), "extent_mm": extent.round(1).tolist(),
                       "volume_mm3": round(float(solid.volume()), 1)}
         print(f"{name}: {len(triangles)} triangles, {extent.round(1).tolist()} mm")
+    manifest = {"units": "mm", "symmetric": sorted(made), "source": "tools/make_parts.py",
+                "licence": "CC0-1.0 (generated here)",
+                "note": "every part has a rotational or mirror symmetry: poses are judged "
+                        "with ADD-S"}
+    (opts.out / "parts.json").write_text(json.dumps(manifest, indent=1) + "\n")
     if opts.json:
         print(json.dumps(made))
     return 0

@@ -97,8 +97,35 @@ NAME = "pose-acceptance"
 
 
 def load_model() -> Acceptance:
-    """The shipped acceptance (``cells/trained/pose-acceptance.skops``), read once per
-    process; ``tools/train_models.py pose-acceptance`` makes it
-    (``cells/recognition/acceptance_training.py``)."""
+    """The shipped acceptance (``cells/trained/pose-acceptance.skops``), trained on the
+    simulator's parts, read once per process; ``tools/train_models.py pose-acceptance``
+    makes it (``cells/recognition/acceptance_training.py``)."""
     stages, card = artifacts.load(NAME)
     return Acceptance(stages["first"], stages["second"], card.settings["reference"])
+
+
+def for_database(db: Any) -> tuple[Acceptance, str | None]:
+    """The acceptance trained on the models of the model database ``db`` (a ``ModelDB``;
+    None: the simulator's parts, the shipped one) and a warning, or None. A database
+    with no trained acceptance, or one trained on other models than it now holds, gets
+    the shipped one and a warning naming ``graphkit models train``."""
+    if db is None:
+        return load_model(), None
+    train = f"graphkit models train --db {db.path}"
+    found = db.trained(NAME)
+    if found is None:
+        return load_model(), (f"{db.path}: no pose acceptance trained on its models; "
+                              f"using the one trained on the simulator's parts (train "
+                              f"yours: {train})")
+    card, data = found
+    if card.get("models_key") != db.models_key():
+        return load_model(), (f"{db.path}: its pose acceptance is stale (trained on other "
+                              f"models than it now holds); using the one trained on the "
+                              f"simulator's parts (train again: {train})")
+    stages = artifacts.loads(data, f"{db.path}: trained model '{NAME}'", train)
+    try:
+        return Acceptance(stages["first"], stages["second"],
+                          card["settings"]["reference"]), None
+    except (KeyError, TypeError) as err:
+        raise artifacts.DataError(f"{db.path}: trained model '{NAME}' lacks {err}; train "
+                                  f"again with `{train}`") from None

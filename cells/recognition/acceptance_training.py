@@ -1,8 +1,10 @@
 """Training the pose acceptance (``acceptance.py``) on simulated bins against their true
-poses, and scoring it on bins held out from training.
+poses, and scoring it on bins held out from training: of the simulator's parts (the
+shipped model, ``tools/train_models.py``), or of a model database's own models (stored in
+that database, ``graphkit models train``).
 
-Only ``tools/train_models.py`` runs this (it runs the bin-picking graph, so no cell
-imports it); the cells read the shipped result.
+Only those two commands run this (it runs the bin-picking graph, so no cell imports it);
+the cells read the result.
 """
 
 from __future__ import annotations
@@ -66,25 +68,31 @@ class SceneSamples:
 
 def training_data(settings: AcceptanceSettings, seed: int | None = None,
                   scenes: int | None = None,
-                  progress: Callable[[], None] = lambda: None) -> list[SceneSamples]:
+                  progress: Callable[[], None] = lambda: None,
+                  db: str | None = None) -> list[SceneSamples]:
     """Features and labels (right pose or not) of every refined hypothesis ``PPFPoses``
     weighs on ``scenes`` simulated bins from ``seed`` (default: the settings'), bin by
-    bin; ``progress`` is called after each bin."""
+    bin, of the simulator's parts or of the models of the database ``db``; ``progress``
+    is called after each bin."""
     from cells.evaluation.pose_score import add_s
     from cells.recognition.binpicking import PPFPoses
     from graphkit import RunContext, load_graph
     from graphkit.schedulers import ABSENT, SequentialScheduler
     scenes = settings.scenes if scenes is None else scenes
     seed = settings.seed if seed is None else seed
-    graph = load_graph(artifacts.source_path(GRAPH),
-                       overrides=[f"kinect.scenes={scenes}", f"kinect.seed={seed}",
-                                  "kinect.family=bin", "poses.hypotheses=1",
-                                  "poses.refine_top=1", "poses.acceptance=score"])
+    overrides = [f"kinect.scenes={scenes}", f"kinect.seed={seed}", "kinect.family=bin",
+                 "poses.hypotheses=1", "poses.refine_top=1", "poses.acceptance=score"]
+    if db is not None:
+        overrides.append(f"kinect.bin_models={db}")
+    graph = load_graph(artifacts.source_path(GRAPH), overrides=overrides,
+                       args=None if db is None else {"models": db})
     ports = ["normals.cloud", "kinect.frame", "kinect.truth", "library.models"]
     with tempfile.TemporaryDirectory() as out:
         run = SequentialScheduler().run(graph, context=RunContext(out, graph.name),
                                         collect=ports)
-    models = run.collected["library.models"][0]
+    from cells.models.modelset import ModelSet
+    # the run closed the database: the models alone (their features kept in memory)
+    models = ModelSet(run.collected["library.models"][0].models)
     cell = PPFPoses()  # its hypotheses only: the acceptance being trained is not loaded
     samples = []
     for cloud, frame, truth in zip(*(run.collected[p] for p in ports[:3])):
@@ -146,19 +154,53 @@ def data_key(settings: AcceptanceSettings = AcceptanceSettings()) -> str:
 
 
 def train(settings: AcceptanceSettings = AcceptanceSettings(),
-          progress: Callable[[], None] = lambda: None
+          progress: Callable[[], None] = lambda: None, db: str | None = None
           ) -> tuple[dict[str, Any], artifacts.Card]:
-    """Fit both stages on freshly simulated bins, score them on held-out bins; the
-    stages as the dict ``{"first": …, "second": …}`` that is shipped, and its card (the
-    data key is taken first: it names the code the data came from)."""
+    """Fit both stages on freshly simulated bins (of the simulator's parts, or of the
+    database ``db``'s models), score them on held-out bins; the stages as the dict
+    ``{"first": …, "second": …}`` that is kept, and its card (the data key is taken
+    first: it names the code the data came from)."""
     key = data_key(settings)
-    acceptance = fit(settings, training_data(settings, progress=progress))
-    held_out = training_data(settings, HELD_OUT_SEED, settings.held_out, progress)
+    models_key, of = "", "the simulator's parts"
+    if db is not None:
+        from cells.models.db import ModelDB
+        store = ModelDB(db, create=False)
+        try:
+            models_key, names = store.models_key(), store.names()
+        finally:
+            store.close()
+        of = f"{db}'s models ({', '.join(names)})"
+    acceptance = fit(settings, training_data(settings, progress=progress, db=db))
+    held_out = training_data(settings, HELD_OUT_SEED, settings.held_out, progress, db)
     scores = held_out_scores(acceptance, held_out)
     scores["bins"] = (f"bin seeds {HELD_OUT_SEED}.."
                       f"{HELD_OUT_SEED + settings.held_out - 1}")
     card = artifacts.Card(
-        name=NAME, settings=asdict(settings), data_key=key, retrain=RETRAIN,
-        trained_on=f"{settings.scenes} simulated bins from seed {settings.seed}",
-        scores=scores)
+        name=NAME, settings=asdict(settings), data_key=key,
+        retrain=RETRAIN if db is None else train_command(db),
+        trained_on=f"{settings.scenes} simulated bins of {of} from seed {settings.seed}",
+        scores=scores, models_key=models_key)
     return {"first": acceptance.first, "second": acceptance.second}, card
+
+
+def train_command(db: str) -> str:
+    """The command that trains the acceptance of the database ``db``."""
+    return f"graphkit models train --db {db}"
+
+
+def train_database(db: str, settings: AcceptanceSettings = AcceptanceSettings(),
+                   progress: Callable[[], None] = lambda: None) -> artifacts.Card:
+    """Train the acceptance on simulated bins of the database ``db``'s models and store
+    it there (``ModelDB.store_trained``) with its card; the card."""
+    from cells.models.db import ModelDB
+    stages, card = train(settings, progress, db)
+    artifacts.stamp(card)
+    store = ModelDB(db, create=False)
+    try:
+        if store.models_key() != card.models_key:
+            raise artifacts.StaleModel(f"{db}: its models changed while training; train "
+                                       f"again with `{train_command(db)}`")
+        store.store_trained(NAME, asdict(card), artifacts.dumps(stages))
+    finally:
+        store.close()
+    return card

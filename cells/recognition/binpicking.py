@@ -353,11 +353,12 @@ class PPFPoses(Cell):
         coarse_steps: int = Field(5, ge=0, description="Point-to-plane steps every pose "
                                   "cluster takes before screening, batched (0: none).")
         acceptance: Literal["learned", "score"] = Field(
-            "learned", description="'learned': trees trained on simulated bins weigh "
-            "each refined hypothesis' verification counts and silhouette cues, then "
-            "its colour against the scene's confident hypotheses "
-            "(cells/recognition/acceptance.py, silhouette.py, colour.py; shipped "
-            "trained, cells/trained/); 'score': the score above min_score.")
+            "learned", description="'learned': trees trained on simulated bins of the "
+            "model database's parts (graphkit models train; the simulator's parts: "
+            "shipped, cells/trained/) weigh each refined hypothesis' verification counts "
+            "and silhouette cues, then its colour against the scene's confident "
+            "hypotheses (cells/recognition/acceptance.py, silhouette.py, colour.py); "
+            "'score': the score above min_score.")
         min_probability: float = Field(0.4, ge=0, le=1, description="Smallest accepted "
                                        "probability of a right pose ('learned').")
         choose_by: Literal["expected_points", "probability"] = Field(
@@ -391,10 +392,7 @@ class PPFPoses(Cell):
 
     def start(self) -> None:
         self._memo = {}
-        self._acceptance = None
-        if self.params.acceptance == "learned":
-            from cells.recognition.acceptance import load_model
-            self._acceptance = load_model()
+        self._acceptances: dict[str, Any] = {}  # database path → its acceptance
 
     def process(self, cloud: PointCloud, models: ModelSet,
                 frame: RGBDFrame | None) -> dict[str, Any]:
@@ -403,12 +401,23 @@ class PPFPoses(Cell):
         if p.acceptance == "score":
             return {"detections": accepted(hyps, p)}
         from cells.recognition.acceptance import probabilities
-        for h, prob in zip(hyps, probabilities(self._acceptance, hyps,
+        for h, prob in zip(hyps, probabilities(self._acceptance(models), hyps,
                                                p.colour_consistency)):
             h.score = float(prob)
         chosen = select(hyps, p.min_probability, p.min_explained, p.max_overlap,
                         rank=_expected_points if p.choose_by == "expected_points" else None)
         return {"detections": [Detection(h.model, h.pose, h.score) for h in chosen]}
+
+    def _acceptance(self, models: ModelSet) -> Any:
+        """The learned acceptance of ``models``' database (read once a run; a database
+        without its own warns once and gets the shipped one)."""
+        key = str(models.db.path) if models.db is not None else ""
+        if key not in self._acceptances:
+            from cells.recognition.acceptance import for_database
+            self._acceptances[key], warning = for_database(models.db)
+            if warning:
+                self.warn(warning)
+        return self._acceptances[key]
 
     def hypotheses(self, cloud: PointCloud, models: ModelSet,
                    frame: RGBDFrame | None) -> list[Hypothesis]:

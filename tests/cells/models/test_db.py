@@ -142,3 +142,56 @@ def test_a_missing_database_says_how_to_make_one_and_names_the_model_sets(tmp_pa
         ModelDB(tmp_path / "nope.sqlite", create=False)
     with pytest.raises(InputError, match=r"or a model set: sim:bin_parts"):
         ModelDB("sim:nope", create=False)  # a typo of a model set's name
+
+
+def test_a_mesh_model_keeps_its_surface_and_the_key_tells_a_changed_database(tmp_path):
+    from cells.o3d import open3d as o3d
+    box = tmp_path / "box.stl"
+    mesh = o3d.geometry.TriangleMesh.create_box(40, 30, 20)  # millimetres
+    mesh.compute_triangle_normals()
+    o3d.io.write_triangle_mesh(str(box), mesh)
+    db = ModelDB(tmp_path / "m.sqlite")
+    db.add(load_model_file("box", box, "mm"))
+    back = db.get("box")
+    assert back.mesh is not None and len(back.mesh.triangles) == 12
+    assert np.allclose(np.ptp(back.mesh.vertices, axis=0), [0.04, 0.03, 0.02])
+    key = db.models_key()
+    db.add(_model("other"))
+    assert db.models_key() != key
+    db.remove("other")
+    assert db.models_key() == key
+
+
+def test_a_version_1_database_is_upgraded_and_keeps_its_models(tmp_path):
+    path = tmp_path / "old.sqlite"
+    conn = sqlite3.connect(path)
+    conn.executescript("""
+        CREATE TABLE models (name TEXT PRIMARY KEY, source TEXT NOT NULL,
+            symmetric INTEGER NOT NULL, diameter REAL NOT NULL, added REAL NOT NULL,
+            points BLOB NOT NULL);
+        CREATE TABLE features (model TEXT NOT NULL, kind TEXT NOT NULL,
+            params TEXT NOT NULL, data BLOB NOT NULL, PRIMARY KEY (model, kind, params));
+        PRAGMA user_version = 1;""")
+    from cells.models.db import _pack
+    m = _model()
+    conn.execute("INSERT INTO models VALUES (?, ?, ?, ?, ?, ?)",
+                 ("cube", "x", 0, 1.0, 0.0, _pack({"points": m.points,
+                                                  "normals": m.normals})))
+    conn.commit()
+    conn.close()
+    db = ModelDB(path, create=False)
+    back = db.get("cube")
+    assert np.array_equal(back.points, m.points) and back.mesh is None
+    assert db.trained("pose-acceptance") is None
+    assert db.conn.execute("PRAGMA user_version").fetchone()[0] == 2
+
+
+def test_train_refuses_a_missing_database_and_a_bad_count(tmp_path, capsys):
+    assert main(["models", "train", "--db", str(tmp_path / "none.sqlite")]) == 2
+    assert "no model database" in capsys.readouterr().err
+    db = ModelDB(tmp_path / "m.sqlite")
+    db.add(_model())
+    db.close()
+    assert main(["models", "train", "--db", str(tmp_path / "m.sqlite"),
+                 "--scenes", "1"]) == 2
+    assert "--scenes must be at least 2" in capsys.readouterr().err

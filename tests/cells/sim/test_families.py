@@ -137,3 +137,30 @@ def test_office_tour_moves_the_camera_and_drifts_the_odometry():
                       odometry=OdometryNoise(translation=0, rotation=0, yaw_per_metre=0))
     exact.open()
     assert np.allclose(exact.read(30).frame.pose, b.truth.camera_pose, atol=1e-6)
+
+
+def test_a_bin_of_a_databases_models_holds_only_those_models(tmp_path):
+    """CAD meshes (the machined set, millimetres) rendered as bin parts; a model from a
+    point cloud alone gets a reconstructed surface."""
+    from cells.models.model import Model, load_model_file
+    from cells.sim.families import bin_scene
+    from cells.sim.model_parts import model_parts
+    from tests.conftest import REPO
+    folder = REPO / "tests" / "data" / "parts" / "machined"
+    nut = load_model_file("hex_nut", folder / "hex_nut.stl", "mm")
+    blob = Model("blob", nut.points, nut.normals)  # no mesh: reconstructed
+    parts = model_parts([nut, blob])
+    assert parts["hex_nut"][0].kind == "mesh" and len(parts["blob"][0].triangles) > 100
+    scene = bin_scene(5000, parts)
+    models = {o.model for o in scene.objects if o.category == "part"}
+    assert models and models <= {"hex_nut", "blob"}
+    again = bin_scene(5000, parts)
+    assert [o.pose for o in again.objects] == [o.pose for o in scene.objects]
+
+
+def test_a_mesh_part_naming_missing_vertices_is_refused():
+    import pydantic
+
+    from cells.sim.scene import Part
+    with pytest.raises(pydantic.ValidationError, match="triangles name vertices"):
+        Part(kind="mesh", vertices=[[0, 0, 0], [1, 0, 0]], triangles=[[0, 1, 2]])

@@ -1,5 +1,6 @@
-"""``graphkit models add|list|show|remove``: manage a model database (a plugin command of
-the graphkit CLI, registered through the ``graphkit.commands`` entry-point group)."""
+"""``graphkit models add|list|show|remove|train``: manage a model database, and train the
+pose acceptance on simulated bins of its models (a plugin command of the graphkit CLI,
+registered through the ``graphkit.commands`` entry-point group)."""
 
 from __future__ import annotations
 
@@ -28,6 +29,13 @@ def register(sub: Any) -> None:
         p = cmds.add_parser(name, help=text)
         if name != "list":
             p.add_argument("name")
+    train = cmds.add_parser("train", help="train the pose acceptance on simulated bins of "
+                            "the database's models, and keep it in the database")
+    train.add_argument("--scenes", type=int, default=None, metavar="N",
+                       help="simulated bins to train on (default 180)")
+    train.add_argument("--held-out", type=int, default=None, metavar="N",
+                       help="held-out bins scored for the card (default 20)")
+    train.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     for p in cmds.choices.values():
         p.add_argument("--db", required=True, metavar="FILE.sqlite",
                        help="the model database (created by 'add' when missing)")
@@ -39,7 +47,9 @@ def run(opts: argparse.Namespace) -> int:
     from cells.models.db import ModelDB, ModelDBError
     from cells.models.model import load_model_file
     if not opts.models_command:
-        raise UsageError("say what to do: graphkit models add|list|show|remove")
+        raise UsageError("say what to do: graphkit models add|list|show|remove|train")
+    if opts.models_command == "train":
+        return _train(opts)
     try:
         db = ModelDB(opts.db, create=opts.models_command == "add")
         try:
@@ -56,6 +66,7 @@ def run(opts: argparse.Namespace) -> int:
                     info = db.info(name)
                     print(f"{name}  {info['points']} points  diameter "
                           f"{info['diameter_m']:.3f} m  {info['source']}")
+                print(_trained_line(db))
             elif opts.models_command == "show":
                 print(json.dumps(db.info(opts.name), indent=1))
             else:
@@ -65,4 +76,47 @@ def run(opts: argparse.Namespace) -> int:
             db.close()
     except (ModelDBError, DataError, FileNotFoundError, ValueError) as err:
         raise UsageError(str(err)) from err
+    return 0
+
+
+def _trained_line(db: Any) -> str:
+    """What the database's pose acceptance is: trained on its models, stale, or none."""
+    from cells.recognition.acceptance import NAME
+    found = db.trained(NAME)
+    if found is None:
+        return f"pose acceptance: not trained (graphkit models train --db {db.path})"
+    card = found[0]
+    fresh = card.get("models_key") == db.models_key()
+    scores = card.get("scores", {})
+    return (f"pose acceptance: {'trained' if fresh else 'STALE (its models changed)'} on "
+            f"{card.get('trained_on', '?')}; held-out AUC "
+            f"{scores.get('auc_both_stages', '?')}")
+
+
+def _train(opts: argparse.Namespace) -> int:
+    """Train and store the database's pose acceptance, with a progress bar."""
+    from dataclasses import replace
+
+    from cells.errors import DataError
+    from cells.models.db import ModelDB, ModelDBError
+    from cells.recognition import acceptance_training as training
+    from graphkit.progress import progress
+    settings = training.AcceptanceSettings()
+    for name, value in (("scenes", opts.scenes), ("held_out", opts.held_out)):
+        if value is not None:
+            if value < 2:
+                raise UsageError(f"--{name.replace('_', '-')} must be at least 2; got "
+                                 f"{value}")
+            settings = replace(settings, **{name: value})
+    try:
+        ModelDB(opts.db, create=False).close()  # a clear error before any work
+        with progress(settings.scenes + settings.held_out, "simulated bins",
+                      opts.quiet) as step:
+            card = training.train_database(opts.db, settings, step)
+    except (ModelDBError, DataError) as err:
+        raise UsageError(str(err)) from err
+    scores = card.scores
+    print(f"trained the pose acceptance of {opts.db} on {card.trained_on}; on "
+          f"{scores['bins']}: ROC AUC {scores['auc_both_stages']} (the score alone "
+          f"{scores['auc_score']})")
     return 0
