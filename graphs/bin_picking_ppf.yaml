@@ -3,7 +3,8 @@ doc: >
   Bin picking by point-pair-feature voting (Drost et al. 2010) instead of keypoints and
   local descriptors. The scene is cropped to the bin's interior (CropBox in the world
   frame: the simulator's bin, 0.40 x 0.30 m at the world origin, 5 mm in from its walls;
-  set crop.min / crop.max for another bin), its floor removed (RANSAC, 6 mm: a flat part
+  set crop.min / crop.max for another bin; a frame with no camera pose is cropped to the
+  bin FindBin finds in its depth image), its floor removed (RANSAC, 6 mm: a flat part
   is 8 mm thick), thinned and cleaned as in bin_picking.yaml; then PPFPoses (votes, pose
   clusters, ICP, verification against the depth image). Writes detections and per-frame
   pose recall/precision as bin_picking.yaml does.
@@ -16,10 +17,14 @@ cells:
   library:
     cell: ModelLibrary
     params: {db: "${models}"}  # --arg models=M.sqlite for your own parts
+  bin:
+    cell: FindBin  # a frame with no camera pose (a recording) is posed in the bin found
+    discard: [bin]  # the bin itself: for taps and viewers
   crop:
     cell: CropBox
     # the simulated bin's interior (0.40 × 0.30 m at the world origin) less 5 mm: its
-    # walls out, so voting pairs part with part (world frame: needs the camera pose)
+    # walls out, so voting pairs part with part (world frame); without a camera pose,
+    # the interior FindBin found replaces it
     params: {min: [-0.195, -0.145, -0.05], max: [0.195, 0.145, 0.3]}
   floor:
     cell: RemovePlane
@@ -43,9 +48,11 @@ cells:
     cell: JsonLinesWriter
     params: {file: scores.jsonl}  # recall and precision, a line per frame
 connections:
-  - kinect.cloud -> crop.cloud
+  - kinect.cloud -> [bin.cloud, crop.cloud]
+  - kinect.frame -> bin.frame
+  - bin.frame -> [crop.frame, floor.frame, poses.frame]
+  - bin.box -> crop.box
   - crop.cloud -> floor.cloud
-  - kinect.frame -> [crop.frame, floor.frame, poses.frame]
   - floor.cloud -> voxel.cloud
   - voxel.cloud -> clean.cloud
   - clean.cloud -> normals.cloud

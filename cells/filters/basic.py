@@ -69,11 +69,14 @@ class PassThrough(Cell):
 class CropBox(Cell):
     """Keep the points inside an axis-aligned box (PCL's CropBox), in the camera frame or,
     with the frame's camera pose, in the world frame: a bin's interior, a work cell. A
-    frame without a pose in ``world`` mode passes uncropped, with a warning."""
+    box on the ``box`` input (FindBin's) replaces the params' for that frame. A frame
+    without a pose in ``world`` mode passes uncropped, with a warning."""
 
     inputs = (CLOUD_IN,
               Input("frame", RGBDFrame | None, "for the camera pose ('world')",
-                    default=None))
+                    default=None),
+              Input("box", dict | None, "{'min', 'max'} (x, y, z) metres replacing the "
+                    "params' box (FindBin)", default=None))
     outputs = (Output("cloud", PointCloud, "same shape; removed points are NaN when "
                       "organized"),)
 
@@ -92,8 +95,11 @@ class CropBox(Cell):
                                  f"{list(self.max)} on any axis")
             return self
 
-    def process(self, cloud: PointCloud, frame: RGBDFrame | None) -> dict[str, Any]:
+    def process(self, cloud: PointCloud, frame: RGBDFrame | None,
+                box: dict | None) -> dict[str, Any]:
         points = cloud.points
+        lo, hi = (self.params.min, self.params.max) if box is None else (box["min"],
+                                                                          box["max"])
         if self.params.frame == "world":
             if frame is None or frame.pose is None:
                 self.warn("no camera pose: nothing cropped")
@@ -101,8 +107,7 @@ class CropBox(Cell):
             pose = np.asarray(frame.pose, float)
             points = points @ pose[:3, :3].T + pose[:3, 3]
         with np.errstate(invalid="ignore"):
-            keep = ((points >= np.array(self.params.min)) &
-                    (points <= np.array(self.params.max))).all(axis=-1)
+            keep = ((points >= np.array(lo)) & (points <= np.array(hi))).all(axis=-1)
         return {"cloud": with_mask(cloud, keep)}
 
 

@@ -1,0 +1,1 @@
+"""Bin picking: finding the bin, and (to come here) the pose pipeline's stages."""
