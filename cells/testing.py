@@ -51,7 +51,7 @@ def recorded_inputs() -> dict[str, list[tuple[str, Any, dict[str, Any]]]]:
     recorded as the cells received them."""
     from importlib import resources
 
-    from graphkit.build import load_graph
+    from graphkit.build import is_subgraph, load_graph
     from graphkit.schedulers.sequential import SequentialScheduler
 
     recorded: dict[str, list[tuple[str, Any, dict[str, Any]]]] = {}
@@ -73,6 +73,8 @@ def recorded_inputs() -> dict[str, list[tuple[str, Any, dict[str, Any]]]]:
         if not entry.name.endswith(".yaml") or entry.name == "hello.yaml":
             continue
         with resources.as_file(entry) as path, tempfile.TemporaryDirectory() as out:
+            if is_subgraph(path):  # run by the graphs that include it
+                continue
             graph = load_graph(path)
             SequentialScheduler(observers=[Recorder()]).run(
                 graph, frames=1, context=RunContext(out, graph.name))

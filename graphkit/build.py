@@ -91,6 +91,17 @@ class _Context:
     broken: set[str] = field(default_factory=set)  # ids whose cell failed to load
 
 
+def is_subgraph(path: str | Path) -> bool:
+    """Whether the graph file at ``path`` is a sub-graph: it declares ``inputs:`` for a
+    graph that includes it to feed, so it cannot run on its own."""
+    import yaml
+    try:
+        data = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        return False
+    return isinstance(data, dict) and bool(data.get("inputs"))
+
+
 def load_graph(path: str | Path, *, args: Mapping[str, Any] | None = None,
                overrides: list[Override] | list[str] | None = None,
                registry: Registry | None = None, allow_import: bool = False,
@@ -194,6 +205,13 @@ def _load_file(ctx: _Context, path: Path, prefix: str, passed_args: dict[str, An
                             f"{did_you_mean(str(loc[-1]), _allowed_keys(loc))}")
             ctx.problems.append(Problem("bad-graph-file", f"{what}: {text_msg}",
                                         sourced.where(loc)))
+        return None
+    if exposed is None and spec.inputs:  # the file to run, yet it waits to be fed
+        including = f"{{graph: {path.name}}}"
+        ctx.problems.append(Problem(
+            "sub-graph", f"'{path.name}' is a sub-graph: it takes inputs "
+            f"({', '.join(spec.inputs)}) from a graph that includes it (a cell entry "
+            f"{including}); run that graph instead", sourced.where(("inputs",))))
         return None
     arg_values = _resolve_args(ctx, spec, sourced, passed_args, args_location)
     exposed = exposed if exposed is not None else _Exposed()

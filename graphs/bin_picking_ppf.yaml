@@ -38,7 +38,7 @@ cells:
     cell: Normals
     params: {k: 30, radius: 0.015}  # smooth normals for the pair features, 1.5 cm
   poses:
-    cell: PPFPoses
+    graph: ppf_poses.yaml  # the PPF stages (voting … selection), each a cell
   score:
     cell: PoseScore
   write:

@@ -24,7 +24,7 @@ import networkx as nx
 from tests.conftest import REPO
 
 PACKAGES = ("graphkit", "cells", "tools")
-TRAINING = ("cells.occlusion.training", "cells.recognition.acceptance_training")
+TRAINING = ("cells.occlusion.training", "cells.binpicking.training")
 
 
 def module_name(root: Path, path: Path) -> str:

@@ -118,9 +118,9 @@ def part_database(name: str, quiet: bool = False) -> tuple[Path, dict[str, Any]]
     import shutil
     from dataclasses import asdict
 
+    from cells.binpicking import training
     from cells.models.db import ModelDB
     from cells.models.model import load_model_file
-    from cells.recognition import acceptance_training as training
     folder = PARTS / name
     sets = sorted(p.name for p in PARTS.iterdir() if (p / "parts.json").is_file())
     if not (folder / "parts.json").is_file():

@@ -26,13 +26,13 @@ from graphkit.progress import progress
 
 
 def _trainers() -> dict[str, Any]:
+    from cells.binpicking import training as acceptance
     from cells.occlusion import training as boundary
-    from cells.recognition import acceptance_training as acceptance
     return {"boundary-classifier": boundary, "pose-acceptance": acceptance}
 
 
 def _steps(module: Any) -> tuple[int, str]:
-    if module.__name__.endswith("acceptance_training"):
+    if module.__name__ == "cells.binpicking.training":
         s = module.AcceptanceSettings()
         return s.scenes + s.held_out, "bins"
     return module.TrainingSettings().scenes, "scenes"

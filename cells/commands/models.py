@@ -97,9 +97,9 @@ def _train(opts: argparse.Namespace) -> int:
     """Train and store the database's pose acceptance, with a progress bar."""
     from dataclasses import replace
 
+    from cells.binpicking import training
     from cells.errors import DataError
     from cells.models.db import ModelDB, ModelDBError
-    from cells.recognition import acceptance_training as training
     from graphkit.progress import progress
     settings = training.AcceptanceSettings()
     for name, value in (("scenes", opts.scenes), ("held_out", opts.held_out)):

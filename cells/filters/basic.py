@@ -96,7 +96,7 @@ class CropBox(Cell):
             return self
 
     def process(self, cloud: PointCloud, frame: RGBDFrame | None,
-                box: dict | None) -> dict[str, Any]:
+                box: dict | None = None) -> dict[str, Any]:
         points = cloud.points
         lo, hi = (self.params.min, self.params.max) if box is None else (box["min"],
                                                                           box["max"])

@@ -9,7 +9,7 @@ distance, and the pixel-level silhouette cues of ``silhouette.py`` (does the dep
 jump at the posed part's outline?) — and give the probability that the pose is within
 ADD-S 0.1 of the diameter of a true one. They are model-agnostic (no part names), so
 they serve any model database. Trained on bins of seeds disjoint from the ones
-``tools/eval_poses.py`` scores (``acceptance_training.py``) and shipped as a file of the
+``tools/eval_poses.py`` scores (``cells/binpicking/training.py``) and shipped as a file of the
 package (``cells/artifacts.py``); nothing trains at run time. scikit-learn's
 ``HistGradientBoostingClassifier``.
 
@@ -99,7 +99,7 @@ NAME = "pose-acceptance"
 def load_model() -> Acceptance:
     """The shipped acceptance (``cells/trained/pose-acceptance.skops``), trained on the
     simulator's parts, read once per process; ``tools/train_models.py pose-acceptance``
-    makes it (``cells/recognition/acceptance_training.py``)."""
+    makes it (``cells/binpicking/training.py``)."""
     stages, card = artifacts.load(NAME)
     return Acceptance(stages["first"], stages["second"], card.settings["reference"])
 

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from cells import artifacts
+from cells.binpicking import training as acceptance_training
 from cells.errors import DataError
 from cells.occlusion import training as boundary_training
-from cells.recognition import acceptance_training
 from tests.conftest import REPO
 
 TRAINERS = {"boundary-classifier": boundary_training, "pose-acceptance": acceptance_training}

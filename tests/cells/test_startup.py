@@ -9,9 +9,10 @@ from tests.conftest import REPO
 
 def test_loading_every_shipped_graph_imports_no_open3d():
     code = ("import sys, pathlib\n"
-            "from graphkit.build import load_graph\n"
+            "from graphkit.build import is_subgraph, load_graph\n"
             "for path in sorted(pathlib.Path('graphs').glob('*.yaml')):\n"
-            "    load_graph(path)\n"
+            "    if not is_subgraph(path):\n"
+            "        load_graph(path)\n"
             "print(sorted(m for m in sys.modules if m.split('.')[0] == 'open3d'))\n")
     out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True,
                          text=True, check=True).stdout

@@ -89,12 +89,12 @@ def test_a_recording_without_pose_is_cropped_to_the_bin_found(tmp_path):
     write_pcd(tmp_path / "bin.pcd", source.read(0).cloud)
     graph = load_graph(REPO / "graphs" / "bin_picking_ppf.yaml",
                        overrides=["kinect.backend=pcd", f"kinect.path={tmp_path / 'bin.pcd'}",
-                                  "poses.acceptance=score"])
+                                  "poses/accept.method=score"])
     context = RunContext(tmp_path / "out", graph.name)
     result = SequentialScheduler().run(graph, context=context,
-                                       collect=["bin.box", "poses.detections"])
+                                       collect=["bin.box", "poses/select.detections"])
     warnings = "\n".join(context.warning_lines())
     assert "nothing cropped" not in warnings and "no bin found" not in warnings
     box = result.collected["bin.box"][0]
     assert np.allclose(box["max"][:2], [0.195, 0.145], atol=0.008)
-    assert len(result.collected["poses.detections"][0]) >= 3
+    assert len(result.collected["poses/select.detections"][0]) >= 3

@@ -4,8 +4,8 @@ on bins it was not trained on."""
 import numpy as np
 import pytest
 
+from cells.binpicking.training import AcceptanceSettings, training_data
 from cells.recognition import acceptance
-from cells.recognition.acceptance_training import AcceptanceSettings, training_data
 from cells.recognition.verify import Hypothesis
 
 

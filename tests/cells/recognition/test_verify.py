@@ -37,7 +37,7 @@ def test_ranked_by_expected_points_the_rival_explaining_more_of_a_part_wins():
     probability × explained points the larger one is chosen instead. The threshold
     stays the gate: below it, no size gets a pose chosen; above it, the product is the
     order (0.3 × 300 points comes before 0.9 × 80)."""
-    from cells.recognition.binpicking import _expected_points
+    from cells.binpicking.choice import expected_points as _expected_points
     small, large = _hyp("small", 0.80, range(60)), _hyp("large", 0.78, range(100))
     unlikely = _hyp("unlikely", 0.30, range(200, 500))
     rival = _hyp("rival", 0.9, range(210, 290))

@@ -3,8 +3,8 @@ poses, and scoring it on bins held out from training: of the simulator's parts (
 shipped model, ``tools/train_models.py``), or of a model database's own models (stored in
 that database, ``graphkit models train``).
 
-Only those two commands run this (it runs the bin-picking graph, so no cell imports it);
-the cells read the result.
+Only those two commands run this (it runs the bin-picking graph and taps the hypotheses
+its acceptance weighs, so no cell imports it); the cells read the result.
 """
 
 from __future__ import annotations
@@ -30,14 +30,17 @@ TRAIN_SEED = 7000  # tools/eval_poses.py scores seeds 5000 on
 HELD_OUT_SEED = 7500
 GRAPH = "graphs/bin_picking_ppf.yaml"
 RETRAIN = f"python tools/train_models.py {NAME}"
-SOURCES = ("recognition/acceptance.py", "recognition/acceptance_training.py",
-           "recognition/binpicking.py", "recognition/batch.py", "recognition/ppf.py",
-           "recognition/verify.py", "recognition/silhouette.py", "recognition/grid_icp.py",
-           "recognition/colour.py", "recognition/planar.py", "models/model.py",
-           "models/modelset.py", "models/sets.py", "segmentation/cells.py",
-           "geometry/plane.py", "geometry/image.py", "evaluation/pose_score.py",
-           "sim/kinect_model.py", "sim/render.py", "sim/families.py", "sim/scene.py",
-           "sim/meshes.py", "sim/parts.py", GRAPH)
+SOURCES = ("recognition/acceptance.py", "binpicking/training.py", "binpicking/scene.py",
+           "binpicking/proposals.py", "binpicking/refinement.py", "binpicking/library.py",
+           "binpicking/find_bin.py", "recognition/refine.py", "recognition/batch.py",
+           "recognition/ppf.py", "recognition/verify.py", "recognition/silhouette.py",
+           "recognition/grid_icp.py", "recognition/colour.py", "recognition/planar.py",
+           "models/model.py", "models/modelset.py", "models/sets.py",
+           "segmentation/cells.py", "geometry/plane.py", "geometry/image.py",
+           "evaluation/pose_score.py", "sim/kinect_model.py", "sim/render.py",
+           "sim/families.py", "sim/scene.py", "sim/meshes.py", "sim/parts.py",
+           "sim/model_parts.py", GRAPH, "graphs/ppf_poses.yaml")
+HYPOTHESES = "poses/cues.hypotheses"  # what the acceptance weighs: refined, with cues
 
 
 @dataclass(frozen=True)
@@ -70,45 +73,40 @@ def training_data(settings: AcceptanceSettings, seed: int | None = None,
                   scenes: int | None = None,
                   progress: Callable[[], None] = lambda: None,
                   db: str | None = None) -> list[SceneSamples]:
-    """Features and labels (right pose or not) of every refined hypothesis ``PPFPoses``
-    weighs on ``scenes`` simulated bins from ``seed`` (default: the settings'), bin by
-    bin, of the simulator's parts or of the models of the database ``db``; ``progress``
-    is called after each bin."""
+    """Features and labels (right pose or not) of every hypothesis the acceptance
+    weighs (``HYPOTHESES``, tapped from the run) on ``scenes`` simulated bins from
+    ``seed`` (default: the settings'), of the simulator's parts or of the models of the
+    database ``db``; ``progress`` is called after each bin."""
     from cells.evaluation.pose_score import add_s
-    from cells.recognition.binpicking import PPFPoses
     from graphkit import RunContext, load_graph
     from graphkit.schedulers import ABSENT, SequentialScheduler
     scenes = settings.scenes if scenes is None else scenes
     seed = settings.seed if seed is None else seed
     overrides = [f"kinect.scenes={scenes}", f"kinect.seed={seed}", "kinect.family=bin",
-                 "poses.hypotheses=1", "poses.refine_top=1", "poses.acceptance=score"]
+                 "poses/accept.method=score"]  # the acceptance being trained: not read
     if db is not None:
         overrides.append(f"kinect.bin_models={db}")
     graph = load_graph(artifacts.source_path(GRAPH), overrides=overrides,
                        args=None if db is None else {"models": db})
-    ports = ["normals.cloud", "kinect.frame", "kinect.truth", "library.models"]
+    ports = [HYPOTHESES, "kinect.truth", "library.models"]
     with tempfile.TemporaryDirectory() as out:
         run = SequentialScheduler().run(graph, context=RunContext(out, graph.name),
-                                        collect=ports)
-    from cells.models.modelset import ModelSet
-    # the run closed the database: the models alone (their features kept in memory)
-    models = ModelSet(run.collected["library.models"][0].models)
-    cell = PPFPoses()  # its hypotheses only: the acceptance being trained is not loaded
+                                        collect=ports, on_frame=lambda *_: progress())
+    models = {m.name: m for m in run.collected["library.models"][0]}
     samples = []
-    for cloud, frame, truth in zip(*(run.collected[p] for p in ports[:3])):
-        if cloud is ABSENT:
+    for found, truth in zip(run.collected[HYPOTHESES], run.collected["kinect.truth"]):
+        if found is ABSENT:
             continue
-        hyps = cell.hypotheses(cloud, models, frame)
+        hyps = list(found)
         right = []
         for h in hyps:
-            model = models.by_name(h.model)
+            model = models[h.model]
             errors = [add_s(model.points[::8], h.pose, o.pose) for o in truth.objects
                       if o.model == h.model]
             right.append(min(errors, default=np.inf) < 0.1 * model.diameter)
         samples.append(SceneSamples(hypothesis_features(hyps), np.array(right, bool),
                                     [h.model for h in hyps], hypothesis_colours(hyps),
                                     [h.explained for h in hyps], hyps))
-        progress()
     return samples
 
 
