@@ -155,7 +155,7 @@ def _inner_faces(values: np.ndarray, cell: float, reach: float = 0.03,
     full = counts >= max(dense * level, 0.1 * counts.max())
     if not full.any():
         return None
-    span = int(round(reach / cell))
+    span = round(reach / cell)
     ends = []
     for order in (full, full[::-1]):
         first = int(np.argmax(order))

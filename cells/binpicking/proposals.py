@@ -93,8 +93,8 @@ class PPFVoting(Cell):
             table = remembered(
                 self._memo, (model.name, "ppf-table", step, angle, min_normal,
                              p.max_key_entries),
-                lambda: ppf.build_model(model.points[sub], model.normals[sub], step, angle,
-                                        min_normal, p.max_key_entries))
+                lambda pts=model.points[sub], nrm=model.normals[sub], step=step:
+                ppf.build_model(pts, nrm, step, angle, min_normal, p.max_key_entries))
             s_idx = uniform_keypoints(scene.points, step)
             refs = np.arange(0, len(s_idx), p.ref_stride)
             poses, votes = ppf.vote(table, scene.points[s_idx], scene.normals[s_idx], refs,

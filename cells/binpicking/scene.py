@@ -109,8 +109,7 @@ class PoseScene:
             if "intrinsics" in z:
                 w, h, fx, fy, cx, cy = z["intrinsics"].tolist()
                 intr = Intrinsics(int(w), int(h), fx, fy, cx, cy)
-            return cls(z["points"], z["normals"], z["chroma"] if "chroma" in z else None,
-                       z["depth"] if "depth" in z else None, intr,
+            return cls(z["points"], z["normals"], z.get("chroma"), z.get("depth"), intr,
                        str(z["association"]))  # type: ignore[arg-type]
 
 
