@@ -6,7 +6,8 @@ share of reported detections that are such a find (see cells/evaluation/pose_sco
 Per combination the table gives seconds per scene, correspondences per scene and the
 share of them that are correct (the model keypoint, moved by the true pose of an object
 of that model, lies within 1 cm of the scene keypoint). ``--json`` prints one JSON object
-last with ``recall``, ``precision`` and ``seconds_per_scene`` of the chosen variant
+last with ``recall``, ``precision``, ``seconds_per_scene`` and
+``median_seconds_per_scene`` of the chosen variant
 (``--set`` overrides), ``stages_ms`` and, with ``--table``, ``table``.
 
 ``seconds_per_scene`` is the pipeline's processing per scene: every cell's time on the
@@ -38,8 +39,6 @@ KEYPOINTS = ["UniformKeypoints", "ISSKeypoints", "SIFTKeypoints"]
 DESCRIPTORS = ["SHOTDescriptors", "SpinImageDescriptors", "FPFHDescriptors",
                "PFHDescriptors"]
 GROUPINGS = ["GeometricConsistencyGrouping", "Hough3DGrouping"]
-STAGES = ["floor", "clean", "voxel", "normals", "keypoints", "describe", "match", "group",
-          "poses"]
 COLLECT = ["score.metrics", "describe.features", "describe.model_features",
            "match.correspondences", "kinect.truth"]
 
@@ -92,12 +91,14 @@ def evaluate(sets: list[str], scenes: int, seed: int,
     pipeline = [nid for nid, n in graph.nodes.items() if n.cls.inputs and n.cls.outputs
                 and n.cls.__name__ != "PoseScore" and nid in cells]
     pipeline_ms = sum(cells[nid].total_ns for nid in pipeline) * 1e-6
-    stages = {s: cells[s].total_ns * 1e-6 / max(len(metrics), 1) for s in STAGES
-              if s in cells}
+    stages = {s: cells[s].total_ns * 1e-6 / max(len(metrics), 1) for s in cells
+              if s in pipeline}
+    per_frame = [sum(f) * 1e-9 for f in zip(*(cells[nid].samples for nid in pipeline))]
     return {"sets": sets, "scenes": len(metrics), "recall": found / objects if objects else 0.0,
             "precision": correct / detections if detections else 0.0,
             "objects": objects, "detections": detections,
             "seconds_per_scene": pipeline_ms / 1e3 / max(len(metrics), 1),
+            "median_seconds_per_scene": float(np.median(per_frame)) if per_frame else 0.0,
             "wall_seconds_per_scene": (wall * 1e3 - source_ms) / 1e3 / max(len(metrics), 1),
             "stages_ms": stages, "correspondences_per_scene": n_corr / max(len(metrics), 1),
             "correct_share": n_good / n_corr if n_corr else 0.0,
@@ -185,7 +186,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{best['scenes']} simulated bins ({' '.join(opts.sets) or 'defaults'}): recall "
           f"{best['recall']:.3f}, precision {best['precision']:.3f} "
           f"({best['detections']} detections, {best['objects']} objects), "
-          f"{best['seconds_per_scene']:.2f} s per scene (processing; "
+          f"{best['seconds_per_scene']:.2f} s per scene (processing; median "
+          f"{best['median_seconds_per_scene']:.2f} s; "
           f"{best['wall_seconds_per_scene']:.2f} s wall, start-up and scoring included)")
     print("  ms per scene by stage: " + ", ".join(f"{k} {v:.0f}"
                                                   for k, v in best["stages_ms"].items()))

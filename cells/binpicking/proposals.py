@@ -50,13 +50,13 @@ class PPFVoting(Cell):
         max_key_entries: int = Field(0, ge=0, description="Model pairs kept per "
                                      "feature key, weighted to keep their votes' sum "
                                      "(0: all; ppf.build_model).")
-        ref_stride: int = Field(4, ge=1, description="Every n-th scene point is a "
+        ref_stride: int = Field(6, ge=1, description="Every n-th scene point is a "
                                 "reference point.")
         colour_gate: float = Field(0.05, ge=0, description="Scene pairs whose "
                                    "chromaticities differ by more (L1) span two objects "
                                    "and are not voted (cells/recognition/colour.py; 0: "
                                    "every pair, as without colour).")
-        hypotheses: int = Field(250, ge=1, description="Pose clusters kept per model.")
+        hypotheses: int = Field(150, ge=1, description="Pose clusters kept per model.")
         spread: float = Field(0.3, ge=0, description="Pose clusters are spread over "
                               "the scene: those that no better one puts the model within "
                               "this share of its diameter of come first, so objects "

@@ -53,7 +53,7 @@ class ScreenPoses(Cell):
                            "hypotheses with at most 'overlap' of their points covered k or "
                            "more times by better ones, after the tiers before "
                            "(verify.distinct; 1: the best of each group alone).")
-        keep: int = Field(150, ge=1, description="Hypotheses kept (best coarse score "
+        keep: int = Field(100, ge=1, description="Hypotheses kept (best coarse score "
                           "first, over all models) for refinement.")
         threads: int = Field(0, ge=0, description=THREADS_DOC)
 

@@ -62,6 +62,31 @@ def _angle_bins(angle_step: float) -> int:
     return int(np.ceil(np.pi / angle_step)) + 1
 
 
+LUT_CELLS = 2048  # cells of [-1, 1] in the angle-bin lookup (finer than any bin's cosines)
+
+
+def angle_bin_table(angle_step: float) -> tuple[np.ndarray, np.ndarray]:
+    """The lookup that gives ``floor(arccos(c) / angle_step)`` without an arccos
+    (``_angle_bin``): that bin at each of ``LUT_CELLS + 1`` cosines evenly over [-1, 1],
+    and the bin edges' cosines cos(k · angle_step). A cell of the lookup holds at most
+    one edge (for steps above 2.6°), so a cosine's bin is its cell's, or one less past
+    the edge."""
+    grid = np.linspace(-1.0, 1.0, LUT_CELLS + 1)
+    lut = np.floor(np.arccos(grid) / angle_step).astype(np.int64)
+    edges = np.cos(np.arange(_angle_bins(angle_step) + 1) * angle_step)
+    return lut, edges
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _angle_bin(c: float, lut: np.ndarray, edges: np.ndarray) -> int:
+    """``floor(arccos(c) / angle_step)`` of a cosine c in [-1, 1] (``angle_bin_table``)."""
+    j = min(int((c + 1.0) * (LUT_CELLS / 2)), LUT_CELLS)
+    b = lut[j]
+    if b > 0 and c > edges[b]:
+        b -= 1
+    return b
+
+
 def _key(dist: np.ndarray, f2: np.ndarray, f3: np.ndarray, f4: np.ndarray,
          dist_step: float, angle_step: float, dist_bins: int) -> np.ndarray:
     """Quantized feature → one integer in [0, dist_bins · nb³) (distances beyond the
@@ -199,9 +224,10 @@ def _vote_chunk(model: PPFModel, scene_pts: np.ndarray, scene_nrm: np.ndarray,
     s_align = _align(scene_pts[refs], scene_nrm[refs])
     k = min(peaks, len(model.points) * angle_bins)
     row_start, alpha_bins = model.voting_entries(angle_bins)
+    lut, edges = angle_bin_table(model.angle_step)
     cells, votes = _vote_peaks(first, partner, refs, scene_pts, scene_nrm, s_align,
                                model.starts, row_start, alpha_bins, model.weight,
-                               model.dist_step, model.angle_step, model.dist_bins,
+                               model.dist_step, lut, edges, model.dist_bins,
                                _angle_bins(model.angle_step), np.cos(model.min_normal_angle),
                                angle_bins, len(model.points), k)
     rr = np.repeat(np.arange(len(refs)), k)
@@ -274,8 +300,9 @@ def _pairs_in_reach(points: np.ndarray, refs: np.ndarray, reach: float, lo: np.n
 def _vote_peaks(first: np.ndarray, partner: np.ndarray, refs: np.ndarray,
                 scene_pts: np.ndarray, scene_nrm: np.ndarray, s_align: np.ndarray,
                 starts: np.ndarray, m_row: np.ndarray, m_alpha_bins: np.ndarray,
-                m_weight: np.ndarray, dist_step: float, angle_step: float,
-                dist_bins: int, nb: int, max_cos: float, angle_bins: int,
+                m_weight: np.ndarray, dist_step: float, angle_lut: np.ndarray,
+                angle_edges: np.ndarray, dist_bins: int, nb: int, max_cos: float,
+                angle_bins: int,
                 model_points: int, peaks: int) -> tuple[np.ndarray, np.ndarray]:
     """The ``peaks`` best accumulator cells (model reference point · angle_bins + α bin)
     of each reference and their votes, both (len(refs), peaks), most votes first (the
@@ -283,7 +310,8 @@ def _vote_peaks(first: np.ndarray, partner: np.ndarray, refs: np.ndarray,
     in first[r]:first[r + 1] (``_pairs_in_reach``).
 
     Each pair whose normals differ enough (cosine at most ``max_cos``) is described as
-    ``_angles`` and ``_key`` do, looked up in the model table, and adds each matching
+    ``_angles`` and ``_key`` do (the angle bins by lookup, ``angle_bin_table``, not
+    arccos), looked up in the model table, and adds each matching
     entry's weight ``m_weight`` (1 unless the table is thinned) to (model reference point,
     α = α_m − α_s, ``_alpha``): ``m_row`` is the entry's reference point · angle_bins,
     ``m_alpha_bins`` its α_m in bins (``PPFModel.voting_entries``). The pairs are taken
@@ -319,13 +347,11 @@ def _vote_peaks(first: np.ndarray, partner: np.ndarray, refs: np.ndarray,
             inv = 1.0 / max(dist, 1e-12)
             c1 = (n1[0] * d0 + n1[1] * d1 + n1[2] * d2) * inv
             c2 = (n2[0] * d0 + n2[1] * d1 + n2[2] * d2) * inv
-            f2 = np.arccos(min(max(c1, -1.0), 1.0))
-            f3 = np.arccos(min(max(c2, -1.0), 1.0))
-            f4 = np.arccos(min(max(c12, -1.0), 1.0))
+            b2 = _angle_bin(min(max(c1, -1.0), 1.0), angle_lut, angle_edges)
+            b3 = _angle_bin(min(max(c2, -1.0), 1.0), angle_lut, angle_edges)
+            b4 = _angle_bin(min(max(c12, -1.0), 1.0), angle_lut, angle_edges)
             q_d = min(np.int64(np.floor(dist / dist_step)), dist_bins - 1)
-            key = ((q_d * nb + np.int64(np.floor(f2 / angle_step))) * nb +
-                   np.int64(np.floor(f3 / angle_step))) * nb + \
-                np.int64(np.floor(f4 / angle_step))
+            key = ((q_d * nb + b2) * nb + b3) * nb + b4
             lo, hi = starts[key], starts[key + 1]
             if lo == hi:
                 continue

@@ -35,7 +35,8 @@ def _kernel_and_expanded_count(max_entries: int, peaks: int
     row_start, alpha_bins = table.voting_entries(bins)
     cells, votes = ppf._vote_peaks(first, partner[grouped], refs, scene, normals,
                                    s_align, table.starts, row_start, alpha_bins,
-                                   table.weight, table.dist_step, table.angle_step,
+                                   table.weight, table.dist_step,
+                                   *ppf.angle_bin_table(table.angle_step),
                                    table.dist_bins, nb, np.cos(table.min_normal_angle),
                                    bins, len(table.points), peaks)
     ref_pt = refs[r_row]
@@ -152,3 +153,22 @@ def test_spread_clusters_give_a_weakly_voted_object_its_turn():
     assert np.allclose(spread[1], weak)
     # after each place's best, the rest in order of votes
     assert [np.allclose(p, q) for p, q in zip(spread[2:], strong[1:4])] == [True] * 3
+
+
+def test_the_angle_bin_lookup_is_arccos_floored():
+    """The voting's arccos-free angle bins equal floor(arccos(c) / step) on cosines
+    everywhere in [-1, 1], the bin edges' cosines and their neighbours included."""
+    for degrees in (5.0, 12.0, 30.0):
+        step = np.radians(degrees)
+        lut, edges = ppf.angle_bin_table(step)
+        c = np.concatenate([np.linspace(-1, 1, 200_001), edges[edges >= -1],
+                            np.nextafter(edges, 2)[edges < 1],
+                            np.nextafter(edges, -2)[edges > -1]])
+        c = np.clip(c, -1, 1)
+        got = np.array([ppf._angle_bin(x, lut, edges) for x in c])
+        want = np.floor(np.arccos(c) / step).astype(np.int64)
+        assert (np.abs(got - want) <= 1).all()
+        # they differ only where arccos' rounding and the edge's cosine disagree
+        off = got != want
+        near_edge = np.abs(c[:, None] - edges[None]).min(axis=1) < 1e-12
+        assert (near_edge[off]).all() and off.sum() < 50
