@@ -5,9 +5,10 @@ doc: >
   frame: the simulator's bin, 0.40 x 0.30 m at the world origin, 5 mm in from its walls;
   set crop.min / crop.max for another bin; a frame with no camera pose is cropped to the
   bin FindBin finds in its depth image), its floor removed (RANSAC, 6 mm: a flat part
-  is 8 mm thick), thinned and cleaned as in bin_picking.yaml; then PPFPoses (votes, pose
-  clusters, ICP, verification against the depth image). Writes detections and per-frame
-  pose recall/precision as bin_picking.yaml does.
+  is 8 mm thick), thinned and cleaned as in bin_picking.yaml; then the PPF stages of
+  ppf_poses.yaml (voting, flat faces, screening, ICP and verification, cues, the learned
+  acceptance of the model database, the choice). Writes detections and per-frame pose
+  recall/precision as bin_picking.yaml does.
 args:
   models: {default: "sim:bin_parts", doc: "model database (graphkit models add …) or sim:bin_parts"}
 cells:

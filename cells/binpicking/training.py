@@ -32,7 +32,7 @@ GRAPH = "graphs/bin_picking_ppf.yaml"
 RETRAIN = f"python tools/train_models.py {NAME}"
 SOURCES = ("recognition/acceptance.py", "binpicking/training.py", "binpicking/scene.py",
            "binpicking/proposals.py", "binpicking/refinement.py", "binpicking/library.py",
-           "binpicking/find_bin.py", "recognition/refine.py", "recognition/batch.py",
+           "recognition/refine.py", "recognition/batch.py",
            "recognition/ppf.py", "recognition/verify.py", "recognition/silhouette.py",
            "recognition/grid_icp.py", "recognition/colour.py", "recognition/planar.py",
            "models/model.py", "models/modelset.py", "models/sets.py",
