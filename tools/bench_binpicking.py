@@ -1,15 +1,18 @@
-"""graphs/bin_picking.yaml on PCL's correspondence-grouping pair (milk carton model in a
-Kinect scene), side by side with ../shared/tools/pcl_peer's C++ SHOT pipeline.
+"""Both bin-picking graphs (bin_picking.yaml, SHOT; bin_picking_ppf.yaml, point-pair
+voting) on PCL's correspondence-grouping pair (milk carton model in a Kinect scene), side
+by side with ../shared/tools/pcl_peer's C++ SHOT pipeline.
 
-The model goes into a fresh model database (``graphkit models add``); the graph then runs
-``--repeat`` times on the scene. Our time is the sum of the cells' times for the frame,
+The model goes into a fresh model database (``graphkit models add``); each graph then
+runs ``--repeat`` times on the scene, in turns. Our time is the sum of the cells' times for the frame,
 source and sinks excluded, with the model's features computed on the first run (``cold``)
 and read from the database afterwards (``median``); PCL's is its ``total`` (model and
 scene processing, I/O excluded), median over the same number of repeats, run in between.
 The check of the result: the detections, and the share of the milk model's points within
 5 mm of the scene under the detected pose. ``--json`` prints one JSON object last with
-``median_ms``, ``cold_ms``, ``pcl_median_ms`` (null without the peer), ``detections``,
-``milk_found`` and ``inlier_share``.
+``pcl_median_ms`` (null without the peer) and per graph (``graphs``) ``median_ms``,
+``cold_ms``, ``detections``, ``milk_found``, ``inlier_share`` and ``pcl_over_ours``
+(above 1: ours is faster); the top-level ``median_ms`` … ``inlier_share`` are
+bin_picking.yaml's.
 """
 
 from __future__ import annotations
@@ -36,14 +39,19 @@ PEER = Path("/tmp/pcl_peer_build/recognize_pcl")
 SKIP = {"kinect", "write", "log", "score"}
 
 
-def run_ours(db: Path, scene: Path) -> tuple[float, list[Any]]:
-    graph = load_graph(ROOT / "graphs" / "bin_picking.yaml", args={"models": str(db)},
+GRAPHS = {"bin_picking": "poses.detections",  # graph → the port of its detections
+          "bin_picking_ppf": "poses/select.detections"}
+
+
+def run_ours(graph_name: str, db: Path, scene: Path) -> tuple[float, list[Any]]:
+    port = GRAPHS[graph_name]
+    graph = load_graph(ROOT / "graphs" / f"{graph_name}.yaml", args={"models": str(db)},
                        overrides=["kinect.backend=pcd", f"kinect.path={scene}"])
     with tempfile.TemporaryDirectory() as out:
         result = SequentialScheduler().run(graph, context=RunContext(out, graph.name),
-                                           collect=["poses.detections"])
+                                           collect=[port])
     ms = sum(t.total_ns for nid, t in result.stats.cells.items() if nid not in SKIP) * 1e-6
-    return ms, result.collected["poses.detections"][0]
+    return ms, result.collected[port][0]
 
 
 def inlier_share(model_points: np.ndarray, pose: np.ndarray, scene: np.ndarray,
@@ -79,20 +87,30 @@ def main(argv: list[str] | None = None) -> int:
         model = load_model_file("milk", opts.model)
         db.add(model)
         db.close()
-        cold, detections = run_ours(db_path, opts.scene)
-        ours, pcl = [], []
-        for _ in range(opts.repeat):
-            ours.append(run_ours(db_path, opts.scene)[0])
+        found: dict[str, dict[str, Any]] = {}
+        for name in GRAPHS:
+            cold, detections = run_ours(name, db_path, opts.scene)
+            found[name] = {"cold_ms": cold, "detections": detections, "ms": []}
+        for _ in range(opts.repeat):  # the graphs in turns, so load falls on both alike
+            for name in GRAPHS:
+                found[name]["ms"].append(run_ours(name, db_path, opts.scene)[0])
         pcl_ms = run_pcl(opts.model, opts.scene, opts.repeat)
     scene = read_pcd(opts.scene).finite().points.reshape(-1, 3).astype(np.float64)
-    milk = [d for d in detections if d.model == "milk"]
-    share = inlier_share(model.points, milk[0].pose, scene) if milk else 0.0
-    out = {"median_ms": statistics.median(ours), "cold_ms": cold, "pcl_median_ms": pcl_ms,
-           "detections": len(detections), "milk_found": len(milk), "inlier_share": share,
-           "ratio_vs_pcl": (pcl_ms / statistics.median(ours)) if pcl_ms else None}
-    print(f"milk scene: {len(milk)} milk carton(s) found, {share:.1%} of the model's points "
-          f"within 5 mm of the scene; ours {out['median_ms']:.0f} ms (cold {cold:.0f} ms), "
-          + (f"PCL C++ {pcl_ms:.0f} ms" if pcl_ms else "PCL peer not built"))
+    out: dict[str, Any] = {"pcl_median_ms": pcl_ms, "graphs": {}}
+    for name, f in found.items():
+        milk = [d for d in f["detections"] if d.model == "milk"]
+        share = inlier_share(model.points, milk[0].pose, scene) if milk else 0.0
+        median = statistics.median(f["ms"])
+        out["graphs"][name] = {
+            "median_ms": median, "cold_ms": f["cold_ms"], "detections": len(f["detections"]),
+            "milk_found": len(milk), "inlier_share": share,
+            "pcl_over_ours": (pcl_ms / median) if pcl_ms else None}
+        print(f"{name}: {len(milk)} milk carton(s) found, {share:.1%} of the model's points "
+              f"within 5 mm of the scene; {median:.0f} ms (cold {f['cold_ms']:.0f} ms)"
+              + (f", PCL C++ {pcl_ms:.0f} ms: ours {pcl_ms / median:.2f}× PCL's speed"
+                 if pcl_ms else ", PCL peer not built"))
+    out.update({k: out["graphs"]["bin_picking"][k] for k in
+                ("median_ms", "cold_ms", "detections", "milk_found", "inlier_share")})
     if opts.json:
         print(json.dumps(out))
     return 0

@@ -40,10 +40,12 @@ class BinBox:
 
 def find_bin(points: np.ndarray, normals: np.ndarray, rng: np.random.Generator,
              max_tilt: float = 60.0, floor_threshold: float = 0.008,
-             min_wall_height: float = 0.02, cell: float = 0.004) -> BinBox | None:
+             min_wall_height: float = 0.02, cell: float = 0.004,
+             min_rim_cover: float = 0.6) -> BinBox | None:
     """The bin among points (N, 3) with unit normals (N, 3), camera frame (NaN rows are
     skipped), or None when no floor or not four walls are seen. ``max_tilt``
-    (degrees): largest angle between the floor's normal and the camera's axis."""
+    (degrees): largest angle between the floor's normal and the camera's axis; each
+    wall's rim must run along at least ``min_rim_cover`` of its length."""
     ok = np.isfinite(points).all(axis=1) & np.isfinite(normals).all(axis=1)
     points, normals = points[ok].astype(np.float64), normals[ok].astype(np.float64)
     if len(points) < 100:
@@ -72,6 +74,8 @@ def find_bin(points: np.ndarray, normals: np.ndarray, rng: np.random.Generator,
             return None
         faces.append(inner)
     (u0, u1), (v0, v1) = faces
+    if min(_rim_cover(q[rims], faces, cell)) < min_rim_cover:
+        return None  # not four walls around it: objects standing on a floor
     size = np.array([u1 - u0, v1 - v0])
     centre = np.array([(u0 + u1) / 2, (v0 + v1) / 2])
     x, y = axes @ e  # the walls' directions in the camera frame (x × y = up)
@@ -81,6 +85,25 @@ def find_bin(points: np.ndarray, normals: np.ndarray, rng: np.random.Generator,
     pose = np.eye(4)
     pose[:3, 0], pose[:3, 1], pose[:3, 2], pose[:3, 3] = x, y, up, origin
     return BinBox(pose, np.array([size[0], size[1], top]))
+
+
+def _rim_cover(q: np.ndarray, faces: list[tuple[float, float]], cell: float,
+               depth: float = 0.025) -> list[float]:
+    """Per wall (low u, high u, low v, high v), the share of its length (``cell`` slots)
+    that holds rim points (in-plane (K, 2), bin axes) within ``depth`` outside its inner
+    face: a bin's rim runs all along each wall, what stands on a floor does not."""
+    out = []
+    for axis in (0, 1):
+        other = 1 - axis
+        lo, hi = faces[other]
+        along = np.arange(lo, hi, 2 * cell)
+        for face, outward in ((faces[axis][0], -1.0), (faces[axis][1], 1.0)):
+            beyond = (q[:, axis] - face) * outward
+            band = (beyond > -0.003) & (beyond < depth) & (q[:, other] >= lo) & \
+                (q[:, other] < hi)
+            slots = np.unique(np.floor((q[band, other] - lo) / (2 * cell)))
+            out.append(len(slots) / max(len(along), 1))
+    return out
 
 
 def _wall_top(q: np.ndarray, height: np.ndarray, cell: float) -> float:

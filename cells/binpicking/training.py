@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from cells import artifacts
+from cells.errors import DataError
 from cells.recognition.acceptance import (
     NAME,
     Acceptance,
@@ -140,10 +141,11 @@ def held_out_scores(acceptance: Acceptance, samples: list[SceneSamples]) -> dict
     x = np.concatenate([s.x for s in samples])
     first = acceptance.first.predict_proba(x)[:, 1]
     both = np.concatenate([probabilities(acceptance, s.hypotheses) for s in samples])
-    return {"hypotheses": len(y), "right": int(y.sum()),
-            "auc_score": round(float(roc_auc_score(y, x[:, 0])), 4),
-            "auc_first_stage": round(float(roc_auc_score(y, first)), 4),
-            "auc_both_stages": round(float(roc_auc_score(y, both)), 4)}
+
+    def auc(score: np.ndarray) -> float | None:  # None: the bins hold one class only
+        return round(float(roc_auc_score(y, score)), 4) if 0 < y.sum() < len(y) else None
+    return {"hypotheses": len(y), "right": int(y.sum()), "auc_score": auc(x[:, 0]),
+            "auc_first_stage": auc(first), "auc_both_stages": auc(both)}
 
 
 def data_key(settings: AcceptanceSettings = AcceptanceSettings()) -> str:
@@ -168,7 +170,14 @@ def train(settings: AcceptanceSettings = AcceptanceSettings(),
         finally:
             store.close()
         of = f"{db}'s models ({', '.join(names)})"
-    acceptance = fit(settings, training_data(settings, progress=progress, db=db))
+    samples = training_data(settings, progress=progress, db=db)
+    right = int(sum(s.y.sum() for s in samples))
+    total = sum(len(s.y) for s in samples)
+    if not 0 < right < total:
+        raise DataError(f"{settings.scenes} simulated bins gave {total} hypotheses, "
+                        f"{right} of them right: nothing to tell apart; train on more "
+                        f"bins")
+    acceptance = fit(settings, samples)
     held_out = training_data(settings, HELD_OUT_SEED, settings.held_out, progress, db)
     scores = held_out_scores(acceptance, held_out)
     scores["bins"] = (f"bin seeds {HELD_OUT_SEED}.."
