@@ -71,8 +71,10 @@ def source_path(name: str) -> Path:
 
 
 def data_key(settings: Mapping[str, Any], sources: Iterable[str]) -> str:
-    """16 hex digits over the settings (as sorted JSON) and the bytes of ``sources`` (of a
-    graph file, its data: its comments do not shape the training data)."""
+    """16 hex digits over the settings (as sorted JSON) and the code of ``sources``: of a
+    Python module its syntax tree without docstrings, of a graph file its data (neither
+    comments nor docstrings shape the training data, so editing them leaves a model
+    fresh)."""
     import yaml
     digest = hashlib.sha256(json.dumps(dict(settings), sort_keys=True).encode())
     for name in sources:
@@ -80,8 +82,24 @@ def data_key(settings: Mapping[str, Any], sources: Iterable[str]) -> str:
         data = source_path(name).read_bytes()
         if name.endswith(".yaml"):
             data = json.dumps(yaml.safe_load(data), sort_keys=True).encode()
+        elif name.endswith(".py"):
+            data = _code(data, name).encode()
         digest.update(data)
     return digest.hexdigest()[:16]
+
+
+def _code(source: bytes, name: str) -> str:
+    """The syntax tree of a module's ``source`` with its docstrings left out, dumped."""
+    import ast
+    tree = ast.parse(source, name)
+    for node in ast.walk(tree):
+        body = getattr(node, "body", None)
+        if isinstance(node, ast.Module | ast.ClassDef | ast.FunctionDef |
+                      ast.AsyncFunctionDef) and body and isinstance(body[0], ast.Expr) \
+                and isinstance(body[0].value, ast.Constant) and \
+                isinstance(body[0].value.value, str):
+            node.body = body[1:] or [ast.Pass()]
+    return ast.dump(tree)
 
 
 def _paths(name: str, folder: Path) -> tuple[Path, Path]:

@@ -4,7 +4,7 @@ Tangents are central differences ``step`` pixels apart along rows and columns; t
 product is the normal, oriented towards the camera. Differences across a depth jump larger
 than ``max_depth_change``·z are rejected (as PCL's integral-image normals do), and the
 normal field is then averaged over a (2·smooth+1)² window ignoring invalid pixels.
-Cost: a few vectorized passes over the image, about 10 ms at 640×480.
+Cost: a few vectorized passes over the image.
 Reference: Holzer et al., "Adaptive Neighborhood Selection for Real-Time Surface Normal
 Estimation from Organized Point Cloud Data Using Integral Images", IROS 2012.
 """

@@ -113,7 +113,7 @@ def ransac_plane(points: np.ndarray, up: np.ndarray | None, max_angle_deg: float
         normals, offsets = normals[keep], offsets[keep]
     if not len(normals):
         return None
-    # scored in float32: millimetres at metres need no more, and it runs 5× faster
+    # scored in float32: millimetres at metres need no more, and it runs faster
     dist = np.abs(score_pts @ normals.T.astype(np.float32) + offsets.astype(np.float32))
     best = int(np.argmax(np.count_nonzero(dist < threshold, axis=0)))
     normal, offset = normals[best], float(offsets[best])

@@ -2,15 +2,16 @@
 hypothesis' verification counts, trained on simulated bins against their true poses.
 
 The verification score ``(explained − conflicts) / facing`` alone ranks a right pose of a
-half-hidden flat part below a wrong pose lying on another part's face about as often as
-not (ROC AUC 0.85 on 30 bins). The trees see the counts behind it separately — explained
+half-hidden flat part below a wrong pose lying on another part's face all too often
+(the held-out scores are on the cards, ``cells/trained/``). The trees see the counts behind it separately — explained
 scene points, camera-facing model points, conflicts, the clutter cue, their shares, the
 distance, and the pixel-level silhouette cues of ``silhouette.py`` (does the depth image
 jump at the posed part's outline?) — and give the probability that the pose is within
 ADD-S 0.1 of the diameter of a true one. They are model-agnostic (no part names), so
-they serve any model database. Trained on bins of seeds disjoint from the ones
-``tools/eval_poses.py`` scores (``cells/binpicking/training.py``) and shipped as a file of the
-package (``cells/artifacts.py``); nothing trains at run time. scikit-learn's
+they serve any model database, and are best trained on its own parts (``graphkit models
+train``). Trained on bins of seeds disjoint from the ones ``tools/eval_poses.py`` scores
+(``cells/binpicking/training.py``) and shipped as a file of the package
+(``cells/artifacts.py``); nothing trains at run time. scikit-learn's
 ``HistGradientBoostingClassifier``.
 
 A second stage weighs each hypothesis against the rest of its scene: its first-stage

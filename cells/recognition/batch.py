@@ -39,8 +39,8 @@ class ProjectiveAssociation:
     """Scene partners by projection (KinectFusion's association, Newcombe et al. 2011):
     a point's partner is the scene point seen at its pixel, or at the nearest pixel that
     holds one within ``grow`` pixels. One image lookup per point instead of a KD-tree
-    query. Coarser than the nearest partner (poses jittered by 3° and 3 mm end about 1.7°
-    and 0.5 mm off instead of 0.6° and 0.2 mm), which a final ICP takes up.
+    query. Coarser than the nearest partner (a jittered pose ends further off), which a
+    final ICP takes up.
 
     points : (N, 3) scene, camera frame (m); the nearest one wins a shared pixel."""
 

@@ -14,7 +14,7 @@ Cameras", RoboCup Symposium 2011:
 4. each (normal, offset) cluster is split into connected regions on the pixel grid and
    refitted by least squares.
 
-Everything is a few vectorized passes over the image: about 10–20 ms at 320×240.
+Everything is a few vectorized passes over the image.
 """
 
 from __future__ import annotations

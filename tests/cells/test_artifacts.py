@@ -66,6 +66,19 @@ def test_a_graph_source_keys_by_its_data_not_its_comments(tmp_path, monkeypatch)
     assert artifacts.data_key({}, ["graphs/g.yaml"]) != key
 
 
+def test_a_module_source_keys_by_its_code_not_its_docstrings_or_comments(tmp_path,
+                                                                         monkeypatch):
+    module = tmp_path / "m.py"
+    monkeypatch.setattr(artifacts, "source_path", lambda name: module)
+    module.write_text('"""Doc."""\n\ndef f(x):\n    """What f does."""\n    return x + 1\n')
+    key = artifacts.data_key({}, ["m.py"])
+    module.write_text('"""Other words."""\n\n\ndef f(x):  # why\n    """Said '
+                      'again."""\n    return x + 1\n')
+    assert artifacts.data_key({}, ["m.py"]) == key
+    module.write_text('"""Doc."""\n\ndef f(x):\n    """What f does."""\n    return x + 2\n')
+    assert artifacts.data_key({}, ["m.py"]) != key
+
+
 def test_the_check_tool_reports_fresh_models(capsys, monkeypatch):
     import runpy
     monkeypatch.setattr(sys, "argv", ["train_models.py", "--check", "--json"])
