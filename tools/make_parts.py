@@ -7,7 +7,7 @@ The shapes are constructive solid geometry (manifold3d, Lévy et al.'s Manifold 
 a heavy hex nut, a flange with six bolt holes, a U-channel, a gear blank with a keyway, a
 shaft with a collar. No pipeline parameter and no training setting was chosen on them:
 they are the parts nobody tuned on. The files are committed; this tool says how they
-were made (``pip install manifold3d`` to run it).
+were made (``pip install -e ".[parts]"`` to run it).
 """
 
 from __future__ import annotations
