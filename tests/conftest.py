@@ -11,7 +11,8 @@ REPO = Path(__file__).resolve().parents[1]
 # tests that run the bin-picking kernels (cells/recognition: PPF voting, grids, ICP): on a
 # fresh clone each worker would compile them (some 25 s); grouped, one worker does once.
 # The conformance tests run every shipped graph (bin_picking_ppf among them) once.
-NUMBA_TESTS = ("tests/cells/recognition/", "binpicking.md", "bin_picking", "test_taps.py",
+NUMBA_TESTS = ("tests/cells/recognition/", "tests/cells/binpicking/", "binpicking.md",
+               "bin_picking", "test_taps.py",
                "test_conformance.py")
 
 

@@ -57,9 +57,17 @@ class ScreenPoses(Cell):
                           "first, over all models) for refinement.")
         threads: int = Field(0, ge=0, description=THREADS_DOC)
 
+    def start(self) -> None:
+        from cells.recognition.warmup import KernelWarmup
+        self._warmup = KernelWarmup("cells.recognition.batch")  # compiles meanwhile
+
+    def stop(self) -> None:
+        self._warmup.stop()
+
     def process(self, scene: PoseScene, models: ModelSet, proposed: Hypotheses,
                 flat: Hypotheses | None) -> dict[str, Any]:
         from cells.parallel import thread_count
+        self._warmup.wait()
         p = self.params
         threads = thread_count(p.threads)
         coarse: list[Hypothesis] = []
@@ -135,9 +143,17 @@ class RefinePoses(Cell):
                                 "the scene's voxels).")
         threads: int = Field(0, ge=0, description=THREADS_DOC)
 
+    def start(self) -> None:
+        from cells.recognition.warmup import KernelWarmup
+        self._warmup = KernelWarmup("cells.recognition.grid_icp")  # compiles meanwhile
+
+    def stop(self) -> None:
+        self._warmup.stop()
+
     def process(self, scene: PoseScene, models: ModelSet,
                 hypotheses: Hypotheses) -> dict[str, Any]:
         from cells.parallel import thread_count
+        self._warmup.wait()
         p = self.params
         refined = refined_hypotheses(list(hypotheses), models, scene.points,
                                      scene.normals, scene.tree, scene.depth,

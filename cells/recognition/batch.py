@@ -202,6 +202,9 @@ def image_scores(poses: np.ndarray, points: np.ndarray, normals: np.ndarray,
         float(k.fx), float(k.fy), float(k.cx), float(k.cy), float(inlier),
         float(conflict_weight), mask, scene_mask is not None, bool(self_occlusion),
         int(block), float(depth_margin))
+    # each pose's pixels sorted, all at once: by (pose, pixel) over the flat array
+    owner = np.repeat(np.arange(len(poses), dtype=np.int64), np.diff(first))
+    pixels = np.sort(owner * depth.size + pixels) - owner * depth.size
     return score, [pixels[first[h]:first[h + 1]] for h in range(len(poses))]
 
 
@@ -212,7 +215,8 @@ def _image_scores(poses: np.ndarray, points: np.ndarray, normals: np.ndarray,
                   use_mask: bool, self_occlusion: bool, block: int, depth_margin: float
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``image_scores``' work: scores (H,), and the explained pixels of pose h as
-    ``pixels[first[h]:first[h + 1]]``."""
+    ``pixels[first[h]:first[h + 1]]`` (each once, unsorted: a pixel mark does the
+    dedupe; numba's sort would take seconds to compile)."""
     n_poses, n_pts = len(poses), len(points)
     rows, cols = depth.shape
     flat_depth = depth.reshape(-1)
@@ -226,6 +230,7 @@ def _image_scores(poses: np.ndarray, points: np.ndarray, normals: np.ndarray,
     first = np.zeros(n_poses + 1, np.int64)
     pixels = np.empty(n_poses * n_pts, np.int64)
     hit = np.empty(n_pts, np.int64)
+    marked = np.zeros(rows * cols, np.bool_)
     for h in range(n_poses):
         r = poses[h]
         facing = 0
@@ -252,7 +257,7 @@ def _image_scores(poses: np.ndarray, points: np.ndarray, normals: np.ndarray,
             pixel[m] = iv * cols + iu
             cell[m] = (iv // block) * blocks + iu // block
             nearest[cell[m]] = min(nearest[cell[m]], pz)
-        explained = conflicts = 0
+        explained = conflicts = n_hit = 0
         for m in range(n_pts):
             if not inside[m]:
                 continue
@@ -261,7 +266,10 @@ def _image_scores(poses: np.ndarray, points: np.ndarray, normals: np.ndarray,
                 continue
             seen = flat_depth[pixel[m]]
             if abs(seen - z[m]) < inlier and (not use_mask or mask[pixel[m]]):
-                hit[explained] = pixel[m]
+                if not marked[pixel[m]]:
+                    marked[pixel[m]] = True
+                    hit[n_hit] = pixel[m]
+                    n_hit += 1
                 explained += 1
             elif seen > z[m] + inlier:
                 conflicts += 1
@@ -269,9 +277,10 @@ def _image_scores(poses: np.ndarray, points: np.ndarray, normals: np.ndarray,
             if inside[m]:
                 nearest[cell[m]] = np.inf
         score[h] = (explained - conflict_weight * conflicts) / max(facing, 1)
-        unique = np.unique(hit[:explained])
-        first[h + 1] = first[h] + len(unique)
-        pixels[first[h]:first[h + 1]] = unique
+        first[h + 1] = first[h] + n_hit
+        for k in range(n_hit):
+            pixels[first[h] + k] = hit[k]
+            marked[hit[k]] = False
     return score, first, pixels[:first[n_poses]]
 
 
@@ -296,3 +305,24 @@ def _pixels(points: np.ndarray, intrinsics: Intrinsics, shape: tuple[int, int]
     v = np.round(intrinsics.fy * points[ok, 1] / z[ok] + intrinsics.cy).astype(np.int64)
     inside = (u >= 0) & (u < shape[1]) & (v >= 0) & (v < shape[0])
     return ok[inside], u[inside], v[inside]
+
+
+KERNELS = (_image_scores, _normal_equations, _projective_partners)
+
+
+def warm_up() -> None:
+    """Compile the kernels into numba's cache with the types a run uses
+    (``warmup.KernelWarmup``): scores and projective steps of two poses of a small
+    synthetic part in front of a synthetic depth image."""
+    rng = np.random.default_rng(0)
+    intr = Intrinsics(64, 48, 58.0, 58.0, 31.5, 23.5)
+    pts = rng.uniform(-0.02, 0.02, (64, 3))
+    normals = pts / np.linalg.norm(pts, axis=1, keepdims=True)
+    poses = np.tile(np.eye(4), (2, 1, 1))
+    poses[:, 2, 3] = 1.0
+    scene = pts + poses[0, :3, 3]
+    depth = np.ones((48, 64), np.float32)
+    mask = scene_mask(scene, intr, depth.shape)
+    image_scores(poses, pts, normals, depth, intr, 0.01, 1.0, mask, True)
+    batch_icp(poses, pts, normals, cKDTree(scene), scene, normals, (0.012, 0.003),
+              association=ProjectiveAssociation(scene, intr, depth.shape))

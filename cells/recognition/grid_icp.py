@@ -69,7 +69,7 @@ def _icp_stages(points: np.ndarray, normals: np.ndarray, scene: np.ndarray,
                     abs(fit - prev_fit) < 1e-6 and abs(rmse - prev_rmse) < 1e-6):
                 break
             prev_fit, prev_rmse = fit, rmse
-            pose = _umeyama(moved, sorted_pts, partner) @ pose
+            pose = _matmul4(_umeyama(moved, sorted_pts, partner), pose)
     return pose
 
 
@@ -105,19 +105,116 @@ def _umeyama(src: np.ndarray, dst: np.ndarray, partner: np.ndarray) -> np.ndarra
     for a in range(3):
         cs[a] /= n
         cd[a] /= n
-    cov = np.zeros((3, 3))
+    cov = np.zeros((3, 3))  # Σ (src − cs)(dst − cd)ᵀ
     for m in range(len(src)):
         j = partner[m]
         if j >= 0:
             for a in range(3):
                 for b in range(3):
-                    cov[a, b] += (dst[j, a] - cd[a]) * (src[m, b] - cs[b])
-    u, _, vt = np.linalg.svd(cov)
-    fix = np.eye(3)
-    if np.linalg.det(u) * np.linalg.det(vt) < 0:
-        fix[2, 2] = -1.0
-    rot = u @ fix @ vt
+                    cov[a, b] += (src[m, a] - cs[a]) * (dst[j, b] - cd[b])
+    rot = _horn_rotation(cov)
     out = np.eye(4)
-    out[:3, :3] = rot
-    out[:3, 3] = cd - rot @ cs
+    for a in range(3):
+        out[a, 3] = cd[a]
+        for b in range(3):
+            out[a, b] = rot[a, b]
+            out[a, 3] -= rot[a, b] * cs[b]
     return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _matmul4(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a @ b of two 4 × 4 matrices in loops (numba's ``@`` binds BLAS, slow to compile)."""
+    out = np.zeros((4, 4))
+    for i in range(4):
+        for j in range(4):
+            for k in range(4):
+                out[i, j] += a[i, k] * b[k, j]
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _horn_rotation(s: np.ndarray) -> np.ndarray:
+    """The rotation (3, 3) of least squares for the cross-covariance ``s`` = Σ src dstᵀ
+    (centred): the unit quaternion that is the top eigenvector of Horn's 4 × 4 matrix
+    (Horn, "Closed-form solution of absolute orientation using unit quaternions", JOSA A
+    1987), found by cyclic Jacobi rotations. Always a rotation, never a reflection; no
+    LAPACK (numba's SVD takes seconds to compile)."""
+    n = np.empty((4, 4))
+    n[0, 0] = s[0, 0] + s[1, 1] + s[2, 2]
+    n[1, 1] = s[0, 0] - s[1, 1] - s[2, 2]
+    n[2, 2] = -s[0, 0] + s[1, 1] - s[2, 2]
+    n[3, 3] = -s[0, 0] - s[1, 1] + s[2, 2]
+    n[0, 1] = n[1, 0] = s[1, 2] - s[2, 1]
+    n[0, 2] = n[2, 0] = s[2, 0] - s[0, 2]
+    n[0, 3] = n[3, 0] = s[0, 1] - s[1, 0]
+    n[1, 2] = n[2, 1] = s[0, 1] + s[1, 0]
+    n[1, 3] = n[3, 1] = s[2, 0] + s[0, 2]
+    n[2, 3] = n[3, 2] = s[1, 2] + s[2, 1]
+    vec = _jacobi_top_eigenvector(n)
+    w, x, y, z = vec[0], vec[1], vec[2], vec[3]
+    rot = np.empty((3, 3))
+    rot[0, 0] = 1 - 2 * (y * y + z * z)
+    rot[0, 1] = 2 * (x * y - w * z)
+    rot[0, 2] = 2 * (x * z + w * y)
+    rot[1, 0] = 2 * (x * y + w * z)
+    rot[1, 1] = 1 - 2 * (x * x + z * z)
+    rot[1, 2] = 2 * (y * z - w * x)
+    rot[2, 0] = 2 * (x * z - w * y)
+    rot[2, 1] = 2 * (y * z + w * x)
+    rot[2, 2] = 1 - 2 * (x * x + y * y)
+    return rot
+
+
+@numba.njit(cache=True, nogil=True)
+def _jacobi_top_eigenvector(a: np.ndarray) -> np.ndarray:
+    """Unit eigenvector (4,) of the largest eigenvalue of a symmetric 4 × 4 matrix, by
+    cyclic Jacobi rotations until the off-diagonal vanishes (Golub & Van Loan §8.5)."""
+    a = a.copy()
+    v = np.eye(4)
+    for _ in range(50):
+        off = 0.0
+        for p in range(4):
+            for q in range(p + 1, 4):
+                off += a[p, q] * a[p, q]
+        if off <= 1e-30 * (a[0, 0] ** 2 + a[1, 1] ** 2 + a[2, 2] ** 2 + a[3, 3] ** 2) \
+                or off == 0.0:
+            break
+        for p in range(4):
+            for q in range(p + 1, 4):
+                if a[p, q] == 0.0:
+                    continue
+                theta = (a[q, q] - a[p, p]) / (2 * a[p, q])
+                t = (1.0 if theta >= 0 else -1.0) / (abs(theta) + np.sqrt(theta * theta + 1))
+                c = 1 / np.sqrt(t * t + 1)
+                sn = t * c
+                for k in range(4):  # a ← Jᵀ a J, columns then rows
+                    akp, akq = a[k, p], a[k, q]
+                    a[k, p], a[k, q] = c * akp - sn * akq, sn * akp + c * akq
+                for k in range(4):
+                    apk, aqk = a[p, k], a[q, k]
+                    a[p, k], a[q, k] = c * apk - sn * aqk, sn * apk + c * aqk
+                for k in range(4):
+                    vkp, vkq = v[k, p], v[k, q]
+                    v[k, p], v[k, q] = c * vkp - sn * vkq, sn * vkp + c * vkq
+    best = 0
+    for k in range(1, 4):
+        if a[k, k] > a[best, best]:
+            best = k
+    out = v[:, best].copy()
+    return out / np.sqrt(out[0] ** 2 + out[1] ** 2 + out[2] ** 2 + out[3] ** 2)
+
+
+KERNELS = (_icp_stages,)  # checked by warmup.cached: compiled with their callees
+
+
+def warm_up() -> None:
+    """Compile the kernels into numba's cache with the types a run uses
+    (``warmup.KernelWarmup``): one short refinement of a small synthetic part."""
+    rng = np.random.default_rng(0)
+    pts = rng.uniform(-0.02, 0.02, (64, 3))
+    normals = pts / np.linalg.norm(pts, axis=1, keepdims=True)
+    init = np.eye(4)
+    init[2, 3] = 1.0
+    scene = pts + init[:3, 3]
+    icp_stages(pts, normals, scene, init, (0.008, 0.004, 0.0024), 2, 2)
