@@ -41,8 +41,8 @@ class KernelWarmup:
         if not cached(importlib.import_module(module).KERNELS):
             # at a lower priority: the run itself keeps its core
             self._process = subprocess.Popen(
-                [sys.executable, "-c", f"import os; os.nice({NICENESS}); "
-                 f"import {module} as m; m.warm_up()"],
+                [sys.executable, "-c",
+                 f"import os; os.nice({NICENESS}); import {module} as m; m.warm_up()"],
                 stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                 stderr=subprocess.DEVNULL)
 
