@@ -67,6 +67,8 @@ def find_bin(points: np.ndarray, normals: np.ndarray, rng: np.random.Generator,
     q = q @ axes.T
     top = _wall_top(q, height[high], cell / 2)
     rims = np.abs(height[high] - (top - 0.01)) < 0.015  # the walls' top 2.5 cm
+    if rims.sum() < 50:
+        return None
     faces = []
     for axis in (0, 1):
         inner = _inner_faces(q[rims, axis], cell / 2)

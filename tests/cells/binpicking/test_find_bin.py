@@ -98,3 +98,19 @@ def test_a_recording_without_pose_is_cropped_to_the_bin_found(tmp_path):
     box = result.collected["bin.box"][0]
     assert np.allclose(box["max"][:2], [0.195, 0.145], atol=0.008)
     assert len(result.collected["poses/select.detections"][0]) >= 3
+
+
+def test_clutter_that_is_no_bin_gives_none_not_an_error():
+    """Random points, a plane with a few boxes on it, a handful of points: no bin, and
+    no exception."""
+    from cells.binpicking.find_bin import find_bin
+    rng = np.random.default_rng(3)
+    plane = np.column_stack([rng.uniform(-0.5, 0.5, (2, 20000)).T, np.ones(20000)])
+    up = np.tile([0.0, 0.0, -1.0], (20000, 1))
+    boxes = plane[:3000] - [0, 0, 0.05]
+    cases = [(rng.normal(size=(5000, 3)), rng.normal(size=(5000, 3))),
+             (np.vstack([plane, boxes]), np.vstack([up, up[:3000]])),
+             (plane[:50], up[:50]), (np.zeros((0, 3)), np.zeros((0, 3)))]
+    for points, normals in cases:
+        assert find_bin(points, normals / np.linalg.norm(normals, axis=1, keepdims=True)
+                        if len(normals) else normals, rng) is None
