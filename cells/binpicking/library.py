@@ -50,10 +50,11 @@ class ModelLibrary(Cell, Seekable):
         return {"models": self._set}
 
     def frame_count(self) -> None:
+        """No count: the same model set at every frame, for as long as the run goes."""
         return None
 
     def seek(self, index: int) -> None:
-        pass
+        """Nothing to move to: frame ``index`` has the same models as every other."""
 
     def stop(self) -> None:
         if getattr(self, "_set", None) is not None and self._set.db is not None:
