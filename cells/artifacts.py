@@ -193,9 +193,17 @@ def fit_trees(x: Any, y: Any, iterations: int, leaves: int, learning_rate: float
     """scikit-learn's ``HistGradientBoostingClassifier`` (Ke et al. 2017's histogram
     boosting) fitted to features ``x`` (N, F) and labels ``y`` (N,), seeded, on one
     thread: its histograms are summed in parallel, in an order that may depend on the
-    threads, and the trees must depend on the data alone."""
+    threads, and the trees must depend on the data alone. A feature unknown (NaN) in
+    every row — the other-model colour cues of a database of one model — is given a
+    constant, which no tree splits on (scikit-learn cannot bin a column of NaN alone)."""
+    import numpy as np
     from sklearn.ensemble import HistGradientBoostingClassifier
     from threadpoolctl import threadpool_limits
+    x = np.asarray(x, float)
+    unknown = np.isnan(x).all(axis=0) if len(x) else np.zeros(x.shape[1:], bool)
+    if unknown.any():
+        x = x.copy()
+        x[:, unknown] = 0.0
     with threadpool_limits(limits=1):
         return HistGradientBoostingClassifier(
             max_iter=iterations, max_leaf_nodes=leaves, learning_rate=learning_rate,

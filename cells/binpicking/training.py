@@ -121,9 +121,13 @@ def fit(settings: AcceptanceSettings, samples: list[SceneSamples]) -> Acceptance
                                    settings.learning_rate)
 
     held_out: list[np.ndarray] = [np.zeros(0)] * len(samples)
-    for fold in range(settings.folds):
+    for fold in range(min(settings.folds, len(samples))):
         rest = [s for i, s in enumerate(samples) if i % settings.folds != fold]
-        first = trees([s.x for s in rest], rest)
+        labels = np.concatenate([s.y for s in rest]) if rest else np.zeros(0, bool)
+        if 0 < labels.sum() < len(labels):
+            first = trees([s.x for s in rest], rest)
+        else:  # a small training: the other folds hold one class, or nothing
+            first = trees([s.x for s in samples], samples)
         for i in range(fold, len(samples), settings.folds):
             if len(samples[i].y):
                 held_out[i] = first.predict_proba(samples[i].x)[:, 1]
@@ -137,7 +141,10 @@ def held_out_scores(acceptance: Acceptance, samples: list[SceneSamples]) -> dict
     """ROC AUC of the verification score alone, the first stage and both stages, on
     bins the acceptance was not trained on."""
     from sklearn.metrics import roc_auc_score
-    y = np.concatenate([s.y for s in samples])
+    y = np.concatenate([s.y for s in samples]) if samples else np.zeros(0, bool)
+    if not len(y):  # the held-out bins gave no hypothesis to score
+        return {"hypotheses": 0, "right": 0, "auc_score": None, "auc_first_stage": None,
+                "auc_both_stages": None}
     x = np.concatenate([s.x for s in samples])
     first = acceptance.first.predict_proba(x)[:, 1]
     both = np.concatenate([probabilities(acceptance, s.hypotheses) for s in samples])
