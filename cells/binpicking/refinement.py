@@ -21,7 +21,30 @@ INLIER_DOC = "Verification distance, m."
 CONFLICT_DOC = "Penalty per model point the sensor saw through."
 
 
-class ScreenPoses(Cell):
+class VerificationParams(Params):
+    """What ScreenPoses and RefinePoses verify with, alike."""
+
+    inlier: float = Field(0.005, gt=0, description=INLIER_DOC)
+    conflict_weight: float = Field(1.0, ge=0, description=CONFLICT_DOC)
+    self_occlusion: bool = Field(True, description=SELF_OCCLUSION_DOC)
+    threads: int = Field(0, ge=0, description=THREADS_DOC)
+
+
+class CompilesAhead:
+    """A cell whose kernels (the module ``kernels``) compile in a helper process while the
+    run starts (``warmup.KernelWarmup``); ``process`` waits for it before calling them."""
+
+    kernels: str
+
+    def start(self) -> None:
+        from cells.recognition.warmup import KernelWarmup
+        self._warmup = KernelWarmup(self.kernels)
+
+    def stop(self) -> None:
+        self._warmup.stop()
+
+
+class ScreenPoses(CompilesAhead, Cell):
     """Candidate poses screened: each after a few batched point-to-plane steps when they
     explain more of the depth image than before, scored on the image at twice the
     verification distance; the best of each group of near-duplicates first (clusters of
@@ -36,11 +59,11 @@ class ScreenPoses(Cell):
     outputs = (Output("hypotheses", Hypotheses, "the screened, coarse score and "
                       "explained pixels each, best first"),)
 
-    class Params(Params):
+    kernels = "cells.recognition.batch"
+
+    class Params(VerificationParams):
         inlier: float = Field(0.005, gt=0, description=INLIER_DOC + " The coarse score "
                               "uses twice this.")
-        conflict_weight: float = Field(1.0, ge=0, description=CONFLICT_DOC)
-        self_occlusion: bool = Field(True, description=SELF_OCCLUSION_DOC)
         coarse_steps: int = Field(5, ge=0, description="Point-to-plane steps every "
                                   "candidate takes, batched (0: none).")
         step_reach: float = Field(0.012, gt=0, description="Correspondence distance of "
@@ -55,14 +78,6 @@ class ScreenPoses(Cell):
                            "(verify.distinct; 1: the best of each group alone).")
         keep: int = Field(100, ge=1, description="Hypotheses kept (best coarse score "
                           "first, over all models) for refinement.")
-        threads: int = Field(0, ge=0, description=THREADS_DOC)
-
-    def start(self) -> None:
-        from cells.recognition.warmup import KernelWarmup
-        self._warmup = KernelWarmup("cells.recognition.batch")  # compiles meanwhile
-
-    def stop(self) -> None:
-        self._warmup.stop()
 
     def process(self, scene: PoseScene, models: ModelSet, proposed: Hypotheses,
                 flat: Hypotheses | None) -> dict[str, Any]:
@@ -109,7 +124,7 @@ class ScreenPoses(Cell):
                 for pose, s, e in zip(poses, score, pixels)]
 
 
-class RefinePoses(Cell):
+class RefinePoses(CompilesAhead, Cell):
     """Each hypothesis refined by ICP of the model's camera-facing points to the scene
     near it, the correspondence distance shrinking (d, d/2, 0.3 d) so a neighbouring
     part cannot pull it over, then verified against the depth image (explained,
@@ -122,10 +137,9 @@ class RefinePoses(Cell):
     outputs = (Output("hypotheses", Hypotheses, "refined, scored (score in about "
                       "[-1, 1], explained scene points, counts), in order"),)
 
-    class Params(Params):
-        inlier: float = Field(0.005, gt=0, description=INLIER_DOC)
-        conflict_weight: float = Field(1.0, ge=0, description=CONFLICT_DOC)
-        self_occlusion: bool = Field(True, description=SELF_OCCLUSION_DOC)
+    kernels = "cells.recognition.grid_icp"
+
+    class Params(VerificationParams):
         clutter_weight: float = Field(2.0, ge=0, description="Penalty per scene point "
                                       "that continues the posed model's surface past its "
                                       "outline, as a share of its facing points: voting "
@@ -141,14 +155,6 @@ class RefinePoses(Cell):
         icp_stride: int = Field(2, ge=1, description="Every n-th camera-facing model "
                                 "point takes part in ICP (the model is sampled finer than "
                                 "the scene's voxels).")
-        threads: int = Field(0, ge=0, description=THREADS_DOC)
-
-    def start(self) -> None:
-        from cells.recognition.warmup import KernelWarmup
-        self._warmup = KernelWarmup("cells.recognition.grid_icp")  # compiles meanwhile
-
-    def stop(self) -> None:
-        self._warmup.stop()
 
     def process(self, scene: PoseScene, models: ModelSet,
                 hypotheses: Hypotheses) -> dict[str, Any]:

@@ -86,7 +86,7 @@ def _trained_line(db: Any) -> str:
     if found is None:
         return f"pose acceptance: not trained (graphkit models train --db {db.path})"
     card = found[0]
-    fresh = card.get("models_key") == db.models_key()
+    fresh = db.trained_on_these(card)
     scores = card.get("scores", {})
     return (f"pose acceptance: {'trained' if fresh else 'STALE (its models changed)'} on "
             f"{card.get('trained_on', '?')}; held-out AUC "

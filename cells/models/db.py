@@ -191,6 +191,11 @@ class ModelDB:
             self.conn.execute("INSERT OR REPLACE INTO trained VALUES (?, ?, ?)",
                               (name, json.dumps(card, sort_keys=True), data))
 
+    def trained_on_these(self, card: dict[str, Any]) -> bool:
+        """Whether a trained model's ``card`` was trained on the models the database holds
+        now (its ``models_key``): otherwise it is stale."""
+        return card.get("models_key") == self.models_key()
+
     def trained(self, name: str) -> tuple[dict[str, Any], bytes] | None:
         """The card and skops bytes of the trained model ``name``, or None."""
         row = self.conn.execute("SELECT card, data FROM trained WHERE name = ?",

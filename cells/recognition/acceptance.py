@@ -119,7 +119,7 @@ def for_database(db: Any) -> tuple[Acceptance, str | None]:
                               f"using the one trained on the simulator's parts (train "
                               f"yours: {train})")
     card, data = found
-    if card.get("models_key") != db.models_key():
+    if not db.trained_on_these(card):
         return load_model(), (f"{db.path}: its pose acceptance is stale (trained on other "
                               f"models than it now holds); using the one trained on the "
                               f"simulator's parts (train again: {train})")
