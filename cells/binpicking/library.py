@@ -51,7 +51,7 @@ class ModelLibrary(Cell, Seekable):
 
     def frame_count(self) -> None:
         """No count: the same model set at every frame, for as long as the run goes."""
-        return None
+        return
 
     def seek(self, index: int) -> None:
         """Nothing to move to: frame ``index`` has the same models as every other."""
