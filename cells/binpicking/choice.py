@@ -41,10 +41,17 @@ class AcceptPoses(Cell):
 
     def start(self) -> None:
         self._acceptances: dict[str, Any] = {}  # database path → its trees, this run
+        if self.params.method == "learned":
+            # scikit-learn and skops take seconds to import on a cold start: on a thread
+            # now, overlapping the stages before this one (the first process joins it)
+            import threading
+            self._imports = threading.Thread(target=_import_tree_readers, daemon=True)
+            self._imports.start()
 
     def process(self, models: ModelSet, hypotheses: Hypotheses) -> dict[str, Any]:
         if self.params.method == "score":
             return {"hypotheses": hypotheses}
+        self._imports.join()
         from cells.recognition.acceptance import probabilities
         items = list(hypotheses)
         weighed = probabilities(self._acceptance(models), items,
@@ -61,6 +68,16 @@ class AcceptPoses(Cell):
             if warning:
                 self.warn(warning)
         return self._acceptances[key]
+
+
+def _import_tree_readers() -> None:
+    """Import what reading and evaluating the trees takes (a failed import fails again,
+    located, where the trees are read)."""
+    try:
+        import sklearn.ensemble  # noqa: F401
+        import skops.io  # noqa: F401
+    except Exception:  # noqa: BLE001 - reported by the import in for_database
+        pass
 
 
 class SelectPoses(Cell):

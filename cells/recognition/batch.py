@@ -83,9 +83,10 @@ def _projective_partners(src: np.ndarray, index: np.ndarray, points: np.ndarray,
     """``ProjectiveAssociation.__call__``'s work: the scene point at each point's pixel
     (``index``: scene point per pixel, −1 none) when within ``reach``, else −1."""
     rows, cols = index.shape
-    out = np.full(len(src), -1, np.int64)
+    out = np.zeros(len(src), np.int64)
     reach2 = reach * reach
     for n in range(len(src)):
+        out[n] = -1
         z = src[n, 2]
         if not z > 1e-6:
             continue
@@ -150,10 +151,10 @@ def _normal_equations(src: np.ndarray, src_n: np.ndarray, idx: np.ndarray,
     t = scene_pts[idx] (idx −1: none within reach) has a normal n_t agreeing (cosine above
     ``min_normal_cos``). Accumulated in place: the (H, M, 6) Jacobians never exist."""
     h, m = idx.shape
-    lhs = np.zeros((h, 6, 6))
-    rhs = np.zeros((h, 6))
+    lhs = np.zeros((h, 6, 6), np.float64)
+    rhs = np.zeros((h, 6), np.float64)
     pairs = np.zeros(h, np.int64)
-    jac = np.empty(6)
+    jac = np.zeros(6, np.float64)
     for a in range(h):
         for b in range(m):
             k = idx[a, b]
@@ -221,15 +222,18 @@ def _image_scores(poses: np.ndarray, points: np.ndarray, normals: np.ndarray,
     rows, cols = depth.shape
     flat_depth = depth.reshape(-1)
     blocks = -(-cols // block)
-    nearest = np.full(blocks * (-(-rows // block)), np.inf)
-    z = np.empty(n_pts)
-    pixel = np.empty(n_pts, np.int64)
-    cell = np.empty(n_pts, np.int64)
+    # (one kind of allocation: numba compiles each numpy overload anew)
+    nearest = np.zeros(blocks * (-(-rows // block)), np.float64)
+    for c in range(len(nearest)):
+        nearest[c] = np.inf
+    z = np.zeros(n_pts, np.float64)
+    pixel = np.zeros(n_pts, np.int64)
+    cell = np.zeros(n_pts, np.int64)
     inside = np.zeros(n_pts, np.bool_)
-    score = np.zeros(n_poses)
+    score = np.zeros(n_poses, np.float64)
     first = np.zeros(n_poses + 1, np.int64)
-    pixels = np.empty(n_poses * n_pts, np.int64)
-    hit = np.empty(n_pts, np.int64)
+    pixels = np.zeros(n_poses * n_pts, np.int64)
+    hit = np.zeros(n_pts, np.int64)
     marked = np.zeros(rows * cols, np.bool_)
     for h in range(n_poses):
         r = poses[h]

@@ -21,15 +21,20 @@ def build_grid(points: np.ndarray, radius: float) -> tuple[np.ndarray, float, np
                                                            np.ndarray, np.ndarray]:
     """The grid of points (N, 3): low corner (3,), cell width, cells per axis (3,),
     each cell's first row in ``order`` (cells + 1,), and the point indices by cell (N,)."""
-    lo = np.zeros(3)
-    span = np.zeros(3)
+    # (loops and one kind of allocation: numba compiles each numpy overload anew, and
+    # this grid is compiled into every kernel that searches one)
+    lo = np.zeros(3, np.float64)
+    span = np.zeros(3, np.float64)
     for a in range(3):
         if len(points):
-            lo[a] = points[:, a].min()
-            span[a] = points[:, a].max() - lo[a]
+            low, high = points[0, a], points[0, a]
+            for n in range(1, len(points)):
+                low = min(low, points[n, a])
+                high = max(high, points[n, a])
+            lo[a], span[a] = low, high - low
     cell = max(radius, ((span[0] + 1e-9) * (span[1] + 1e-9) * (span[2] + 1e-9) /
                         MAX_CELLS) ** (1 / 3))
-    dims = np.empty(3, np.int64)
+    dims = np.zeros(3, np.int64)
     while True:  # (the partial cells at the ends can tip the count over the bound)
         for a in range(3):
             dims[a] = np.int64(span[a] / cell) + 1
@@ -37,14 +42,16 @@ def build_grid(points: np.ndarray, radius: float) -> tuple[np.ndarray, float, np
             break
         cell *= 1.05
     starts = np.zeros(dims[0] * dims[1] * dims[2] + 1, np.int64)
-    key = np.empty(len(points), np.int64)
+    key = np.zeros(len(points), np.int64)
     for n in range(len(points)):
         key[n] = cell_of(points[n], lo, cell, dims)
         starts[key[n] + 1] += 1
     for c in range(len(starts) - 1):
         starts[c + 1] += starts[c]
-    order = np.empty(len(points), np.int64)
-    fill = starts[:-1].copy()
+    order = np.zeros(len(points), np.int64)
+    fill = np.zeros(len(starts) - 1, np.int64)
+    for c in range(len(fill)):
+        fill[c] = starts[c]
     for n in range(len(points)):
         order[fill[key[n]]] = n
         fill[key[n]] += 1

@@ -52,8 +52,8 @@ def _icp_stages(points: np.ndarray, normals: np.ndarray, scene: np.ndarray,
         model = _facing(points, normals, pose, stride)
         if len(model) < min_points:
             break
-        moved = np.empty_like(model)
-        partner = np.empty(len(model), np.int64)
+        moved = np.zeros((len(model), 3), np.float64)
+        partner = np.zeros(len(model), np.int64)
         prev_fit, prev_rmse = -1.0, -1.0
         for it in range(iterations + 1):
             r, t = pose[:3, :3], pose[:3, 3]
@@ -78,22 +78,29 @@ def _facing(points: np.ndarray, normals: np.ndarray, pose: np.ndarray, stride: i
             ) -> np.ndarray:
     """Every ``stride``-th model point whose posed normal faces the camera."""
     r, t = pose[:3, :3], pose[:3, 3]
-    keep = np.zeros(len(points), np.bool_)
+    keep = np.zeros(len(points), np.int64)  # the facing points' rows, in order
+    kept = 0
     for m in range(len(points)):
         dot = 0.0
         for a in range(3):
             p = r[a, 0] * points[m, 0] + r[a, 1] * points[m, 1] + r[a, 2] * points[m, 2]
             nrm = r[a, 0] * normals[m, 0] + r[a, 1] * normals[m, 1] + r[a, 2] * normals[m, 2]
             dot -= nrm * (p + t[a])
-        keep[m] = dot > 0
-    return points[np.flatnonzero(keep)[::stride]]
+        if dot > 0:
+            keep[kept] = m
+            kept += 1
+    out = np.zeros(((kept + stride - 1) // stride, 3), np.float64)
+    for k in range(len(out)):
+        for a in range(3):
+            out[k, a] = points[keep[k * stride], a]
+    return out
 
 
 @numba.njit(cache=True, nogil=True)
 def _umeyama(src: np.ndarray, dst: np.ndarray, partner: np.ndarray) -> np.ndarray:
     """(4, 4) rigid motion of least squares taking the paired src points onto their
     partners dst[partner] (pairs with partner −1 left out)."""
-    cs, cd = np.zeros(3), np.zeros(3)
+    cs, cd = np.zeros(3, np.float64), np.zeros(3, np.float64)
     n = 0
     for m in range(len(src)):
         j = partner[m]
@@ -105,7 +112,7 @@ def _umeyama(src: np.ndarray, dst: np.ndarray, partner: np.ndarray) -> np.ndarra
     for a in range(3):
         cs[a] /= n
         cd[a] /= n
-    cov = np.zeros((3, 3))  # Σ (src − cs)(dst − cd)ᵀ
+    cov = np.zeros((3, 3), np.float64)  # Σ (src − cs)(dst − cd)ᵀ
     for m in range(len(src)):
         j = partner[m]
         if j >= 0:
@@ -113,7 +120,8 @@ def _umeyama(src: np.ndarray, dst: np.ndarray, partner: np.ndarray) -> np.ndarra
                 for b in range(3):
                     cov[a, b] += (src[m, a] - cs[a]) * (dst[j, b] - cd[b])
     rot = _horn_rotation(cov)
-    out = np.eye(4)
+    out = np.zeros((4, 4), np.float64)
+    out[3, 3] = 1.0
     for a in range(3):
         out[a, 3] = cd[a]
         for b in range(3):
@@ -125,7 +133,7 @@ def _umeyama(src: np.ndarray, dst: np.ndarray, partner: np.ndarray) -> np.ndarra
 @numba.njit(cache=True, nogil=True)
 def _matmul4(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a @ b of two 4 × 4 matrices in loops (numba's ``@`` binds BLAS, slow to compile)."""
-    out = np.zeros((4, 4))
+    out = np.zeros((4, 4), np.float64)
     for i in range(4):
         for j in range(4):
             for k in range(4):
@@ -140,7 +148,7 @@ def _horn_rotation(s: np.ndarray) -> np.ndarray:
     (Horn, "Closed-form solution of absolute orientation using unit quaternions", JOSA A
     1987), found by cyclic Jacobi rotations. Always a rotation, never a reflection; no
     LAPACK (numba's SVD takes seconds to compile)."""
-    n = np.empty((4, 4))
+    n = np.zeros((4, 4), np.float64)
     n[0, 0] = s[0, 0] + s[1, 1] + s[2, 2]
     n[1, 1] = s[0, 0] - s[1, 1] - s[2, 2]
     n[2, 2] = -s[0, 0] + s[1, 1] - s[2, 2]
@@ -153,7 +161,7 @@ def _horn_rotation(s: np.ndarray) -> np.ndarray:
     n[2, 3] = n[3, 2] = s[1, 2] + s[2, 1]
     vec = _jacobi_top_eigenvector(n)
     w, x, y, z = vec[0], vec[1], vec[2], vec[3]
-    rot = np.empty((3, 3))
+    rot = np.zeros((3, 3), np.float64)
     rot[0, 0] = 1 - 2 * (y * y + z * z)
     rot[0, 1] = 2 * (x * y - w * z)
     rot[0, 2] = 2 * (x * z + w * y)
@@ -170,8 +178,14 @@ def _horn_rotation(s: np.ndarray) -> np.ndarray:
 def _jacobi_top_eigenvector(a: np.ndarray) -> np.ndarray:
     """Unit eigenvector (4,) of the largest eigenvalue of a symmetric 4 × 4 matrix, by
     cyclic Jacobi rotations until the off-diagonal vanishes (Golub & Van Loan §8.5)."""
-    a = a.copy()
-    v = np.eye(4)
+    # (loops and one kind of allocation: numba compiles each numpy overload anew)
+    v = np.zeros((4, 4), np.float64)
+    copy = np.zeros((4, 4), np.float64)
+    for p in range(4):
+        v[p, p] = 1.0
+        for q in range(4):
+            copy[p, q] = a[p, q]
+    a = copy
     for _ in range(50):
         off = 0.0
         for p in range(4):
@@ -201,8 +215,11 @@ def _jacobi_top_eigenvector(a: np.ndarray) -> np.ndarray:
     for k in range(1, 4):
         if a[k, k] > a[best, best]:
             best = k
-    out = v[:, best].copy()
-    return out / np.sqrt(out[0] ** 2 + out[1] ** 2 + out[2] ** 2 + out[3] ** 2)
+    norm = np.sqrt(v[0, best] ** 2 + v[1, best] ** 2 + v[2, best] ** 2 + v[3, best] ** 2)
+    out = np.zeros(4, np.float64)
+    for k in range(4):
+        out[k] = v[k, best] / norm
+    return out
 
 
 KERNELS = (_icp_stages,)  # checked by warmup.cached: compiled with their callees

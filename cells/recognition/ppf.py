@@ -264,9 +264,9 @@ def _pairs_in_reach(points: np.ndarray, refs: np.ndarray, reach: float, lo: np.n
         if sweep == 1:
             for r in range(n_refs):
                 first[r + 1] += first[r]
-            partner = np.empty(first[n_refs], np.int64)
+            partner = np.zeros(first[n_refs], np.int64)
         else:
-            partner = np.empty(0, np.int64)
+            partner = np.zeros(0, np.int64)
         for r in range(n_refs):
             i = refs[r]
             p = points[i]
@@ -326,7 +326,9 @@ def _vote_peaks(first: np.ndarray, partner: np.ndarray, refs: np.ndarray,
     acc = np.zeros(width, np.float32)
     per_radian = angle_bins / (2 * np.pi)
     # the α bins summed below lie in [0, 3 · angle_bins]: their remainders, looked up
-    wrap = np.arange(4 * angle_bins) % angle_bins
+    wrap = np.zeros(4 * angle_bins, np.int64)
+    for a in range(len(wrap)):
+        wrap[a] = a % angle_bins
     top, top_cell = np.float32(0), 0  # the row's peak so far (peaks == 1)
     for r in range(n_refs):
         i = refs[r]
@@ -376,7 +378,8 @@ def _vote_peaks(first: np.ndarray, partner: np.ndarray, refs: np.ndarray,
                         best = c
                 cells[r, k], votes[r, k] = best, acc[best]
                 acc[best] = -1  # taken; the row is cleared below
-        acc[:] = 0
+        for c in range(width):
+            acc[c] = 0
         top, top_cell = np.float32(0), 0
     return cells, votes
 
