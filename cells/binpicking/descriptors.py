@@ -12,6 +12,7 @@ from scipy.spatial import cKDTree
 
 from cells.models.modelset import Features, ModelSet
 from cells.recognition import correspondence as cg
+from cells.recognition.grid import PointGrid
 from cells.recognition.refine import SELF_OCCLUSION_DOC, refined_hypotheses
 from cells.recognition.verify import Hypothesis, score_hypothesis, select
 from cells.types import Detection, RGBDFrame
@@ -171,6 +172,9 @@ class EstimatePoses(Cell):
         depth = frame.depth if frame is not None else None
         intr = frame.intrinsics if frame is not None else None
         coarse: list[Hypothesis] = []
+        grid = PointGrid(scene, 2 * p.inlier)
+        if depth is not None:
+            depth = np.ascontiguousarray(depth, np.float64)  # (once, not per hypothesis)
         for name, gs in groups.items():
             model = models.by_name(name)
             mf, c = model_features[name], correspondences[name]
@@ -181,7 +185,7 @@ class EstimatePoses(Cell):
                 if inl.sum() < 3:
                     continue
                 coarse.append(score_hypothesis(Hypothesis(name, pose), model.points,
-                                               model.normals, scene, tree, depth, intr,
+                                               model.normals, grid, depth, intr,
                                                2 * p.inlier, p.conflict_weight,
                                                self_occlusion=p.self_occlusion))
         best = sorted(coarse, key=lambda h: -h.score)[:p.refine_top]

@@ -13,6 +13,7 @@ from pydantic import Field
 from cells.binpicking.proposals import THREADS_DOC
 from cells.binpicking.scene import Hypotheses, PoseScene
 from cells.models.modelset import ModelSet
+from cells.recognition.grid import PointGrid
 from cells.recognition.refine import SELF_OCCLUSION_DOC, refined_hypotheses
 from cells.recognition.verify import Hypothesis, distinct, score_hypothesis
 from graphkit import Cell, Input, Output, Params
@@ -31,17 +32,22 @@ class VerificationParams(Params):
 
 
 class CompilesAhead:
-    """A cell whose kernels (the module ``kernels``) compile in a helper process while the
+    """A cell whose kernels (the modules ``kernels``) compile in a helper process while the
     run starts (``warmup.KernelWarmup``); ``process`` waits for it before calling them."""
 
-    kernels: str
+    kernels: tuple[str, ...]
 
     def start(self) -> None:
         from cells.recognition.warmup import KernelWarmup
-        self._warmup = KernelWarmup(self.kernels)
+        self._warmups = [KernelWarmup(module) for module in self.kernels]
+
+    def wait_for_kernels(self) -> None:
+        for warmup in self._warmups:
+            warmup.wait()
 
     def stop(self) -> None:
-        self._warmup.stop()
+        for warmup in self._warmups:
+            warmup.stop()
 
 
 class ScreenPoses(CompilesAhead, Cell):
@@ -59,7 +65,7 @@ class ScreenPoses(CompilesAhead, Cell):
     outputs = (Output("hypotheses", Hypotheses, "the screened, coarse score and "
                       "explained pixels each, best first"),)
 
-    kernels = "cells.recognition.batch"
+    kernels = ("cells.recognition.batch",)
 
     class Params(VerificationParams):
         inlier: float = Field(0.005, gt=0, description=INLIER_DOC + " The coarse score "
@@ -82,7 +88,7 @@ class ScreenPoses(CompilesAhead, Cell):
     def process(self, scene: PoseScene, models: ModelSet, proposed: Hypotheses,
                 flat: Hypotheses | None) -> dict[str, Any]:
         from cells.parallel import thread_count
-        self._warmup.wait()
+        self.wait_for_kernels()
         p = self.params
         threads = thread_count(p.threads)
         coarse: list[Hypothesis] = []
@@ -100,9 +106,10 @@ class ScreenPoses(CompilesAhead, Cell):
         from cells.recognition.batch import batch_icp, image_scores
         p = self.params
         if scene.depth is None or scene.intrinsics is None:
+            grid = PointGrid(scene.points, 2 * p.inlier)
             return [score_hypothesis(Hypothesis(model.name, pose), model.points[::4],
-                                     model.normals[::4], scene.points, scene.tree, None,
-                                     None, 2 * p.inlier, p.conflict_weight)
+                                     model.normals[::4], grid, None, None, 2 * p.inlier,
+                                     p.conflict_weight)
                     for pose in poses]
         pts, nrm = model.points[::4], model.normals[::4]
         score, pixels = image_scores(poses, pts, nrm, scene.depth, scene.intrinsics,
@@ -137,7 +144,7 @@ class RefinePoses(CompilesAhead, Cell):
     outputs = (Output("hypotheses", Hypotheses, "refined, scored (score in about "
                       "[-1, 1], explained scene points, counts), in order"),)
 
-    kernels = "cells.recognition.grid_icp"
+    kernels = ("cells.recognition.grid_icp", "cells.recognition.verify")
 
     class Params(VerificationParams):
         clutter_weight: float = Field(2.0, ge=0, description="Penalty per scene point "
@@ -159,7 +166,7 @@ class RefinePoses(CompilesAhead, Cell):
     def process(self, scene: PoseScene, models: ModelSet,
                 hypotheses: Hypotheses) -> dict[str, Any]:
         from cells.parallel import thread_count
-        self._warmup.wait()
+        self.wait_for_kernels()
         p = self.params
         refined = refined_hypotheses(list(hypotheses), models, scene.points,
                                      scene.normals, scene.tree, scene.depth,

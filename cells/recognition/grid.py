@@ -109,3 +109,48 @@ def nearest_within(queries: np.ndarray, pts: np.ndarray, starts: np.ndarray,
             pairs += 1
             total += best_d
     return pairs, total
+
+
+@numba.njit(cache=True, nogil=True)
+def cells_of_box(low: np.ndarray, high: np.ndarray, lo: np.ndarray, cell: float,
+                 dims: np.ndarray) -> tuple[int, int, int, int, int, int]:
+    """The first and last cell per axis (i0, i1, j0, j1, k0, k1) that the box
+    [low, high] (3,) overlaps, clamped into the grid (whose cells hold every point)."""
+    i0 = min(max(np.int64(np.floor((low[0] - lo[0]) / cell)), 0), dims[0] - 1)
+    j0 = min(max(np.int64(np.floor((low[1] - lo[1]) / cell)), 0), dims[1] - 1)
+    k0 = min(max(np.int64(np.floor((low[2] - lo[2]) / cell)), 0), dims[2] - 1)
+    i1 = min(max(np.int64(np.floor((high[0] - lo[0]) / cell)), 0), dims[0] - 1)
+    j1 = min(max(np.int64(np.floor((high[1] - lo[1]) / cell)), 0), dims[1] - 1)
+    k1 = min(max(np.int64(np.floor((high[2] - lo[2]) / cell)), 0), dims[2] - 1)
+    return i0, i1, j0, j1, k0, k1
+
+
+class PointGrid:
+    """Points (N, 3) in a grid (``build_grid``) for nearest-point searches of up to
+    ``radius`` (m) and box queries, built once and searched by many kernels: the scene
+    of a frame, searched by every hypothesis' verification.
+
+    ``sorted`` is ``points[order]``: the kernels walk cells in that order and give rows
+    of ``points`` back through ``order``."""
+
+    def __init__(self, points: np.ndarray, radius: float):
+        self.points = np.ascontiguousarray(points, np.float64).reshape(-1, 3)
+        self.radius = float(radius)
+        self.lo, self.cell, self.dims, self.starts, self.order = build_grid(self.points,
+                                                                            self.radius)
+        self.sorted = self.points[self.order]
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+    def nearest(self, queries: np.ndarray, radius: float | None = None) -> np.ndarray:
+        """(Q,) the row of ``points`` nearest each query (Q, 3) nearer than ``radius``
+        (at most the grid's; default it), −1 where none is."""
+        radius = self.radius if radius is None else float(radius)
+        if radius > self.radius:
+            raise ValueError(f"a search of {radius} m in a grid for {self.radius} m")
+        partner = np.empty(len(queries), np.int64)
+        nearest_within(np.ascontiguousarray(queries, np.float64).reshape(-1, 3),
+                       self.sorted, self.starts, self.lo, self.cell, self.dims, radius,
+                       partner)
+        return np.where(partner >= 0, self.order[np.maximum(partner, 0)], -1)

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial import cKDTree
 
+from cells.recognition.grid import PointGrid
 from cells.recognition.verify import Hypothesis, score_hypothesis
 
 SELF_OCCLUSION_DOC = ("Leave out of the score the model points the posed model hides "
@@ -41,8 +42,11 @@ def refined_hypotheses(coarse: list[Hypothesis], models: Any, scene: np.ndarray,
     ``p.icp_stride``) and scored again at the verification distance ``p.inlier`` (with
     ``p.conflict_weight``, ``p.self_occlusion``, and the clutter cue ``p.clutter_weight``
     from the score ``clutter_from``), new hypotheses in order, on ``threads`` threads
-    (the numba ICP releases the GIL)."""
+    (the numba ICP and verification release the GIL)."""
     from cells.parallel import thread_map
+    grid = PointGrid(scene, p.inlier)  # searched by every hypothesis' verification
+    if depth is not None:
+        depth = np.ascontiguousarray(depth, np.float64)  # (once, not per hypothesis)
 
     def one(h: Hypothesis) -> Hypothesis:
         model = models.by_name(h.model)
@@ -51,7 +55,7 @@ def refined_hypotheses(coarse: list[Hypothesis], models: Any, scene: np.ndarray,
             pose = refine_pose(model, pose, scene, tree, p.icp_distance, p.icp_iterations,
                                p.icp_stride)
         return score_hypothesis(
-            Hypothesis(h.model, pose), model.points, model.normals, scene, tree, depth,
+            Hypothesis(h.model, pose), model.points, model.normals, grid, depth,
             intrinsics, p.inlier, p.conflict_weight, scene_normals, p.clutter_weight,
             clutter_from=clutter_from, self_occlusion=p.self_occlusion)
     return thread_map(one, coarse, threads)

@@ -10,6 +10,7 @@ from cells.recognition.batch import (
     image_scores,
     scene_mask,
 )
+from cells.recognition.grid import PointGrid
 from cells.recognition.verify import Hypothesis, score_hypothesis
 from cells.types import Intrinsics
 
@@ -124,8 +125,8 @@ def test_image_scores_rank_like_the_kd_tree_score():
     pts, nrm = model.points[::4], model.normals[::4]
     score, pixels = image_scores(poses, pts, nrm, depth, K, 0.01, 1.0,
                                  scene_mask(scene, K, depth.shape))
-    tree = cKDTree(scene)
-    reference = [score_hypothesis(Hypothesis(model.name, p), pts, nrm, scene, tree, depth,
+    grid = PointGrid(scene, 0.01)
+    reference = [score_hypothesis(Hypothesis(model.name, p), pts, nrm, grid, depth,
                                   K, 0.01, 1.0, self_occlusion=True).score for p in poses]
     assert score[0] > 0.8
     assert score[1] < 0.1 and score[2] < -0.5

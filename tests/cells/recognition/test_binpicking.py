@@ -8,6 +8,7 @@ from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from cells.recognition import correspondence as cg
+from cells.recognition.grid import PointGrid
 from cells.recognition.verify import Hypothesis, score_hypothesis
 from graphkit.cli import main
 from tests.conftest import REPO
@@ -65,13 +66,13 @@ def test_verification_prefers_the_true_pose():
     moved = model.points @ truth[:3, :3].T + truth[:3, 3]
     facing = np.einsum("ij,ij->i", model.normals @ truth[:3, :3].T, -moved) > 0
     scene = moved[facing]
-    tree = cKDTree(scene)
+    grid = PointGrid(scene, 0.003)
     wrong = truth.copy()
     wrong[:3, 3] += [0.02, 0, 0]
-    good = score_hypothesis(Hypothesis("m", truth), model.points, model.normals, scene,
-                            tree, None, None, 0.003, 1.0)
-    bad = score_hypothesis(Hypothesis("m", wrong), model.points, model.normals, scene,
-                           tree, None, None, 0.003, 1.0)
+    good = score_hypothesis(Hypothesis("m", truth), model.points, model.normals, grid,
+                            None, None, 0.003, 1.0)
+    bad = score_hypothesis(Hypothesis("m", wrong), model.points, model.normals, grid,
+                           None, None, 0.003, 1.0)
     assert good.score > 0.95 and bad.score < good.score - 0.3
 
 

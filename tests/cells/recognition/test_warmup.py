@@ -3,7 +3,7 @@ the PPF stages adds no second signature to any of its kernels (it would compile 
 
 import numpy as np
 
-from cells.recognition import batch, grid_icp
+from cells.recognition import batch, grid_icp, verify
 from cells.recognition.warmup import KernelWarmup, cached
 
 
@@ -11,9 +11,10 @@ def test_a_run_calls_the_kernels_with_the_signatures_warm_up_compiles(tmp_path):
     from graphkit import RunContext, load_graph
     from graphkit.schedulers import SequentialScheduler
     from tests.conftest import REPO
-    kernels = batch.KERNELS + grid_icp.KERNELS
+    kernels = batch.KERNELS + grid_icp.KERNELS + verify.KERNELS
     batch.warm_up()
     grid_icp.warm_up()
+    verify.warm_up()
     before = {k.py_func.__name__: list(k.signatures) for k in kernels}
     assert all(len(s) == 1 for s in before.values())
     graph = load_graph(REPO / "graphs" / "bin_picking_ppf.yaml",
