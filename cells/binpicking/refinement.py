@@ -39,15 +39,10 @@ class CompilesAhead:
 
     def start(self) -> None:
         from cells.recognition.warmup import KernelWarmup
-        self._warmups = [KernelWarmup(module) for module in self.kernels]
-
-    def wait_for_kernels(self) -> None:
-        for warmup in self._warmups:
-            warmup.wait()
+        self._warmup = KernelWarmup(self.kernels)
 
     def stop(self) -> None:
-        for warmup in self._warmups:
-            warmup.stop()
+        self._warmup.stop()
 
 
 class ScreenPoses(CompilesAhead, Cell):
@@ -88,7 +83,7 @@ class ScreenPoses(CompilesAhead, Cell):
     def process(self, scene: PoseScene, models: ModelSet, proposed: Hypotheses,
                 flat: Hypotheses | None) -> dict[str, Any]:
         from cells.parallel import thread_count
-        self.wait_for_kernels()
+        self._warmup.wait()
         p = self.params
         threads = thread_count(p.threads)
         coarse: list[Hypothesis] = []
@@ -166,7 +161,7 @@ class RefinePoses(CompilesAhead, Cell):
     def process(self, scene: PoseScene, models: ModelSet,
                 hypotheses: Hypotheses) -> dict[str, Any]:
         from cells.parallel import thread_count
-        self.wait_for_kernels()
+        self._warmup.wait()
         p = self.params
         refined = refined_hypotheses(list(hypotheses), models, scene.points,
                                      scene.normals, scene.tree, scene.depth,

@@ -2,18 +2,20 @@
 
 The kernels are compiled on first use and kept in numba's on-disk cache (``cache=True``),
 so a fresh install pays for all of them in its first run: seconds each, most of the
-first frame. A cell that calls a module's kernels later in the frame starts a
-:class:`KernelWarmup` in ``start()``: when the module's kernels are not cached yet, the
-helper process compiles them into the cache (the module's ``warm_up()``, its public
-functions called on small inputs of the run's types), overlapping the other cells'
-start-up and the stages before it on another core; before its first call the cell
-waits for its module, whose kernels then load from the cache.
+first frame. A cell that calls kernel modules later in the frame starts a
+:class:`KernelWarmup` in ``start()``: the modules whose kernels are not cached yet are
+queued for the helper process, which compiles them into the cache one at a time (a
+module's ``warm_up()``: its public functions called on small inputs of the run's types)
+on the other core, overlapping the other cells' start-up and the stages before.
+Before its first call the cell waits: a module the helper has not begun it compiles
+itself at once (rather than wait behind the others), then it waits for the helper to
+finish the ones it has begun; the kernels then load from the cache.
 
-One helper serves every cell of the interpreter and compiles the modules in the order
-they are asked for: kernels the modules share (``grid.py``'s) compile once, and the
-first module is done as early as one process can do it, where a helper per module would
-split the spare core between them. A helper that fails or compiles other signatures
-costs nothing but its time: the kernels compile on use as without it.
+One helper serves every cell of the interpreter: kernels that modules share
+(``grid.py``'s) compile once, and the first module is done as early as one process can
+do it, where a helper per module would split the spare core between them. A helper that
+fails or compiles other signatures costs nothing but its time: the kernels compile on
+use as without it.
 """
 
 from __future__ import annotations
@@ -26,17 +28,18 @@ from typing import Any
 
 NICENESS = 10  # the helper's scheduling priority below the run's
 
-# the helper: compile each module named on stdin, in turn; name it on stdout when done
+# the helper: says it is ready, then compiles each module named on stdin and says so
 HELPER = f"""
 import importlib, os, sys
 os.nice({NICENESS})
+print("ready", flush=True)
 for line in sys.stdin:
     name = line.strip()
     try:
         importlib.import_module(name).warm_up()
     except Exception:
         pass
-    print(name, flush=True)
+    print("done", name, flush=True)
 """
 
 
@@ -50,46 +53,87 @@ def cached(kernels: tuple[Any, ...]) -> bool:
 
 
 class _Helper:
-    """The helper process, the modules asked of it and those it has compiled, and how
-    many cells still use it."""
+    """The helper process, fed one module at a time by a thread that reads its
+    replies: the modules queued for it, the one it compiles, those done."""
 
     def __init__(self) -> None:
         self.process = subprocess.Popen(
             [sys.executable, "-c", HELPER], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
             stderr=subprocess.DEVNULL, text=True)
-        self.asked: set[str] = set()
+        self.queue: list[str] = []
+        self.taken: set[str] = set()
         self.done: set[str] = set()
+        self.idle = False
         self.users = 0
+        self.changed = threading.Condition()
+        self.reader = threading.Thread(target=self._serve, daemon=True)
+        self.reader.start()
 
-    def ask(self, module: str) -> None:
-        self.users += 1
-        if module in self.asked:
-            return
-        self.asked.add(module)
-        try:
-            self.process.stdin.write(module + "\n")
-            self.process.stdin.flush()
-        except OSError:  # the helper is gone: the kernels compile on use
-            self.done.add(module)
+    def _serve(self) -> None:
+        for line in self.process.stdout:
+            word, _, name = line.strip().partition(" ")
+            with self.changed:
+                if word == "done":
+                    self.taken.discard(name)
+                    self.done.add(name)
+                self.idle = True
+                self._hand_out()
+                self.changed.notify_all()
+        with self.changed:  # the helper ended: nothing more comes from it
+            self.done |= self.taken | set(self.queue)
+            self.taken.clear()
+            self.queue.clear()
+            self.changed.notify_all()
 
-    def wait(self, module: str) -> None:
-        while module not in self.done:
-            line = self.process.stdout.readline()
-            if not line:  # the helper ended early
-                self.done.add(module)
-                break
-            self.done.add(line.strip())
+    def _hand_out(self) -> None:
+        if self.idle and self.queue:
+            name = self.queue.pop(0)
+            self.idle = False
+            self.taken.add(name)
+            try:
+                self.process.stdin.write(name + "\n")
+                self.process.stdin.flush()
+            except OSError:  # the helper is gone: compiled on use
+                self.taken.discard(name)
+                self.done.add(name)
 
-    def close(self) -> None:
-        """End the helper: killed when it may still compile (a run stopped early; numba
-        writes its cache files whole or not at all), else at the end of its input."""
-        if self.asked - self.done:
+    def ask(self, modules: list[str]) -> None:
+        with self.changed:
+            self.users += 1
+            for name in modules:
+                if name not in self.done and name not in self.taken and \
+                        name not in self.queue:
+                    self.queue.append(name)
+            self._hand_out()
+
+    def claim(self, modules: list[str]) -> list[str]:
+        """Of ``modules``, those not begun by the helper, taken off its queue."""
+        with self.changed:
+            mine = [m for m in modules if m in self.queue]
+            self.queue = [m for m in self.queue if m not in mine]
+            return mine
+
+    def wait(self, modules: list[str]) -> None:
+        with self.changed:
+            while any(m in self.taken for m in modules):
+                self.changed.wait()
+
+    def release(self) -> None:
+        """One cell less; with none, the helper ends (killed if it still compiles: a
+        run stopped early; numba writes its cache files whole or not at all)."""
+        with self.changed:
+            self.users -= 1
+            if self.users:
+                return
+            busy = bool(self.taken)
+        if busy:
             self.process.kill()
         try:
             self.process.stdin.close()
         except OSError:
             pass
         self.process.wait()
+        self.reader.join()
         self.process.stdout.close()
 
 
@@ -98,39 +142,48 @@ _helper: _Helper | None = None  # while some cell's KernelWarmup uses it
 
 
 class KernelWarmup:
-    """The kernels of ``module`` (its ``KERNELS`` and ``warm_up()``) compiled by the
-    helper process unless they are cached; ``wait()`` before the first call, ``stop()``
-    when the cell stops."""
+    """The kernels of ``modules`` (each module's ``KERNELS`` and ``warm_up()``) compiled
+    by the helper process unless they are cached; ``wait()`` before the first call,
+    ``stop()`` when the cell stops."""
 
-    def __init__(self, module: str):
+    def __init__(self, modules: tuple[str, ...]):
         global _helper
-        self.module = module
+        self.modules = [m for m in modules
+                        if not cached(importlib.import_module(m).KERNELS)]
         self._helper: _Helper | None = None
-        if not cached(importlib.import_module(module).KERNELS):
+        if self.modules:
             with _lock:
                 if _helper is None:
                     _helper = _Helper()
-                _helper.ask(module)
+                _helper.ask(self.modules)
                 self._helper = _helper
-        self.running = self._helper is not None
+
+    @property
+    def running(self) -> bool:
+        """Whether some of the modules are still to be waited for."""
+        return bool(self.modules)
 
     def wait(self) -> None:
-        """Until the helper has compiled the module (at once when it was cached)."""
-        if self.running:
-            with _lock:
-                self._helper.wait(self.module)
-            self.running = False
+        """Until the modules are compiled: those the helper has not begun, here and
+        now; then those it has."""
+        if not self.modules:
+            return
+        for name in self._helper.claim(self.modules):
+            try:
+                importlib.import_module(name).warm_up()
+            except Exception:  # noqa: BLE001 - as the helper: compiled on use instead
+                pass
+        self._helper.wait(self.modules)
+        self.modules = []
 
     def stop(self) -> None:
         """This cell no longer uses the helper; it ends when no cell does."""
         global _helper
-        self.running = False
+        self.modules = []
         with _lock:
             if self._helper is None:
                 return
-            self._helper.users -= 1
-            if not self._helper.users:
-                self._helper.close()
-                if _helper is self._helper:
-                    _helper = None
+            self._helper.release()
+            if _helper is self._helper and not self._helper.users:
+                _helper = None
             self._helper = None

@@ -27,7 +27,7 @@ def test_a_run_calls_the_kernels_with_the_signatures_warm_up_compiles(tmp_path):
 def test_cached_kernels_start_no_helper():
     grid_icp.warm_up()  # compiled here, so in the cache
     assert cached(grid_icp.KERNELS)
-    warmup = KernelWarmup("cells.recognition.grid_icp")
+    warmup = KernelWarmup(("cells.recognition.grid_icp",))
     assert not warmup.running
     warmup.wait()  # nothing to wait for
     assert np.isfinite(grid_icp.icp_stages(np.eye(3), np.eye(3), np.eye(3), np.eye(4),
