@@ -11,6 +11,7 @@ from pydantic import Field
 from cells.binpicking.scene import Hypotheses, PoseScene
 from cells.models.modelset import ModelSet
 from cells.recognition.verify import Hypothesis
+from cells.recognition.warmup import CompilesAhead
 from graphkit import Cell, Input, Output, Params
 
 THREADS_DOC = ("Threads (0: OMP_NUM_THREADS when set, else all cores); results do not "
@@ -28,7 +29,7 @@ def remembered(memo: dict[Any, Any], key: tuple, compute: Any) -> Any:
     return found
 
 
-class PPFVoting(Cell):
+class PPFVoting(CompilesAhead, Cell):
     """Pose candidates by point-pair-feature voting (Drost et al. 2010, ``ppf.py``): each
     model's table of point pairs, the scene's reference points voting with their
     neighbours, the votes clustered into poses and spread over the scene. Pairs of
@@ -64,11 +65,14 @@ class PPFVoting(Cell):
                               "ppf.cluster_poses).")
         threads: int = Field(0, ge=0, description=THREADS_DOC)
 
+    kernels = ("cells.recognition.ppf",)
+
     def __init__(self, params: Any = None, **kwargs: Any):
         super().__init__(params, **kwargs)
         self._memo: dict[Any, Any] = {}  # model tables and samples of this run
 
     def start(self) -> None:
+        super().start()
         self._memo = {}
 
     def process(self, scene: PoseScene, models: ModelSet) -> dict[str, Any]:
@@ -97,6 +101,7 @@ class PPFVoting(Cell):
                 ppf.build_model(pts, nrm, step, angle, min_normal, p.max_key_entries))
             s_idx = uniform_keypoints(scene.points, step)
             refs = np.arange(0, len(s_idx), p.ref_stride)
+            self._warmup.wait()  # (the tables above built while the kernels compiled)
             poses, votes = ppf.vote(table, scene.points[s_idx], scene.normals[s_idx], refs,
                                     model.diameter, threads=threads,
                                     chroma=None if scene.chroma is None else

@@ -16,6 +16,7 @@ from cells.models.modelset import ModelSet
 from cells.recognition.grid import PointGrid
 from cells.recognition.refine import SELF_OCCLUSION_DOC, refined_hypotheses
 from cells.recognition.verify import Hypothesis, distinct, score_hypothesis
+from cells.recognition.warmup import CompilesAhead
 from graphkit import Cell, Input, Output, Params
 
 INLIER_DOC = "Verification distance, m."
@@ -29,20 +30,6 @@ class VerificationParams(Params):
     conflict_weight: float = Field(1.0, ge=0, description=CONFLICT_DOC)
     self_occlusion: bool = Field(True, description=SELF_OCCLUSION_DOC)
     threads: int = Field(0, ge=0, description=THREADS_DOC)
-
-
-class CompilesAhead:
-    """A cell whose kernels (the modules ``kernels``) compile in a helper process while the
-    run starts (``warmup.KernelWarmup``); ``process`` waits for it before calling them."""
-
-    kernels: tuple[str, ...]
-
-    def start(self) -> None:
-        from cells.recognition.warmup import KernelWarmup
-        self._warmup = KernelWarmup(self.kernels)
-
-    def stop(self) -> None:
-        self._warmup.stop()
 
 
 class ScreenPoses(CompilesAhead, Cell):

@@ -384,6 +384,23 @@ def _vote_peaks(first: np.ndarray, partner: np.ndarray, refs: np.ndarray,
     return cells, votes
 
 
+KERNELS = (_pairs_in_reach, _vote_peaks)  # checked by warmup.cached
+
+
+def warm_up() -> None:
+    """Compile the kernels into numba's cache with the types a run uses
+    (``warmup.KernelWarmup``): a small synthetic part's table voted on by itself, with
+    and without the colour gate."""
+    rng = np.random.default_rng(0)
+    pts = rng.uniform(-0.02, 0.02, (40, 3))
+    normals = pts / np.linalg.norm(pts, axis=1, keepdims=True)
+    table = build_model(pts, normals, 0.004, np.radians(12), np.radians(25))
+    refs = np.arange(0, len(pts), 6)
+    vote(table, pts, normals, refs, 0.04)
+    vote(table, pts, normals, refs, 0.04, chroma=np.full((len(pts), 3), 1 / 3),
+         max_chroma_difference=0.05)
+
+
 def cluster_poses(poses: np.ndarray, votes: np.ndarray, max_shift: float,
                   max_angle: float, top: int, average: bool = False,
                   centre: np.ndarray | None = None, spread: float = 0.0

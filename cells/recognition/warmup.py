@@ -8,8 +8,10 @@ queued for the helper process, which compiles them into the cache one at a time 
 module's ``warm_up()``: its public functions called on small inputs of the run's types)
 on the other core, overlapping the other cells' start-up and the stages before.
 Before its first call the cell waits: a module the helper has not begun it compiles
-itself at once (rather than wait behind the others), then it waits for the helper to
-finish the ones it has begun; the kernels then load from the cache.
+itself at once (rather than wait behind the others); while the helper still compiles
+one of its modules, it compiles the next module the helper has not begun (another
+cell's: work that is due anyway), so both cores compile until the cell can go on.
+The kernels then load from the cache.
 
 One helper serves every cell of the interpreter: kernels that modules share
 (``grid.py``'s) compile once, and the first module is done as early as one process can
@@ -113,6 +115,14 @@ class _Helper:
             self.queue = [m for m in self.queue if m not in mine]
             return mine
 
+    def claim_other(self, modules: list[str]) -> str | None:
+        """While the helper compiles one of ``modules``: the next module it has not
+        begun, taken off its queue (None when none is, or all of ``modules`` are done)."""
+        with self.changed:
+            if self.queue and any(m in self.taken for m in modules):
+                return self.queue.pop(0)
+            return None
+
     def wait(self, modules: list[str]) -> None:
         with self.changed:
             while any(m in self.taken for m in modules):
@@ -139,6 +149,15 @@ class _Helper:
 
 _lock = threading.Lock()
 _helper: _Helper | None = None  # while some cell's KernelWarmup uses it
+
+
+def _warm_up(module: str) -> None:
+    """Compile ``module``'s kernels here (as the helper would: a failure only means they
+    compile on use)."""
+    try:
+        importlib.import_module(module).warm_up()
+    except Exception:  # noqa: BLE001 - compiled on use instead
+        pass
 
 
 class KernelWarmup:
@@ -169,10 +188,9 @@ class KernelWarmup:
         if not self.modules:
             return
         for name in self._helper.claim(self.modules):
-            try:
-                importlib.import_module(name).warm_up()
-            except Exception:  # noqa: BLE001 - as the helper: compiled on use instead
-                pass
+            _warm_up(name)
+        while (other := self._helper.claim_other(self.modules)) is not None:
+            _warm_up(other)
         self._helper.wait(self.modules)
         self.modules = []
 
@@ -187,3 +205,17 @@ class KernelWarmup:
             if _helper is self._helper and not self._helper.users:
                 _helper = None
             self._helper = None
+
+
+class CompilesAhead:
+    """Mixin of a cell whose kernels (the modules ``kernels``) compile in the helper
+    process while the run starts (``KernelWarmup``); ``process`` calls
+    ``self._warmup.wait()`` before calling them."""
+
+    kernels: tuple[str, ...]
+
+    def start(self) -> None:
+        self._warmup = KernelWarmup(self.kernels)
+
+    def stop(self) -> None:
+        self._warmup.stop()

@@ -3,7 +3,7 @@ the PPF stages adds no second signature to any of its kernels (it would compile 
 
 import numpy as np
 
-from cells.recognition import batch, grid_icp, verify
+from cells.recognition import batch, grid_icp, ppf, verify
 from cells.recognition.warmup import KernelWarmup, cached
 
 
@@ -11,7 +11,8 @@ def test_a_run_calls_the_kernels_with_the_signatures_warm_up_compiles(tmp_path):
     from graphkit import RunContext, load_graph
     from graphkit.schedulers import SequentialScheduler
     from tests.conftest import REPO
-    kernels = batch.KERNELS + grid_icp.KERNELS + verify.KERNELS
+    kernels = batch.KERNELS + grid_icp.KERNELS + verify.KERNELS + ppf.KERNELS
+    ppf.warm_up()
     batch.warm_up()
     grid_icp.warm_up()
     verify.warm_up()
