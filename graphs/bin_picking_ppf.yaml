@@ -40,11 +40,11 @@ cells:
     params: {k: 30, radius: 0.015}  # smooth normals for the pair features, 1.5 cm
   poses:
     graph: ppf_poses.yaml  # the PPF stages (voting … selection), each a cell
-  score:
-    cell: PoseScore
-  write:
+  write:  # (declared before score: the detections are written first)
     cell: DetectionsJsonWriter
     params: {prefix: "detections/frame_"}  # one folder per output kind
+  score:
+    cell: PoseScore
   log:
     cell: JsonLinesWriter
     params: {file: scores.jsonl}  # recall and precision, a line per frame
