@@ -95,7 +95,7 @@ class _Helper:
             try:
                 self.process.stdin.write(name + "\n")
                 self.process.stdin.flush()
-            except OSError:  # the helper is gone: compiled on use
+            except (OSError, ValueError):  # the helper is gone: compiled on use
                 self.taken.discard(name)
                 self.done.add(name)
 
@@ -135,13 +135,13 @@ class _Helper:
             self.users -= 1
             if self.users:
                 return
-            busy = bool(self.taken)
-        if busy:
-            self.process.kill()
-        try:
-            self.process.stdin.close()
-        except OSError:
-            pass
+            self.queue.clear()  # nothing more is handed out
+            if self.taken:
+                self.process.kill()
+            try:
+                self.process.stdin.close()
+            except OSError:
+                pass
         self.process.wait()
         self.reader.join()
         self.process.stdout.close()

@@ -17,7 +17,8 @@ def test_a_run_calls_the_kernels_with_the_signatures_warm_up_compiles(tmp_path):
     grid_icp.warm_up()
     verify.warm_up()
     before = {k.py_func.__name__: list(k.signatures) for k in kernels}
-    assert all(len(s) == 1 for s in before.values())
+    assert all(before.values())  # each warm-up compiled its kernels (other tests may add
+    # signatures of their own to this process's kernels)
     graph = load_graph(REPO / "graphs" / "bin_picking_ppf.yaml",
                        overrides=["kinect.scenes=1", "poses/accept.method=score"])
     SequentialScheduler().run(graph, context=RunContext(tmp_path, graph.name))
@@ -33,3 +34,42 @@ def test_cached_kernels_start_no_helper():
     warmup.wait()  # nothing to wait for
     assert np.isfinite(grid_icp.icp_stages(np.eye(3), np.eye(3), np.eye(3), np.eye(4),
                                            (0.01,), 1)).all()
+
+
+def test_the_helper_compiles_ahead_and_a_waiting_cell_compiles_what_it_has_not_begun(
+        tmp_path, monkeypatch):
+    import os
+    import time
+
+    from cells.recognition import warmup
+    slow, other = tmp_path / "slow", tmp_path / "other"
+    monkeypatch.setenv("WARMUP_PROBE", str(slow))
+    monkeypatch.setenv("WARMUP_PROBE_DELAY", "1.0")
+    monkeypatch.setenv("WARMUP_PROBE_OTHER", str(other))
+    first = KernelWarmup(("tests.cells.recognition.warmup_probe",))
+    second = KernelWarmup(("tests.cells.recognition.warmup_probe_other",))
+    assert first.running and second.running
+    helper = warmup._helper
+    deadline = time.monotonic() + 30
+    while "tests.cells.recognition.warmup_probe" not in helper.taken:  # helper started
+        assert time.monotonic() < deadline
+        time.sleep(0.01)
+    second.wait()  # the helper is still on the slow one: compiled here, at once
+    assert other.read_text().split() == [str(os.getpid())]
+    first.wait()  # compiled by the helper, in another process
+    assert slow.read_text().split() not in ([], [str(os.getpid())])
+    first.stop()
+    assert helper.process.poll() is None  # the second cell still uses it
+    second.stop()
+    assert helper.process.poll() is not None and warmup._helper is None
+
+
+def test_a_cell_stopped_early_ends_the_helper(tmp_path, monkeypatch):
+    from cells.recognition import warmup
+    monkeypatch.setenv("WARMUP_PROBE", str(tmp_path / "slow"))
+    monkeypatch.setenv("WARMUP_PROBE_DELAY", "30")
+    cell = KernelWarmup(("tests.cells.recognition.warmup_probe",))
+    helper = warmup._helper
+    cell.stop()  # before the helper is done: killed, not waited for
+    assert helper.process.poll() is not None and warmup._helper is None
+    assert not (tmp_path / "slow").exists()
