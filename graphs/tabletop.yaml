@@ -6,8 +6,11 @@ doc: >
   parts into objects (objects.labels: a mug's inside and handle join its body),
   describes each object (centroid, upright box,
   best primitive) and recognizes it against upright models. Works on a half-resolution
-  image (stride 2) and writes full-resolution labels. Writes per frame an organized PCD
-  with a label field (0 nothing, 1 plane, 2.. objects) and a JSON list of objects.
+  image (stride 2) and writes full-resolution labels. An unorganized cloud (a camera's
+  back-projection with its missing points dropped, in any order) is scattered back into
+  its image first ('organize'), and its labels come back one per input point. Writes per
+  frame a PCD with a label field (0 nothing, 1 plane, 2.. objects; organized as the
+  input) and a JSON list of objects.
   With frames > 1 (--arg frames=N, and kinect.frames_per_scene=N on the simulator),
   'capture' fuses the last N frames of a view, registered by ICP, into the current one.
   Included by tabletop_eval.yaml, which scores the labels against the truth.
@@ -15,7 +18,7 @@ args:
   family: tabletop
   frames: 1
 outputs:
-  labels: full_labels.labels
+  labels: restore.labels
   truth: kinect.truth
   cloud: kinect.cloud
   plane: plane.plane
@@ -24,6 +27,8 @@ cells:
     cell: KinectSource
     params: {family: "${family}"}  # the scene family: --arg family=occlusion …
     discard: [truth]
+  organize:
+    cell: OrganizeCloud  # an unorganized cloud scattered into its camera's image
   capture:
     cell: AccumulateFrames
     params: {frames: "${frames}"}  # 1 (the default argument): each frame alone
@@ -57,6 +62,8 @@ cells:
     cell: DescribeObjects
   recognize:
     cell: RecognizeUpright
+  restore:
+    cell: RestoreLayout  # labels per input point for an unorganized cloud
   labelled:
     cell: AttachLabels
   write_labels:
@@ -66,16 +73,21 @@ cells:
     cell: ObjectsJsonWriter
     params: {prefix: "objects/frame_"}  # one folder per output kind
 connections:
-  - kinect.cloud -> capture.cloud
-  - capture.cloud -> [half.cloud, full_labels.cloud, labelled.cloud]
-  - kinect.frame -> plane.frame
+  - kinect.cloud -> [organize.cloud, restore.original]
+  - kinect.frame -> organize.frame
+  - organize.cloud -> capture.cloud
+  - organize.frame -> plane.frame
+  - organize.layout -> restore.layout
+  - capture.cloud -> [half.cloud, full_labels.cloud, restore.cloud]
   - half.cloud -> normals.cloud
   - normals.cloud -> [plane.cloud, prism.cloud, segment.cloud, objects.cloud, describe.cloud]
   - plane.plane -> [prism.plane, segment.plane, objects.plane, describe.plane]
   - prism.mask -> segment.mask
   - segment.labels -> objects.labels
   - objects.labels -> [full_labels.labels, describe.labels]
-  - full_labels.labels -> labelled.labels
+  - full_labels.labels -> restore.labels
+  - restore.labels -> labelled.labels
+  - restore.cloud -> labelled.cloud
   - describe.objects -> [recognize.objects, write_objects.objects]
   - recognize.detections -> write_objects.detections
   - labelled.cloud -> write_labels.cloud

@@ -5,13 +5,18 @@ mOSD (../shared/data/mosd, labels: 1–9 table, 20.. object parts, label // 10 =
 scored twice: per part (every label ≥ 20 its own object) and per object. The simulated
 scenes are ``--sim N`` table tops (seeds ``--seed`` …) scored against their ground truth.
 The graph runs through graphkit with ``kinect`` switched to the pcd / sim backend. Object
-labels are read from ``--labels CELL.PORT`` (default ``full_labels.labels``) and scored
+labels are read from ``--labels CELL.PORT`` (default ``restore.labels``: per input point) and scored
 against per-object and simulated truth; part labels from ``--part-labels`` (default
 ``segment.labels``, brought to full resolution by pixel replication) against mOSD's
 per-part truth. The same port may be given for both.
 
+``--unorganized`` also runs unorganized copies of the mOSD scenes (finite points shuffled,
+HEIGHT 1) through the same graph and scores them per input point.
+
 ``--json`` ends with one JSON object: ``F``, ``P``, ``R``, ``f75`` (mOSD per part), and
-``mosd_object``, ``sim`` (same keys), ``per_scene``, ``per_category``.
+``mosd_object``, ``sim`` (same keys), ``per_scene``, ``per_category``; with
+``--unorganized`` also ``unorganized`` (per part and per object) and ``unorganized_gap``
+(the largest drop of a scene's per-part F).
 """
 
 from __future__ import annotations
@@ -67,22 +72,56 @@ def _full_resolution(labels: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     return np.repeat(np.repeat(labels, sy, 0), sx, 1)[:shape[0], :shape[1]]
 
 
+def unorganized_copies(files: list[Path], folder: Path) -> list[Path]:
+    """Each PCD of ``files`` as an unorganized copy in ``folder``: its finite points (and
+    their colours and labels) shuffled (seeded by the file's place), HEIGHT 1."""
+    from cells.io.pcd import read_pcd, write_pcd
+    from cells.types import PointCloud
+    out = []
+    for n, f in enumerate(files):
+        flat = read_pcd(f).flat()
+        order = np.random.default_rng(n).permutation(np.flatnonzero(flat.valid_mask()))
+        copy = PointCloud(flat.points[order],
+                          None if flat.colors is None else flat.colors[order],
+                          labels=None if flat.labels is None else flat.labels[order])
+        out.append(write_pcd(folder / f.name, copy))
+    return out
+
+
 def eval_mosd(graph_file: Path, labels_port: str, part_port: str, folder: Path,
-              sets: list[str]) -> dict[str, Any]:
+              sets: list[str], unorganized: bool = False) -> dict[str, Any]:
+    """Scores of the graph on the mOSD scenes of ``folder``; with ``unorganized``, on
+    unorganized copies of them (``unorganized_copies``), the part labels carried to the
+    input points through ``organize.layout``."""
     files = sorted(folder.glob("learn*.pcd"), key=lambda p: int(p.stem[5:]))
     if not files:
         raise SystemExit(f"no learn*.pcd in {folder}")
+    with tempfile.TemporaryDirectory() as tmp:
+        return _eval_mosd(graph_file, labels_port, part_port,
+                          unorganized_copies(files, Path(tmp)) if unorganized else files,
+                          sets, unorganized)
+
+
+def _eval_mosd(graph_file: Path, labels_port: str, part_port: str, files: list[Path],
+               sets: list[str], unorganized: bool) -> dict[str, Any]:
     from cells.io.pcd import read_pcd
+    extra = tuple({part_port, *(("organize.layout",) if unorganized else ())} -
+                  {labels_port})
     collected = run_graph(graph_file, [*sets, "kinect.backend=pcd",
                                        "kinect.path=" + json.dumps([str(f) for f in files])],
-                          labels_port, (part_port,) if part_port != labels_port else ())
+                          labels_port, extra)
+    layouts = collected.get("organize.layout", [None] * len(files))
     part, obj, per_scene = [], [], {}
     by_cat: dict[str, list[Any]] = defaultdict(list)
-    for f, labels, parts in zip(files, collected[labels_port], collected[part_port]):
+    for f, labels, parts, layout in zip(files, collected[labels_port],
+                                        collected[part_port], layouts):
         truth = read_pcd(f)
         valid = truth.valid_mask()
         pred = np.where(labels >= 2, labels, 0)
-        parts = _full_resolution(parts, truth.shape)
+        if layout is not None:  # the part labels of the organized image, per input point
+            parts = layout.per_point(_full_resolution(parts, layout.shape))
+        else:
+            parts = _full_resolution(parts, truth.shape)
         sp = overlap_score(np.where(parts >= 2, parts, 0), mosd_objects(truth.labels, False),
                            valid)
         so = overlap_score(pred, mosd_objects(truth.labels, True), valid)
@@ -113,7 +152,7 @@ def eval_sim(graph_file: Path, labels_port: str, n: int, seed: int, sets: list[s
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--graph", type=Path, default=ROOT / "graphs" / "tabletop.yaml")
-    parser.add_argument("--labels", default="full_labels.labels",
+    parser.add_argument("--labels", default="restore.labels",
                         help="the output holding the object labels (cell.port)")
     parser.add_argument("--part-labels", default="segment.labels",
                         help="the output holding the part labels (cell.port)")
@@ -124,6 +163,9 @@ def main(argv: list[str] | None = None) -> int:
                         metavar="CELL.PARAM=V", help="override a param of the graph "
                         "(as graphkit run --set); repeatable")
     parser.add_argument("--no-mosd", action="store_true", help="simulated scenes only")
+    parser.add_argument("--unorganized", action="store_true", help="also score unorganized "
+                        "copies of the mOSD scenes (points shuffled, HEIGHT 1; keys "
+                        "unorganized and unorganized_gap)")
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--results", action="store_true", help="also write the JSON "
                         "result, stamped, to docs/results/ (the figures the docs cite)")
@@ -147,6 +189,17 @@ def main(argv: list[str] | None = None) -> int:
     out = dict(mosd["part"] or {})
     out.update({"mosd_object": mosd["object"], "sim": sim,
                 "per_scene": mosd["per_scene"], "per_category": mosd["per_category"]})
+    if opts.unorganized and not opts.no_mosd:
+        flat = eval_mosd(opts.graph, opts.labels, opts.part_labels, opts.mosd, opts.sets,
+                         unorganized=True)
+        gaps = {name: round(s["part"]["F"] - flat["per_scene"][name]["part"]["F"], 4)
+                for name, s in mosd["per_scene"].items()}
+        out["unorganized"] = {"part": flat["part"], "object": flat["object"],
+                              "per_scene_gap": gaps}
+        out["unorganized_gap"] = max(gaps.values())
+        print(f"unorganized copies: F {flat['part']['F']:.3f} per part, "
+              f"{flat['object']['F']:.3f} per object; the largest per-scene F drop "
+              f"{out['unorganized_gap']:.4f}")
     if opts.json:
         print(json.dumps(out))
     if opts.results:
