@@ -15,6 +15,9 @@ cells:
   kinect:
     cell: KinectSource
     params: {family: bin}  # simulated bins of the simulator's parts by default
+  organize:
+    cell: OrganizeCloud  # an unorganized cloud scattered into its camera's image
+    discard: [layout]  # detections, not labels: nothing to give back per point
   library:
     cell: ModelLibrary
     params: {db: "${models}"}  # --arg models=M.sqlite for your own parts
@@ -49,8 +52,10 @@ cells:
     cell: JsonLinesWriter
     params: {file: scores.jsonl}  # recall and precision, a line per frame
 connections:
-  - kinect.cloud -> floor.cloud
-  - kinect.frame -> [floor.frame, poses.frame]
+  - kinect.cloud -> organize.cloud
+  - kinect.frame -> organize.frame
+  - organize.cloud -> floor.cloud
+  - organize.frame -> [floor.frame, poses.frame]
   - floor.cloud -> voxel.cloud
   - voxel.cloud -> clean.cloud
   - clean.cloud -> normals.cloud

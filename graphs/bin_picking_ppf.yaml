@@ -15,6 +15,9 @@ cells:
   kinect:
     cell: KinectSource
     params: {family: bin}  # simulated bins of the simulator's parts by default
+  organize:
+    cell: OrganizeCloud  # an unorganized cloud scattered into its camera's image
+    discard: [layout]  # detections, not labels: nothing to give back per point
   library:
     cell: ModelLibrary
     params: {db: "${models}"}  # --arg models=M.sqlite for your own parts
@@ -49,8 +52,10 @@ cells:
     cell: JsonLinesWriter
     params: {file: scores.jsonl}  # recall and precision, a line per frame
 connections:
-  - kinect.cloud -> [bin.cloud, crop.cloud]
-  - kinect.frame -> bin.frame
+  - kinect.cloud -> organize.cloud
+  - kinect.frame -> organize.frame
+  - organize.cloud -> [bin.cloud, crop.cloud]
+  - organize.frame -> bin.frame
   - bin.frame -> [crop.frame, floor.frame, poses.frame]
   - bin.box -> crop.box
   - crop.cloud -> floor.cloud

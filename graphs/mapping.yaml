@@ -18,6 +18,9 @@ cells:
     cell: KinectSource
     params: {family: office_tour, scenes: 1, frames_per_scene: 50}  # one 50-frame tour
     discard: [truth]
+  organize:
+    cell: OrganizeCloud  # an unorganized cloud scattered into its camera's image
+    discard: [layout]  # no labels to give back per input point
   smooth:
     cell: DepthSmoothing
   register:
@@ -30,7 +33,9 @@ cells:
     cell: JsonLinesWriter
     params: {file: poses.jsonl}  # the registered poses, a line per frame
 connections:
-  - kinect.cloud -> smooth.cloud
+  - kinect.cloud -> organize.cloud
+  - kinect.frame -> organize.frame
+  - organize.cloud -> smooth.cloud
   - smooth.cloud -> [register.cloud, octomap.cloud]
-  - kinect.frame -> register.frame
+  - organize.frame -> register.frame
   - register.pose -> [octomap.pose, log_poses.value]

@@ -1,7 +1,8 @@
 graph: occlusion_repair
 doc: >
   Occlusion repair, first version. Objects on the table segmented by the table-top
-  pipeline (tabletop.yaml, included as 'tabletop', on simulated occlusion scenes); each
+  pipeline (tabletop.yaml, included as 'tabletop', on simulated occlusion scenes; an
+  unorganized cloud is scattered back into its camera's image there); each
   object's boundary pixels classified in the organized frame as true contour, occluded by
   a nearer surface, or missing data (missing regions grown across to what lies beyond);
   each object completed with an upright primitive (box, cylinder, sphere) standing on the
@@ -33,13 +34,13 @@ cells:
     cell: JsonLinesWriter
     params: {file: boundaries.jsonl}  # the boundary counts, a line per frame
 connections:
-  - tabletop.cloud -> [classify.cloud, complete.cloud, write.cloud]
-  - tabletop.labels -> [classify.labels, complete.labels, write.labels]
+  - tabletop.organized -> [classify.cloud, complete.cloud, write.cloud]
+  - tabletop.image_labels -> [classify.labels, complete.labels, write.labels]
   - tabletop.plane -> complete.plane
   - classify.summary -> [complete.boundaries, log.value]
   - classify.boundaries -> complete.classes
   - complete.completions -> [write.completions, mesh.completions]
-  - tabletop.cloud -> mesh.cloud
-  - tabletop.labels -> mesh.labels
+  - tabletop.organized -> mesh.cloud
+  - tabletop.image_labels -> mesh.labels
   - mesh.meshes -> write.meshes
   - complete.report -> write.report

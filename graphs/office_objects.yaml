@@ -6,7 +6,7 @@ doc: >
   the rest split into parts (planar regions, vertical sticks, horizontal strips, blobs),
   each described against gravity; the part graph matched against the table, chair and
   shelf patterns (--set recognize.patterns=FILE for your own). Works on a half-resolution
-  image. Writes per frame a JSON list of objects with class, score, parts and box.
+  image (an unorganized cloud is scattered back into its camera's image first). Writes per frame a JSON list of objects with class, score, parts and box.
 outputs:
   objects: recognize.objects
   parts: parts.parts
@@ -16,6 +16,9 @@ cells:
     cell: KinectSource
     params: {family: office}  # simulated office scenes by default
     discard: [truth]
+  organize:
+    cell: OrganizeCloud  # an unorganized cloud scattered into its camera's image
+    discard: [layout]  # no labels to give back per input point
   half:
     cell: OrganizedDownsample  # stride 2: furniture needs no full resolution
   smooth:
@@ -32,8 +35,10 @@ cells:
     cell: ObjectsJsonWriter
     params: {prefix: "objects/frame_"}  # one folder per output kind
 connections:
-  - kinect.cloud -> half.cloud
-  - kinect.frame -> structure.frame
+  - kinect.cloud -> organize.cloud
+  - kinect.frame -> organize.frame
+  - organize.cloud -> half.cloud
+  - organize.frame -> structure.frame
   - half.cloud -> smooth.cloud
   - smooth.cloud -> [planes.cloud, structure.cloud, parts.cloud]
   - planes.planes -> [structure.planes, parts.planes]

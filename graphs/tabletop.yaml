@@ -19,6 +19,8 @@ args:
   frames: 1
 outputs:
   labels: restore.labels
+  image_labels: full_labels.labels  # the labels of the organized image, as 'organized'
+  organized: organize.cloud  # the input, organized
   truth: kinect.truth
   cloud: kinect.cloud
   plane: plane.plane

@@ -43,7 +43,7 @@ def test_cell_types_round_trip(tmp_path):
 
 def test_tabletop_back_end_replays_to_the_same_labels(tmp_path):
     graph = load_graph(REPO / "graphs" / "tabletop.yaml", overrides=["kinect.scenes=3"])
-    taps = ["normals.cloud", "plane.plane", "prism.mask", "kinect.cloud"]
+    taps = ["normals.cloud", "plane.plane", "prism.mask", "kinect.cloud", "kinect.frame"]
     recorder = TapRecorder(graph, taps, tmp_path / "full" / "taps")
     SequentialScheduler(observers=[recorder]).run(graph, context=RunContext(tmp_path / "full"))
     replayed = replay_graph(graph, {t: tmp_path / "full" / "taps" / t for t in taps})
