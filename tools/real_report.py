@@ -7,7 +7,7 @@
 For each organized real scene (the mOSD table tops and PCL's Kinect scenes of
 ``../shared/data``, or the PCD files given) it writes ``NAME.png``: the colour image
 with the table-top labels laid over it (the support plane grey, each object its own
-colour, its recognized model and primitive written at its centroid), beside the
+colour, its recognized model and best primitive written at its centroid), beside the
 office graph's furniture (each recognized piece's parts coloured by class, its class
 and score at its centre). Nothing here is tuned: the graphs run with their defaults,
 so the pictures show what a user gets on data the code never saw. ``--json`` prints one
@@ -86,7 +86,7 @@ def draw(path: Path, cloud: Any, labels: np.ndarray, objects: list, detections: 
     over = base.copy()
     colours = label_colours(int(labels.max()) + 1)
     plane = labels == 1
-    over[plane] = 0.5 * over[plane] + 0.5 * 0.6
+    over[plane] = 0.5 * over[plane] + 0.5 * np.array([0.55, 0.6, 0.75])
     obj = labels >= 2
     over[obj] = 0.35 * over[obj] + 0.65 * colours[labels[obj]]
     axes[0].imshow(np.clip(over, 0, 1))
@@ -120,8 +120,14 @@ def draw(path: Path, cloud: Any, labels: np.ndarray, objects: list, detections: 
         ax.set_axis_off()
     fig.suptitle(path.stem, fontsize=9)
     fig.tight_layout()
-    fig.savefig(path)
+    import io
+
+    from PIL import Image
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png")
     plt.close(fig)
+    # a palette of 96 colours: a fifth of the bytes, the same picture to the eye
+    Image.open(buffer).convert("RGB").quantize(96).save(path, optimize=True)
 
 
 def main(argv: list[str] | None = None) -> int:
