@@ -8,9 +8,11 @@ doc: >
   each object completed with an upright primitive (box, cylinder, sphere) standing on the
   support plane, kept only where the depth image does not contradict it (nothing is added
   where the sensor saw through) and only behind the object's occluded and missing
-  boundaries and its own far side (nothing behind a true contour); each object's points and completion meshed (marching
-  cubes on the MLS surface; --set mesh.method=poisson or ball_pivoting), holes found as
-  boundary loops, those up to 100 edges filled and faired. Writes per frame per object a
+  boundaries and its own far side (nothing behind a true contour); each object's points
+  and completion meshed (ball pivoting; --set mesh.method=poisson or marching_cubes), the
+  mesh made valid (finite, no degenerate or duplicate triangles, no surface its points do
+  not support, oriented), holes found as boundary loops, those up to 100 edges filled
+  and faired. Writes per frame per object a
   PLY of its points (the added ones red) and of its mesh, a JSON report (prior, area
   added, boundary pixels per class, holes), and boundaries.jsonl.
 args:

@@ -23,7 +23,10 @@ classification), ``graph_ms_per_frame`` (median and max) and
 ``false_fill_area`` (m² of added surface farther than 1 cm from the true one) and
 ``behind_contours_area`` (m² of added surface that projects, in the image, beyond the
 object's own pixels and the regions behind its truly occluded or missing boundaries: fill
-behind true contours). ``--unrestricted`` completes behind every boundary, to compare.
+behind true contours); ``chamfer_after_mesh``, ``fscore_before``, ``fscore_after_mesh``
+(the objects' meshes as the graph writes them, or their points where no valid mesh
+comes), ``worse_share`` (objects whose mesh is farther from the truth than their visible
+points) and ``by_kind`` (per object category). ``--unrestricted`` completes behind every boundary, to compare.
 
 Completion (``cells/occlusion/completion.py``) on the same scenes: each object's measured
 points (true mask), before and after adding its shape-prior completion, against samples
@@ -110,12 +113,14 @@ def chamfer(pred: np.ndarray, true: np.ndarray, at: float = 0.005) -> tuple[floa
 
 def evaluate_completion(scenes: int, seed: int, hidden: float = 0.2,
                         restrict: bool = True, repair: str = "prior",
-                        method: str = "learned") -> dict[str, Any]:
+                        method: str = "learned", mesh: dict[str, Any] | None = None
+                        ) -> dict[str, Any]:
     """Chamfer and F-score (5 mm) of each object's points before and after completion
     against its true complete surface, on simulated occlusion scenes. ``restrict``: as
     the graph, complete only behind the boundaries classified occluded or missing.
     ``repair``: ``prior`` (CompleteObjects), or the study's baselines ``convex_hull``
-    (ConvexHullCompletion) and ``none`` (NoCompletion: the measured points alone)."""
+    (ConvexHullCompletion) and ``none`` (NoCompletion: the measured points alone).
+    ``mesh``: MeshObjects params other than the graph's, for the meshes scored."""
     from scipy.spatial import cKDTree
 
     from cells.features.normals import OrganizedNormals
@@ -131,6 +136,8 @@ def evaluate_completion(scenes: int, seed: int, hidden: float = 0.2,
     from cells.sim.kinect_model import KinectNoise
     from cells.sim.render import SceneRenderer
     from cells.types import Intrinsics
+    from cells.occlusion.meshing import MeshObjects, mesh_points
+    mesh_params = MeshObjects.Params(**(mesh or {}))  # the graph's meshing, or as asked
     classify = classifier(method)
     rows, false_area, behind_area, ms = [], 0.0, 0.0, []
     for k in range(scenes):
@@ -164,7 +171,12 @@ def evaluate_completion(scenes: int, seed: int, hidden: float = 0.2,
                     np.float64), float(plane.offset), allowed=allowed, camera=camera)
             ms.append((time.perf_counter() - t0) * 1e3)
             before = chamfer(pts, true)
-            after = chamfer(np.concatenate([pts, done.added]), true)
+            completed = np.concatenate([pts, done.added])
+            after = chamfer(completed, true)
+            # the product: the object's mesh as the graph writes it (its points when no
+            # valid mesh comes of them)
+            made, _ = mesh_points(completed, mesh_params)
+            after_mesh = chamfer(_mesh_samples(made[0]) if made else completed, true)
             wrong = 0.0
             if len(done.added):
                 d, _ = cKDTree(true).query(done.added)
@@ -185,18 +197,42 @@ def evaluate_completion(scenes: int, seed: int, hidden: float = 0.2,
                          "visible_fraction": obj.visible_fraction,
                          "primitive": done.primitive, "chamfer_before": before[0],
                          "chamfer_after": after[0], "f5_before": before[1],
-                         "f5_after": after[1], "added_area": done.added_area,
+                         "f5_after": after[1], "chamfer_after_mesh": after_mesh[0],
+                         "f5_after_mesh": after_mesh[1], "meshed": made is not None,
+                         "added_area": done.added_area,
                          "false_fill_area": wrong, "behind_contours_area": behind})
     hid = [r for r in rows if r["visible_fraction"] <= 1 - hidden]
     cb = float(np.mean([r["chamfer_before"] for r in hid])) if hid else float("nan")
     ca = float(np.mean([r["chamfer_after"] for r in hid])) if hid else float("nan")
+    def mean(key: str, of: list[dict] = hid) -> float | None:
+        return float(np.mean([r[key] for r in of])) if of else None
+
+    by_kind = {}
+    for kind in sorted({r["category"] for r in hid}):
+        of = [r for r in hid if r["category"] == kind]
+        by_kind[kind] = {"objects": len(of), **{k: mean(k, of) for k in (
+            "chamfer_before", "chamfer_after", "chamfer_after_mesh", "f5_before",
+            "f5_after_mesh")}}
     return {"objects": len(rows), "hidden_objects": len(hid), "chamfer_before": cb,
             "chamfer_after": ca, "reduction": 1 - ca / cb if hid else float("nan"),
+            "chamfer_after_mesh": mean("chamfer_after_mesh"),
+            "fscore_before": mean("f5_before"), "fscore_after_mesh": mean("f5_after_mesh"),
+            "worse_share": float(np.mean([r["chamfer_after_mesh"] > r["chamfer_before"]
+                                          for r in hid])) if hid else None,
+            "meshed_share": float(np.mean([r["meshed"] for r in hid])) if hid else None,
+            "by_kind": by_kind,
             "f5_before": float(np.mean([r["f5_before"] for r in hid])) if hid else None,
             "f5_after": float(np.mean([r["f5_after"] for r in hid])) if hid else None,
             "false_fill_area": false_area, "behind_contours_area": behind_area,
             "ms_per_object": float(np.median(ms))
             if ms else None, "rows": rows}
+
+
+def _mesh_samples(mesh: Any, n: int = 20000) -> np.ndarray:
+    """(n, 3) uniform samples of a mesh's surface (its own frame)."""
+    from cells.o3d import open3d as o3d
+    o3d.utility.random.seed(0)
+    return np.asarray(mesh.to_open3d().sample_points_uniformly(n).points)
 
 
 def _surface_samples(mesh: Any, pose: np.ndarray, n: int = 20000) -> np.ndarray:
@@ -273,6 +309,25 @@ def evaluate_mosd(files: list[Path], method: str = "learned") -> dict[str, float
     return {"P": p, "R": r, "scenes": len(files), "true_occluded_pixels": tp + fn}
 
 
+def mesh_settings(pairs: list[str], parser: argparse.ArgumentParser) -> dict[str, Any]:
+    """``--mesh PARAM=V`` pairs as MeshObjects params (values read as YAML), checked."""
+    import pydantic
+    import yaml
+
+    from cells.occlusion.meshing import MeshObjects
+    out = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        if not sep:
+            parser.error(f"--mesh {pair}: expected PARAM=VALUE")
+        out[key] = yaml.safe_load(value)
+    try:
+        MeshObjects.Params(**out)
+    except pydantic.ValidationError as err:
+        parser.error(f"--mesh: {err.errors()[0]['loc'][0]}: {err.errors()[0]['msg']}")
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenes", type=int, default=30)
@@ -290,6 +345,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="the boundary classifier (ClassifyBoundaries' method)")
     parser.add_argument("--graph-frames", type=int, default=10,
                         help="simulated frames the whole graph is timed on (0: not timed)")
+    parser.add_argument("--mesh", action="append", default=[], metavar="PARAM=V",
+                        help="a MeshObjects param for the meshes scored (method=poisson, "
+                        "max_gap_spacings=2); repeatable")
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--results", action="store_true", help="also write the JSON "
                         "result, stamped, to docs/results/ (the figures the docs cite)")
@@ -300,7 +358,7 @@ def main(argv: list[str] | None = None) -> int:
     mosd = evaluate_mosd([p for p in opts.mosd if p.exists()], opts.classifier)
     comp = evaluate_completion(opts.scenes, opts.seed, restrict=not opts.unrestricted,
                                method=opts.classifier,
-                               repair=opts.repair)
+                               repair=opts.repair, mesh=mesh_settings(opts.mesh, parser))
     holes = hole_fill_timing()
     graph_ms = graph_frame_times(opts.graph_frames, opts.classifier) if opts.graph_frames else []
     graph_stats = ({"median": float(np.median(graph_ms)), "max": float(np.max(graph_ms)),
@@ -318,6 +376,14 @@ def main(argv: list[str] | None = None) -> int:
           f"F@5mm {comp['f5_before']:.3f} → {comp['f5_after']:.3f}; false fill "
           f"{1e4 * comp['false_fill_area']:.1f} cm² (farther than 1 cm from the truth), "
           f"{1e4 * comp['behind_contours_area']:.1f} cm² of it seen behind true contours")
+    print(f"  the meshes written (the points where no valid mesh came): Chamfer "
+          f"{1000 * comp['chamfer_after_mesh']:.1f} mm, F@5mm {comp['fscore_after_mesh']:.3f}; "
+          f"{100 * comp['worse_share']:.0f}% of the objects worse than their visible points, "
+          f"{100 * comp['meshed_share']:.0f}% meshed")
+    for kind, k in comp["by_kind"].items():
+        print(f"  {kind:10s} ({k['objects']}): Chamfer {1000 * k['chamfer_before']:.1f} → "
+              f"points {1000 * k['chamfer_after']:.1f}, mesh "
+              f"{1000 * k['chamfer_after_mesh']:.1f} mm")
     print("hole filling and fairing, median ms by hole size (edges): " + ", ".join(
         f"{n}: {ms_:.1f}" for n, ms_ in holes.items()))
     if graph_stats:
@@ -328,6 +394,10 @@ def main(argv: list[str] | None = None) -> int:
            "boundary_f": {k: v["F"] for k, v in sim.items()}, "classifier": opts.classifier,
            "boundary": sim, "mosd_occluded": mosd, "ms_per_frame": ms,
            "chamfer_before": comp["chamfer_before"], "chamfer_after": comp["chamfer_after"],
+           "chamfer_after_mesh": comp["chamfer_after_mesh"],
+           "fscore_before": comp["fscore_before"],
+           "fscore_after_mesh": comp["fscore_after_mesh"],
+           "worse_share": comp["worse_share"], "by_kind": comp["by_kind"],
            "false_fill_area": comp["false_fill_area"],
            "behind_contours_area": comp["behind_contours_area"],
            "completion": {k: v for k, v in comp.items() if k != "rows"},

@@ -54,3 +54,58 @@ def test_every_method_meshes_an_object(method):
     v = out[0].mesh.vertices
     assert np.median(np.abs(np.linalg.norm(v - [0, 0, 1.0], axis=1) - 0.05)) < 0.01
     assert out[0].as_dict()["label"] == 2
+
+
+def _sphere(resolution: int = 10) -> tuple[Mesh, np.ndarray]:
+    """A closed sphere mesh (5 cm) and its vertices as the points it was built from."""
+    m = o3d.geometry.TriangleMesh.create_sphere(0.05, resolution=resolution)
+    v, f = np.asarray(m.vertices), np.asarray(m.triangles)
+    return Mesh(v, f), v.copy()
+
+
+def test_a_valid_mesh_loses_nan_vertices_degenerate_and_duplicate_triangles():
+    from cells.occlusion.meshing import valid_mesh
+    mesh, points = _sphere()
+    v = np.vstack([mesh.vertices, [[np.nan, 0.0, 0.0]]])
+    bad = np.array([[len(v) - 1, 0, 1],  # a NaN vertex
+                    [0, 0, 1],  # degenerate: a repeated vertex
+                    mesh.triangles[0], mesh.triangles[0]])  # duplicates
+    out = valid_mesh(Mesh(v, np.vstack([mesh.triangles, bad])), points, 0.01)
+    assert np.isfinite(out.vertices).all()
+    tri = np.sort(out.triangles, axis=1)
+    assert len(np.unique(tri, axis=0)) == len(tri) == len(mesh.triangles)
+    assert (np.ptp(out.triangles, axis=1) > 0).all()
+
+
+def test_a_valid_mesh_keeps_no_surface_its_points_do_not_support():
+    from cells.occlusion.meshing import valid_mesh
+    mesh, points = _sphere(20)
+    lower = points[points[:, 2] < 0]  # the points saw the lower half only
+    out = valid_mesh(mesh, lower, 0.005)
+    assert out.vertices[:, 2].max() < 0.005 + 1e-9
+    assert valid_mesh(mesh, points[:3], 0.001) is None  # nothing left: no mesh
+
+
+def test_a_closed_valid_mesh_faces_outwards_consistently():
+    from cells.occlusion.meshing import valid_mesh
+    mesh, points = _sphere()
+    tri = mesh.triangles.copy()
+    tri[::3] = tri[::3, ::-1]  # a third of the triangles flipped
+    out = valid_mesh(Mesh(mesh.vertices, tri), points, 0.01)
+    v, t = out.vertices, out.triangles
+    normal = np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]])
+    centre = v[t].mean(axis=1)
+    assert (np.einsum("ij,ij->i", normal, centre) > 0).all()  # all outwards
+
+
+def test_an_object_too_small_or_flat_to_mesh_is_left_without_a_mesh():
+    from cells.types import PointCloud
+    h = w = 30
+    cloud = np.full((h, w, 3), np.nan, np.float32)
+    line = np.column_stack([np.linspace(0, 0.1, 200), np.zeros(200), np.ones(200)])
+    cloud.reshape(-1, 3)[:200] = line  # collinear points: no surface
+    labels = np.zeros((h, w), np.int64)
+    labels.reshape(-1)[:200] = 2
+    with pytest.warns(UserWarning, match="its points are written without a mesh"):
+        out = MeshObjects().process(PointCloud(cloud), labels, None)["meshes"]
+    assert out == []
