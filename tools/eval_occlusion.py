@@ -131,12 +131,12 @@ def evaluate_completion(scenes: int, seed: int, hidden: float = 0.2,
         hidden_region,
         observe_samples,
     )
+    from cells.occlusion.meshing import MeshObjects, mesh_points
     from cells.segmentation.cells import SupportPlane
     from cells.sim.families import make_scene
     from cells.sim.kinect_model import KinectNoise
     from cells.sim.render import SceneRenderer
     from cells.types import Intrinsics
-    from cells.occlusion.meshing import MeshObjects, mesh_points
     mesh_params = MeshObjects.Params(**(mesh or {}))  # the graph's meshing, or as asked
     classify = classifier(method)
     rows, false_area, behind_area, ms = [], 0.0, 0.0, []

@@ -73,11 +73,10 @@ class AcceptPoses(Cell):
 def _import_tree_readers() -> None:
     """Import what reading and evaluating the trees takes (a failed import fails again,
     located, where the trees are read)."""
-    try:
+    import contextlib
+    with contextlib.suppress(Exception):  # (reported by the import in for_database)
         import sklearn.ensemble  # noqa: F401
         import skops.io  # noqa: F401
-    except Exception:  # noqa: BLE001 - reported by the import in for_database
-        pass
 
 
 class SelectPoses(Cell):

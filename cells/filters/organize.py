@@ -140,7 +140,7 @@ def _centred(index: np.ndarray, centre: float) -> tuple[np.ndarray, float, int]:
     every other pixel."""
     top = int(index.max())
     offset = max(int(np.ceil(top - 2 * centre - 1e-6)), 0)
-    size = max(int(round(2 * (centre + offset))) + 1, top + offset + 1)
+    size = max(round(2 * (centre + offset)) + 1, top + offset + 1)
     return index + offset, centre + offset, size
 
 

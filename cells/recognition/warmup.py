@@ -22,6 +22,7 @@ use as without it.
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import subprocess
 import sys
@@ -154,10 +155,8 @@ _helper: _Helper | None = None  # while some cell's KernelWarmup uses it
 def _warm_up(module: str) -> None:
     """Compile ``module``'s kernels here (as the helper would: a failure only means they
     compile on use)."""
-    try:
+    with contextlib.suppress(Exception):  # (compiled on use instead)
         importlib.import_module(module).warm_up()
-    except Exception:  # noqa: BLE001 - compiled on use instead
-        pass
 
 
 class KernelWarmup:

@@ -57,7 +57,7 @@ def test_the_lattice_of_a_synthetic_camera_with_missing_columns():
     f, c = 571.3, 300.25
     u = np.array([0, 1, 2, 5, 6, 9, 40, 41, 42] * 20)  # columns missing between
     t = (u - c) / f
-    spacing, origin, index = fit_lattice(t.astype(np.float32).astype(np.float64))
+    spacing, _, index = fit_lattice(t.astype(np.float32).astype(np.float64))
     assert spacing == pytest.approx(1 / f, rel=1e-5)
     assert np.array_equal(index, u)
     assert fit_lattice(np.random.default_rng(0).uniform(-0.5, 0.5, 500)) is None
