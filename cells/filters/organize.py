@@ -29,6 +29,7 @@ MIN_ON_LATTICE = 0.995  # share of the points that must lie on the lattice
 VIRTUAL_FOCAL = 580.0  # px: the Kinect v1's, for a cloud that is no camera's image
 VIRTUAL_SIZE = (480, 640)  # rows, cols of that virtual camera
 SHARED_DEPTH = 0.01  # m: a point behind another on one pixel takes its label within this
+MAX_SIDE = 4096  # px: a fitted image larger than this is no camera's (a quantized cloud)
 
 
 @dataclass(frozen=True)
@@ -36,13 +37,14 @@ class CloudLayout:
     """Where the points of an unorganized input cloud sit in the organized image made
     of them: ``pixel`` (N,) the flat pixel of input point n (−1: not finite, or behind
     another point by more than ``SHARED_DEPTH``), ``shape`` (rows, cols), the camera,
-    and whether the cloud was a camera's back-projection (``exact``: every finite point
-    on its own pixel) or projected into a virtual camera."""
+    whether the camera was fitted from the points (``fitted``) or is the virtual one, and
+    whether every finite point has a pixel of its own (``exact``: a back-projection)."""
 
     pixel: np.ndarray
     shape: tuple[int, int]
     intrinsics: Intrinsics
     exact: bool
+    fitted: bool = True  # the camera fitted from the points (else the virtual one)
 
     def per_point(self, image: np.ndarray, fill: int = 0) -> np.ndarray:
         """(N,) the values of ``image`` (rows, cols) at each input point's pixel, in input
@@ -95,9 +97,13 @@ def organize(cloud: PointCloud) -> tuple[PointCloud, CloudLayout] | None:
         return None
     p = pts[idx]
     fit_u, fit_v = fit_lattice(p[:, 0] / p[:, 2]), fit_lattice(p[:, 1] / p[:, 2])
-    if fit_u is not None and fit_v is not None:
+    fitted = (fit_u is not None and fit_v is not None and
+              max(fit_u[2].max(), fit_v[2].max()) < MAX_SIDE)
+    if fitted:
         (au, bu, u), (av, bv, v) = fit_u, fit_v
         (u, cx, cols), (v, cy, rows) = _centred(u, -bu / au), _centred(v, -bv / av)
+        fitted = max(rows, cols) <= MAX_SIDE
+    if fitted:
         shape = (rows, cols)
         intr = Intrinsics(cols, rows, 1 / au, 1 / av, cx, cy)
         flat = v * cols + u
@@ -130,7 +136,7 @@ def organize(cloud: PointCloud) -> tuple[PointCloud, CloudLayout] | None:
     pixel = np.full(len(pts), -1, np.int64)
     pixel[idx[keep]] = flat[keep]
     return (PointCloud(image, colors),
-            CloudLayout(pixel, shape, intr, bool(exact)))
+            CloudLayout(pixel, shape, intr, bool(exact), bool(fitted)))
 
 
 def _centred(index: np.ndarray, centre: float) -> tuple[np.ndarray, float, int]:
@@ -179,10 +185,13 @@ class OrganizeCloud(Cell):
                                  Intrinsics.kinect_v1(), False)
             return {"cloud": empty, "frame": None, "layout": layout}
         organized, layout = made
-        if not layout.exact:
+        if not layout.fitted:
             self.warn("an unorganized cloud that is no single camera's image (its points "
                       "fall on no pixel lattice): projected into a virtual Kinect camera "
                       "at its origin; points hidden there take their pixel's label")
+        elif not layout.exact:
+            self.warn("an unorganized cloud with several points on some pixels of its "
+                      "camera (frames fused?): points behind another take its label")
         pose = frame.pose if frame is not None else None
         depth = frame_of(organized, layout.intrinsics)
         if pose is not None:

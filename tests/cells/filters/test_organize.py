@@ -21,7 +21,7 @@ def test_a_real_kinect_frame_shuffled_comes_back_to_its_own_pixels(data_dir):
     cloud = read_pcd(data_dir / "mosd" / "learn0.pcd")
     shuffled, pixel = _shuffled(cloud)
     organized, layout = organize(shuffled)
-    assert layout.exact and layout.shape == cloud.shape
+    assert layout.fitted and layout.exact and layout.shape == cloud.shape
     assert np.array_equal(layout.pixel, pixel)  # each point on the pixel it came from
     k = Intrinsics.from_cloud(cloud.points)
     assert layout.intrinsics.fx == pytest.approx(k.fx, abs=0.01)
@@ -68,7 +68,7 @@ def test_a_cloud_no_camera_fits_is_projected_into_a_virtual_one_with_a_warning()
     merged = PointCloud(rng.uniform([-0.3, -0.2, 0.8], [0.3, 0.2, 1.2], (2000, 3)))
     with pytest.warns(UserWarning, match="no single camera's image"):
         out = OrganizeCloud().process(cloud=merged, frame=None)
-    assert out["layout"] is not None and not out["layout"].exact
+    assert out["layout"] is not None and not out["layout"].fitted
     assert (out["layout"].pixel >= 0).mean() > 0.5
 
 
@@ -83,3 +83,13 @@ def test_clouds_no_camera_fits_give_a_warning_and_empty_labels(points):
                                    cloud=out["cloud"], original=cloud,
                                    layout=out["layout"])
     assert back["labels"].shape == (len(points),) and not back["labels"].any()
+
+
+def test_a_quantized_cloud_whose_lattice_would_make_a_huge_image_gets_the_virtual_camera():
+    # x/z and y/z on a lattice 2e-5 apart over a span of 1: 50,000 pixels a side
+    k = np.array([0, 1, 2, 3, 50_000]) * 2e-5
+    u, v = np.meshgrid(k, k)
+    t = np.stack([u.ravel() - 0.5, v.ravel() - 0.5, np.ones(u.size)], -1)
+    with pytest.warns(UserWarning, match="virtual Kinect camera"):
+        out = OrganizeCloud().process(cloud=PointCloud(t), frame=None)
+    assert out["cloud"].shape == (480, 640)
