@@ -1,9 +1,12 @@
-"""Seeded procedural scene families: tabletop, bin, occlusion, office.
+"""Seeded procedural scene families: tabletop, bin, occlusion, occlusion_wide, office.
 
 Each generator takes a seed and returns a :class:`~cells.sim.scene.Scene`; the same seed
 always gives the same scene. Camera placements follow the use cases: a robot head at 1.30 m
 or 0.70 m looking at a table 0.8–1.3 m away; a TurtleBot-height Kinect (≈0.45 m) in an
-office; a bin camera facing down from 1.0–1.2 m.
+office; a bin camera facing down from 1.0–1.2 m. ``occlusion_wide`` is for evaluation
+only (no choice is made on it): targets of shapes the occlusion family has not
+(composites, stepped blocks, L shapes, objects lying on their side, rounded ones), seen
+from 0.6–1.6 m above the table at a pitch of 25–70°.
 """
 
 from __future__ import annotations
@@ -202,6 +205,111 @@ def occlusion(seed: int) -> Scene:
         objs.append(_obj(f"occluder{i}", occ_parts, pose, _color(rng), model=occ_model,
                          category=occ_cat))
     return Scene(family="occlusion", seed=seed, camera=camera, objects=objs)
+
+
+def _lying(part: Part, radius: float) -> Part:
+    """A cylinder part laid on its side (axis along x), resting on z = 0."""
+    offset = np.array([[0.0, 0, 1, 0], [0, 1, 0, 0], [-1, 0, 0, radius], [0, 0, 0, 1]])
+    return Part(kind=part.kind, size=part.size, offset=offset.tolist())
+
+
+WIDE_KINDS = ("composite", "stepped", "l_shape", "lying_cylinder", "lying_box", "sphere",
+              "bottle", "box", "cylinder")
+
+
+def _wide_object(rng: np.random.Generator) -> tuple[list[Part], float, str]:
+    """Parts (bottom at z = 0), footprint radius and kind of an ``occlusion_wide``
+    target: one object however many parts."""
+    kind = str(rng.choice(WIDE_KINDS))
+    if kind == "composite":  # a box with a cylinder standing on it
+        sx, sy, sz = rng.uniform(0.08, 0.16), rng.uniform(0.08, 0.14), rng.uniform(0.04, 0.1)
+        r, h = rng.uniform(0.02, min(sx, sy) / 2 - 0.005), rng.uniform(0.04, 0.12)
+        return ([box_part(sx, sy, sz, (0, 0, sz / 2)), cylinder_part(r, h, (0, 0, sz + h / 2))],
+                np.hypot(sx, sy) / 2, kind)
+    if kind == "stepped":  # a block with a narrower block flush at one end on it
+        sx, sy, sz = rng.uniform(0.1, 0.18), rng.uniform(0.06, 0.12), rng.uniform(0.03, 0.08)
+        tx, tz = sx * rng.uniform(0.4, 0.6), rng.uniform(0.03, 0.08)
+        return ([box_part(sx, sy, sz, (0, 0, sz / 2)),
+                 box_part(tx, sy, tz, (-(sx - tx) / 2, 0, sz + tz / 2))],
+                np.hypot(sx, sy) / 2, kind)
+    if kind == "l_shape":  # two blocks in an L on the table
+        a, b, w, h = (rng.uniform(0.1, 0.16), rng.uniform(0.08, 0.12),
+                      rng.uniform(0.03, 0.05), rng.uniform(0.04, 0.12))
+        return ([box_part(a, w, h, (0, -(b - w) / 2, h / 2)),
+                 box_part(w, b - w, h, (-(a - w) / 2, w / 2, h / 2))],
+                np.hypot(a, b) / 2, kind)
+    if kind == "lying_cylinder":
+        r, length = rng.uniform(0.025, 0.05), rng.uniform(0.08, 0.2)
+        return [_lying(cylinder_part(r, length), r)], np.hypot(length / 2, r), kind
+    if kind == "lying_box":  # a book or a flat box on its large face
+        sx, sy, sz = rng.uniform(0.12, 0.22), rng.uniform(0.08, 0.16), rng.uniform(0.02, 0.04)
+        return [box_part(sx, sy, sz, (0, 0, sz / 2))], np.hypot(sx, sy) / 2, kind
+    if kind == "sphere":
+        r = rng.uniform(0.03, 0.07)
+        return [sphere_part(r, (0, 0, r))], r, kind
+    if kind == "bottle":
+        r, h = rng.uniform(0.03, 0.045), rng.uniform(0.10, 0.18)
+        return [cylinder_part(r, h, (0, 0, h / 2)), sphere_part(r, (0, 0, h))], r, kind
+    if kind == "box":
+        sx, sy, sz = rng.uniform(0.05, 0.16), rng.uniform(0.05, 0.14), rng.uniform(0.04, 0.2)
+        return [box_part(sx, sy, sz, (0, 0, sz / 2))], np.hypot(sx, sy) / 2, kind
+    r, h = rng.uniform(0.03, 0.06), rng.uniform(0.06, 0.22)
+    return [cylinder_part(r, h, (0, 0, h / 2))], r, kind
+
+
+def occlusion_wide(seed: int) -> Scene:
+    """A target of a shape the occlusion family has not (``WIDE_KINDS``) partly hidden by
+    1–3 objects in front of it, some touching it, seen from 0.6–1.6 m above the table at
+    a pitch of 25–70° from any side: for evaluation only."""
+    rng = np.random.default_rng([seed, 7])
+    height = rng.uniform(0.65, 0.8)
+    top, legs = _table_parts(1.6, 1.2, height, pedestal=False)
+    objs = _room()
+    objs.append(_obj("table", [top], np.eye(4), [0.62, 0.45, 0.3], "support", "table_top",
+                     "table"))
+    objs.append(_obj("table_legs", legs, np.eye(4), [0.4, 0.3, 0.2], "background",
+                     "table_legs", "table"))
+    above, pitch = rng.uniform(0.6, 1.6), np.radians(rng.uniform(25, 70))
+    heading = rng.uniform(0, 2 * np.pi)
+    target_at = np.array([0.0, 0.0, height + 0.04])
+    reach = above / np.tan(pitch)
+    eye = target_at + [reach * np.cos(heading), reach * np.sin(heading), above - 0.04]
+    camera = Camera(pose=look_at(eye, target_at).tolist())
+    parts, radius, kind = _wide_object(rng)
+    objs.append(_obj("target", parts, translation(0, 0, height) @ rot_z(rng.uniform(0, 3)),
+                     _color(rng), model=kind, category=kind))
+    to_cam = eye[:2] / np.linalg.norm(eye[:2])
+    side_dir = np.array([-to_cam[1], to_cam[0]])
+    # occluders drawn until the target is 15–60 % hidden (rendered without noise), or
+    # the last draw after WIDE_DRAWS
+    for _ in range(WIDE_DRAWS):
+        occluders = []
+        for i in range(int(rng.integers(1, 4))):
+            occ_parts, r, occ_model, occ_cat = _tabletop_object(rng)
+            touching = rng.random() < 0.5
+            gap = 0.0 if touching else rng.uniform(0.01, 0.06)
+            offset = rng.uniform(-0.8, 0.8) * (radius + r)
+            xy = to_cam * (radius + r + gap + 0.002) + side_dir * offset
+            pose = translation(xy[0], xy[1], height) @ rot_z(rng.uniform(0, 3))
+            occluders.append(_obj(f"occluder{i}", occ_parts, pose, _color(rng),
+                                  model=occ_model, category=occ_cat))
+        scene = Scene(family="occlusion_wide", seed=seed, camera=camera,
+                      objects=objs + occluders)
+        if WIDE_HIDDEN[0] <= 1 - _target_visible(scene) <= WIDE_HIDDEN[1]:
+            break
+    return scene
+
+
+WIDE_DRAWS = 12  # occluder draws per occlusion_wide scene at most
+WIDE_HIDDEN = (0.15, 0.6)  # the share of the target to hide
+
+
+def _target_visible(scene: Scene) -> float:
+    """The visible share of the scene's ``target`` (noise-free render)."""
+    from cells.sim.render import SceneRenderer
+    label = scene.labels()["target"]
+    return next(o.visible_fraction for o in SceneRenderer(scene).objects()
+                if o.label == label)
 
 
 # -- bin picking -------------------------------------------------------------------------------
@@ -417,7 +525,8 @@ def office_tour(seed: int, frames: int = 50) -> Scene:
 
 
 FAMILIES: dict[str, Callable[[int], Scene]] = {
-    "tabletop": tabletop, "bin": bin_scene, "occlusion": occlusion, "office": office,
+    "tabletop": tabletop, "bin": bin_scene, "occlusion": occlusion,
+    "occlusion_wide": occlusion_wide, "office": office,
     "office_tour": office_tour}
 
 
