@@ -1,6 +1,8 @@
 """Boundary classification of the occlusion pipeline against ground truth.
 
-Simulated occlusion scenes (``--scenes``, default 30): every object boundary pixel (an
+Simulated occlusion scenes (``--scenes``, default 30, from ``--seed``; ``--family
+occlusion_wide`` for the shapes and views no choice was made on): every object boundary
+pixel (an
 object pixel with a 4-neighbour outside the object, in the measured labels) gets a true
 class from the noise-free render at that neighbour: the object itself there (its data is
 missing) → missing; a nearer object → occluded; anything else → true contour. Pixels on
@@ -26,7 +28,9 @@ object's own pixels and the regions behind its truly occluded or missing boundar
 behind true contours); ``chamfer_after_mesh``, ``fscore_before``, ``fscore_after_mesh``
 (the objects' meshes as the graph writes them, or their points where no valid mesh
 comes), ``worse_share`` (objects whose mesh is farther from the truth than their visible
-points) and ``by_kind`` (per object category). ``--unrestricted`` completes behind every boundary, to compare.
+points) and ``by_kind`` (per object category), ``target_segmentation_f`` (the overlap F of
+each scene's target under the table-top segmentation: repair failures told from
+segmentation failures) and ``family``. ``--unrestricted`` completes behind every boundary, to compare.
 
 Completion (``cells/occlusion/completion.py``) on the same scenes: each object's measured
 points (true mask), before and after adding its shape-prior completion, against samples
@@ -78,15 +82,15 @@ def classifier(method: str = "learned") -> Any:
         points, objects, model, registered)
 
 
-def evaluate_sim(scenes: int, seed: int, method: str = "learned"
-                 ) -> tuple[dict[str, Any], float]:
+def evaluate_sim(scenes: int, seed: int, method: str = "learned",
+                 family: str = "occlusion") -> tuple[dict[str, Any], float]:
     from cells.sim.families import make_scene
     from cells.sim.kinect_model import KinectNoise
     from cells.sim.render import SceneRenderer
     classify = classifier(method)
     preds, truths, ms = [], [], []
     for k in range(scenes):
-        renderer = SceneRenderer(make_scene("occlusion", seed + k))
+        renderer = SceneRenderer(make_scene(family, seed + k))
         frame, gt = renderer.render(KinectNoise(), np.random.default_rng([seed + k, 0]))
         ideal = renderer.ideal()
         points = frame.to_cloud().points
@@ -113,8 +117,8 @@ def chamfer(pred: np.ndarray, true: np.ndarray, at: float = 0.005) -> tuple[floa
 
 def evaluate_completion(scenes: int, seed: int, hidden: float = 0.2,
                         restrict: bool = True, repair: str = "prior",
-                        method: str = "learned", mesh: dict[str, Any] | None = None
-                        ) -> dict[str, Any]:
+                        method: str = "learned", mesh: dict[str, Any] | None = None,
+                        family: str = "occlusion") -> dict[str, Any]:
     """Chamfer and F-score (5 mm) of each object's points before and after completion
     against its true complete surface, on simulated occlusion scenes. ``restrict``: as
     the graph, complete only behind the boundaries classified occluded or missing.
@@ -141,7 +145,7 @@ def evaluate_completion(scenes: int, seed: int, hidden: float = 0.2,
     classify = classifier(method)
     rows, false_area, behind_area, ms = [], 0.0, 0.0, []
     for k in range(scenes):
-        renderer = SceneRenderer(make_scene("occlusion", seed + k))
+        renderer = SceneRenderer(make_scene(family, seed + k))
         frame, gt = renderer.render(KinectNoise(), np.random.default_rng([seed + k, 0]))
         cloud = frame.to_cloud()
         plane = SupportPlane().process(OrganizedNormals().process(cloud)["cloud"],
@@ -270,14 +274,46 @@ def hole_fill_timing(sizes: tuple[int, ...] = (24, 48, 100), repeats: int = 5
     return out
 
 
-def graph_frame_times(frames: int, method: str = "learned") -> list[float]:
+def target_segmentation(scenes: int, seed: int, family: str) -> dict[str, Any]:
+    """The table-top segmentation (graphs/tabletop.yaml, as occlusion_repair.yaml runs
+    it) of each scene's target: the overlap F of its true pixels with the predicted
+    object that overlaps them best; the mean and per target kind."""
+    from cells.sim.families import make_scene
+    from graphkit import RunContext, load_graph
+    from graphkit.schedulers import SequentialScheduler
+    graph = load_graph(ROOT / "graphs" / "tabletop.yaml", overrides=[
+        f"kinect.family={family}", f"kinect.scenes={scenes}", f"kinect.seed={seed}"])
+    with tempfile.TemporaryDirectory() as out:
+        got = SequentialScheduler().run(graph, context=RunContext(out),
+                                        collect=["restore.labels", "kinect.truth"]).collected
+    rows = []
+    for k, (labels, truth) in enumerate(zip(got["restore.labels"], got["kinect.truth"])):
+        target = make_scene(family, seed + k).labels()["target"]
+        mine = truth.labels == target
+        kind = next(o.category for o in truth.objects if o.label == target)
+        best = 0.0
+        for label in np.unique(labels[mine & (labels >= 2)]):
+            pred = labels == label
+            tp = float((pred & mine).sum())
+            best = max(best, 2 * tp / (pred.sum() + mine.sum()))
+        rows.append({"scene": seed + k, "kind": kind, "f": best})
+    kinds = sorted({r["kind"] for r in rows})
+    return {"f": float(np.mean([r["f"] for r in rows])) if rows else None,
+            "by_kind": {c: float(np.mean([r["f"] for r in rows if r["kind"] == c]))
+                        for c in kinds}}
+
+
+def graph_frame_times(frames: int, method: str = "learned", family: str = "occlusion"
+                      ) -> list[float]:
     """Milliseconds per frame of graphs/occlusion_repair.yaml on ``frames`` simulated
-    scenes: the sum of every cell's time on that frame (source and sinks included)."""
+    scenes of ``family``: the sum of every cell's time on that frame (source and sinks
+    included)."""
     from graphkit import RunContext, load_graph
     from graphkit.progress import progress
     from graphkit.schedulers import SequentialScheduler
     graph = load_graph(ROOT / "graphs" / "occlusion_repair.yaml", overrides=[
-        f"tabletop/kinect.scenes={frames}", f"classify.method={method}"])
+        f"tabletop/kinect.scenes={frames}", f"classify.method={method}",
+        f"tabletop/kinect.family={family}"])
     with tempfile.TemporaryDirectory() as out, progress(frames, "occlusion graph") as step:
         result = SequentialScheduler().run(graph, context=RunContext(out), on_frame=step)
     samples = [c.samples for c in result.stats.cells.values()]
@@ -331,6 +367,9 @@ def mesh_settings(pairs: list[str], parser: argparse.ArgumentParser) -> dict[str
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenes", type=int, default=30)
+    parser.add_argument("--family", default="occlusion", choices=("occlusion",
+                        "occlusion_wide"), help="the simulated scene family (occlusion_wide: "
+                        "shapes and views no choice was made on)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--mosd", nargs="*", type=Path,
                         default=[DATA / "learn25.pcd", DATA / "learn29.pcd"])
@@ -354,16 +393,20 @@ def main(argv: list[str] | None = None) -> int:
     opts = parser.parse_args(argv)
     if opts.graph_frames < 0 or opts.scenes < 1:
         parser.error("--scenes must be at least 1 and --graph-frames at least 0")
-    sim, ms = evaluate_sim(opts.scenes, opts.seed, opts.classifier)
+    sim, ms = evaluate_sim(opts.scenes, opts.seed, opts.classifier, opts.family)
     mosd = evaluate_mosd([p for p in opts.mosd if p.exists()], opts.classifier)
     comp = evaluate_completion(opts.scenes, opts.seed, restrict=not opts.unrestricted,
                                method=opts.classifier,
-                               repair=opts.repair, mesh=mesh_settings(opts.mesh, parser))
+                               repair=opts.repair, mesh=mesh_settings(opts.mesh, parser),
+                               family=opts.family)
+    segmentation = target_segmentation(opts.scenes, opts.seed, opts.family)
     holes = hole_fill_timing()
-    graph_ms = graph_frame_times(opts.graph_frames, opts.classifier) if opts.graph_frames else []
+    graph_ms = (graph_frame_times(opts.graph_frames, opts.classifier, opts.family)
+                if opts.graph_frames else [])
     graph_stats = ({"median": float(np.median(graph_ms)), "max": float(np.max(graph_ms)),
                     "frames": len(graph_ms)} if graph_ms else None)
-    print(f"{opts.scenes} simulated occlusion scenes, boundary pixels by class:")
+    print(f"{opts.scenes} simulated {opts.family} scenes (seeds {opts.seed}..), boundary "
+          f"pixels by class:")
     for name, s in sim.items():
         print(f"  {name:9s} P {s['P']:.3f}  R {s['R']:.3f}  F {s['F']:.3f}  "
               f"({s['true']} true, {s['predicted']} predicted)")
@@ -384,6 +427,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  {kind:10s} ({k['objects']}): Chamfer {1000 * k['chamfer_before']:.1f} → "
               f"points {1000 * k['chamfer_after']:.1f}, mesh "
               f"{1000 * k['chamfer_after_mesh']:.1f} mm")
+    print(f"the targets' segmentation (tabletop.yaml): overlap F {segmentation['f']:.3f}; "
+          + ", ".join(f"{k} {f:.2f}" for k, f in segmentation["by_kind"].items()))
     print("hole filling and fairing, median ms by hole size (edges): " + ", ".join(
         f"{n}: {ms_:.1f}" for n, ms_ in holes.items()))
     if graph_stats:
@@ -398,6 +443,9 @@ def main(argv: list[str] | None = None) -> int:
            "fscore_before": comp["fscore_before"],
            "fscore_after_mesh": comp["fscore_after_mesh"],
            "worse_share": comp["worse_share"], "by_kind": comp["by_kind"],
+           "family": opts.family, "seed": opts.seed,
+           "target_segmentation_f": segmentation["f"],
+           "target_segmentation_by_kind": segmentation["by_kind"],
            "false_fill_area": comp["false_fill_area"],
            "behind_contours_area": comp["behind_contours_area"],
            "completion": {k: v for k, v in comp.items() if k != "rows"},
