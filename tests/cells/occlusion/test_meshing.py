@@ -109,3 +109,21 @@ def test_an_object_too_small_or_flat_to_mesh_is_left_without_a_mesh():
     with pytest.warns(UserWarning, match="its points are written without a mesh"):
         out = MeshObjects().process(PointCloud(cloud), labels, None)["meshes"]
     assert out == []
+
+
+def test_every_mesh_written_on_the_wide_family_is_finite_and_valid(tmp_path):
+    from cells.io.ply import read_ply
+    from graphkit import RunContext, load_graph
+    from graphkit.schedulers import SequentialScheduler
+    from tests.conftest import REPO
+    graph = load_graph(REPO / "graphs" / "occlusion_repair.yaml", overrides=[
+        "tabletop/kinect.family=occlusion_wide", "tabletop/kinect.scenes=2"])
+    SequentialScheduler().run(graph, context=RunContext(tmp_path, graph.name))
+    written = sorted(tmp_path.rglob("*_mesh.ply"))
+    assert written  # every object of two scenes meshed or written as points
+    for path in written:
+        mesh = read_ply(path)
+        assert np.isfinite(mesh.vertices).all(), path.name
+        tri = np.sort(mesh.triangles, axis=1)
+        assert (np.diff(tri, axis=1) > 0).all(), path.name  # no repeated vertex
+        assert len(np.unique(tri, axis=0)) == len(tri), path.name  # no duplicate
