@@ -7,10 +7,11 @@ first frame. A cell that calls kernel modules later in the frame starts a
 queued for the helper process, which compiles them into the cache one at a time (a
 module's ``warm_up()``: its public functions called on small inputs of the run's types)
 on the other core, overlapping the other cells' start-up and the stages before.
-Before its first call the cell waits: a module the helper has not begun it compiles
-itself at once (rather than wait behind the others); while the helper still compiles
-one of its modules, it compiles the next module the helper has not begun (another
-cell's: work that is due anyway), so both cores compile until the cell can go on.
+The helper takes the module asked for last (the one needed latest). Before its first
+call a cell waits: a module the helper has not begun it compiles itself at once (rather
+than wait behind the others); while the helper still compiles one of its modules, it
+compiles the module asked for first that nobody has begun (another cell's: work that is
+due anyway), so both cores compile until the cell can go on.
 The kernels then load from the cache.
 
 One helper serves every cell of the interpreter: kernels that modules share
@@ -89,8 +90,10 @@ class _Helper:
             self.changed.notify_all()
 
     def _hand_out(self) -> None:
+        # the helper takes the module asked for last (needed latest); a waiting cell
+        # takes from the front (needed soonest): neither waits on the other's work
         if self.idle and self.queue:
-            name = self.queue.pop(0)
+            name = self.queue.pop()
             self.idle = False
             self.taken.add(name)
             try:

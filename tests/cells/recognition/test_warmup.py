@@ -36,7 +36,7 @@ def test_cached_kernels_start_no_helper():
                                            (0.01,), 1)).all()
 
 
-def test_the_helper_compiles_ahead_and_a_waiting_cell_compiles_what_it_has_not_begun(
+def test_the_helper_takes_the_module_needed_last_and_a_waiting_cell_compiles_the_first(
         tmp_path, monkeypatch):
     import os
     import time
@@ -46,17 +46,17 @@ def test_the_helper_compiles_ahead_and_a_waiting_cell_compiles_what_it_has_not_b
     monkeypatch.setenv("WARMUP_PROBE", str(slow))
     monkeypatch.setenv("WARMUP_PROBE_DELAY", "1.0")
     monkeypatch.setenv("WARMUP_PROBE_OTHER", str(other))
-    first = KernelWarmup(("tests.cells.recognition.warmup_probe",))
-    second = KernelWarmup(("tests.cells.recognition.warmup_probe_other",))
+    first = KernelWarmup(("tests.cells.recognition.warmup_probe_other",))  # needed first
+    second = KernelWarmup(("tests.cells.recognition.warmup_probe",))  # needed later
     assert first.running and second.running
     helper = warmup._helper
     deadline = time.monotonic() + 30
-    while "tests.cells.recognition.warmup_probe" not in helper.taken:  # helper started
+    while "tests.cells.recognition.warmup_probe" not in helper.taken:  # the last asked
         assert time.monotonic() < deadline
         time.sleep(0.01)
-    second.wait()  # the helper is still on the slow one: compiled here, at once
+    first.wait()  # not begun by the helper: compiled here, at once
     assert other.read_text().split() == [str(os.getpid())]
-    first.wait()  # compiled by the helper, in another process
+    second.wait()  # compiled by the helper, in another process
     assert slow.read_text().split() not in ([], [str(os.getpid())])
     first.stop()
     assert helper.process.poll() is None  # the second cell still uses it
