@@ -260,7 +260,8 @@ def _wide_object(rng: np.random.Generator) -> tuple[list[Part], float, str]:
 def occlusion_wide(seed: int) -> Scene:
     """A target of a shape the occlusion family has not (``WIDE_KINDS``) partly hidden by
     1–3 objects in front of it, some touching it, seen from 0.6–1.6 m above the table at
-    a pitch of 25–70° from any side: for evaluation only."""
+    a pitch of 25–70° from any side, with 0.8–1.3 times the error model's noise: for
+    evaluation only."""
     rng = np.random.default_rng([seed, 7])
     height = rng.uniform(0.65, 0.8)
     top, legs = _table_parts(1.6, 1.2, height, pedestal=False)
@@ -278,6 +279,7 @@ def occlusion_wide(seed: int) -> Scene:
     parts, radius, kind = _wide_object(rng)
     objs.append(_obj("target", parts, translation(0, 0, height) @ rot_z(rng.uniform(0, 3)),
                      _color(rng), model=kind, category=kind))
+    noise_scale = float(rng.uniform(*WIDE_NOISE))
     to_cam = eye[:2] / np.linalg.norm(eye[:2])
     side_dir = np.array([-to_cam[1], to_cam[0]])
     # occluders drawn until the target is 15–60 % hidden (rendered without noise), or
@@ -294,13 +296,14 @@ def occlusion_wide(seed: int) -> Scene:
             occluders.append(_obj(f"occluder{i}", occ_parts, pose, _color(rng),
                                   model=occ_model, category=occ_cat))
         scene = Scene(family="occlusion_wide", seed=seed, camera=camera,
-                      objects=objs + occluders)
+                      objects=objs + occluders, noise_scale=noise_scale)
         if WIDE_HIDDEN[0] <= 1 - _target_visible(scene) <= WIDE_HIDDEN[1]:
             break
     return scene
 
 
 WIDE_DRAWS = 12  # occluder draws per occlusion_wide scene at most
+WIDE_NOISE = (0.8, 1.3)  # the sensor noise, times the error model's
 WIDE_HIDDEN = (0.15, 0.6)  # the share of the target to hide
 
 

@@ -35,6 +35,9 @@ class KinectNoise(Params):
     range_limits: bool = Field(True, description="NaN outside [min_range, max_range].")
     edges: bool = Field(True, description="Dropout and mixed pixels at depth jumps.")
     baseline: float = Field(0.075, gt=0, description="Projector-camera baseline, m.")
+    scale: float = Field(1.0, gt=0, le=10, description="Multiplies the axial and lateral "
+                         "noise's sigmas (1: the error model as measured; a scene's "
+                         "noise_scale multiplies it again).")
     registered: bool = Field(False, description="Depth registered to the colour camera "
                              "(a Kinect's registered mode): the frame is that camera's, "
                              "with the strips it sees and the depth camera did not empty.")
@@ -235,6 +238,8 @@ def apply_depth_noise(ideal: np.ndarray, theta: np.ndarray, focal: float,
     if noise.axial:
         with np.errstate(invalid="ignore"):
             sigma = axial_sigma(z, theta)
+        if noise.scale != 1.0:
+            sigma = sigma * np.float32(noise.scale)
         z += fast_normal(rng, z.shape) * sigma
     if noise.quantization:
         with np.errstate(invalid="ignore", divide="ignore"):

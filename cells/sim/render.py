@@ -227,6 +227,8 @@ class SceneRenderer:
                                                                     GroundTruth | None]:
         """One noisy frame and its ground truth (labels are 0 where depth is NaN)."""
         ideal = self.ideal()
+        if self.scene.noise_scale != 1.0:  # the scene's own noise (domain randomization)
+            noise = noise.model_copy(update={"scale": noise.scale * self.scene.noise_scale})
         # Effects are applied on the ideal pixel grid; lateral noise then moves readings
         # between neighbouring pixels (equivalent, as the noise is independent per pixel).
         noisy = apply_depth_noise(ideal["depth"], ideal["theta"], self.intrinsics.fx,
@@ -236,7 +238,10 @@ class SceneRenderer:
         labels = ideal["labels"]
         if noise.lateral:
             near = self.near_edges(noise.edge_jump)
-            src = resample_lateral(ideal["lateral_sigma"], rng, near)
+            sigma = ideal["lateral_sigma"]
+            if noise.scale != 1.0:
+                sigma = sigma * np.float32(noise.scale)
+            src = resample_lateral(sigma, rng, near)
             moved = noisy.reshape(-1)[src]
             noisy.reshape(-1)[near] = moved
             labels = labels.copy()

@@ -98,6 +98,9 @@ class Scene(_Model):
     seed: int = 0
     camera: Camera
     objects: list[SceneObject]
+    noise_scale: float = Field(1.0, gt=0, le=10, description="multiplies the Kinect "
+                               "noise's sigmas for this scene (a family's randomized "
+                               "sensor; 1: the error model as measured)")
     trajectory: list[list[list[float]]] | None = Field(
         None, description="camera-to-world 4×4 poses of a moving camera, one per frame "
         "(frame j uses pose j modulo their number); None: the camera stays put")
