@@ -30,6 +30,19 @@ def test_plane_depth_std_matches_model(z):
     assert abs(float(patch.mean()) - z) < 3 * model
 
 
+def test_the_noise_scale_multiplies_the_axial_noise():
+    scene = facing_scene(2.0)
+    no_steps = {"quantization": False}
+    stds = []
+    for scale, scene_scale in ((1.0, 1.0), (2.0, 1.0), (1.0, 2.0)):
+        scene.noise_scale = scene_scale
+        frame, _ = SceneRenderer(scene).render(KinectNoise(scale=scale, **no_steps),
+                                               np.random.default_rng(7), truth=False)
+        stds.append(float(frame.depth[140:340, 220:420].std()))
+    assert stds[1] / stds[0] == pytest.approx(2.0, rel=0.1)
+    assert stds[2] == pytest.approx(stds[1], rel=1e-6)  # the scene's scale as the sensor's
+
+
 def test_depths_lie_on_the_disparity_lattice():
     frame, _ = SceneRenderer(facing_scene(2.0)).render(KinectNoise(), np.random.default_rng(3),
                                                        truth=False)
