@@ -318,13 +318,11 @@ def warm_up() -> None:
     """Compile the kernels into numba's cache with the types a run uses
     (``warmup.KernelWarmup``): scores and projective steps of two poses of a small
     synthetic part in front of a synthetic depth image."""
-    rng = np.random.default_rng(0)
-    intr = Intrinsics(64, 48, 58.0, 58.0, 31.5, 23.5)
-    pts = rng.uniform(-0.02, 0.02, (64, 3))
-    normals = pts / np.linalg.norm(pts, axis=1, keepdims=True)
-    poses = np.tile(np.eye(4), (2, 1, 1))
-    poses[:, 2, 3] = 1.0
-    scene = pts + poses[0, :3, 3]
+    from cells.recognition.warmup import SMALL_CAMERA, synthetic_part
+    intr = Intrinsics(*SMALL_CAMERA)
+    pts, normals, pose = synthetic_part()
+    poses = np.stack([pose, pose])
+    scene = pts + pose[:3, 3]
     depth = np.ones((48, 64), np.float32)
     mask = scene_mask(scene, intr, depth.shape)
     image_scores(poses, pts, normals, depth, intr, 0.01, 1.0, mask, True)

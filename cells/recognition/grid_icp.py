@@ -228,10 +228,6 @@ KERNELS = (_icp_stages,)  # checked by warmup.cached: compiled with their callee
 def warm_up() -> None:
     """Compile the kernels into numba's cache with the types a run uses
     (``warmup.KernelWarmup``): one short refinement of a small synthetic part."""
-    rng = np.random.default_rng(0)
-    pts = rng.uniform(-0.02, 0.02, (64, 3))
-    normals = pts / np.linalg.norm(pts, axis=1, keepdims=True)
-    init = np.eye(4)
-    init[2, 3] = 1.0
-    scene = pts + init[:3, 3]
-    icp_stages(pts, normals, scene, init, (0.008, 0.004, 0.0024), 2, 2)
+    from cells.recognition.warmup import synthetic_part
+    pts, normals, init = synthetic_part()
+    icp_stages(pts, normals, pts + init[:3, 3], init, (0.008, 0.004, 0.0024), 2, 2)

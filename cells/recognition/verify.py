@@ -289,15 +289,12 @@ def warm_up() -> None:
     """Compile the kernels into numba's cache with the types a run uses
     (``warmup.KernelWarmup``): a small synthetic part verified against a synthetic
     depth image, with self-occlusion and the clutter cue."""
-    rng = np.random.default_rng(0)
-    pts = rng.uniform(-0.02, 0.02, (64, 3))
-    normals = pts / np.linalg.norm(pts, axis=1, keepdims=True)
-    pose = np.eye(4)
-    pose[2, 3] = 1.0
-    scene = pts + pose[:3, 3]
-    score_hypothesis(Hypothesis("warm-up", pose), pts, normals, PointGrid(scene, 0.01),
-                     np.ones((48, 64), np.float32), Intrinsics(64, 48, 58.0, 58.0, 31.5, 23.5),
-                     0.005, 1.0, normals, 2.0, self_occlusion=True)
+    from cells.recognition.warmup import SMALL_CAMERA, synthetic_part
+    pts, normals, pose = synthetic_part()
+    score_hypothesis(Hypothesis("warm-up", pose), pts, normals,
+                     PointGrid(pts + pose[:3, 3], 0.01), np.ones((48, 64), np.float32),
+                     Intrinsics(*SMALL_CAMERA), 0.005, 1.0, normals, 2.0,
+                     self_occlusion=True)
 
 
 def select(hyps: list[Hypothesis], min_score: float, min_explained: int,

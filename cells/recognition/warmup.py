@@ -34,15 +34,13 @@ NICENESS = 10  # the helper's scheduling priority below the run's
 
 # the helper: says it is ready, then compiles each module named on stdin and says so
 HELPER = f"""
-import importlib, os, sys
+import contextlib, importlib, os, sys
 os.nice({NICENESS})
 print("ready", flush=True)
 for line in sys.stdin:
     name = line.strip()
-    try:
+    with contextlib.suppress(Exception):  # (compiled on use instead)
         importlib.import_module(name).warm_up()
-    except Exception:
-        pass
     print("done", name, flush=True)
 """
 
@@ -142,10 +140,8 @@ class _Helper:
             self.queue.clear()  # nothing more is handed out
             if self.taken:
                 self.process.kill()
-            try:
+            with contextlib.suppress(OSError):  # (the helper is gone already)
                 self.process.stdin.close()
-            except OSError:
-                pass
         self.process.wait()
         self.reader.join()
         self.process.stdout.close()
@@ -153,6 +149,19 @@ class _Helper:
 
 _lock = threading.Lock()
 _helper: _Helper | None = None  # while some cell's KernelWarmup uses it
+
+
+SMALL_CAMERA = (64, 48, 58.0, 58.0, 31.5, 23.5)  # Intrinsics of the warm-ups' images
+
+
+def synthetic_part(n: int = 64) -> tuple[Any, Any, Any]:
+    """A small synthetic part for the modules' ``warm_up()``: points (n, 3) within 2 cm,
+    their normals (n, 3), and a pose (4, 4) 1 m in front of the camera; float64, seeded."""
+    import numpy as np
+    pts = np.random.default_rng(0).uniform(-0.02, 0.02, (n, 3))
+    pose = np.eye(4)
+    pose[2, 3] = 1.0
+    return pts, pts / np.linalg.norm(pts, axis=1, keepdims=True), pose
 
 
 def _warm_up(module: str) -> None:

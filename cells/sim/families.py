@@ -75,6 +75,34 @@ def _table_parts(length: float, width: float, height: float, pedestal: bool,
 
 # -- table-top objects ----------------------------------------------------------------------
 
+def _table_room(length: float, width: float, height: float) -> list[SceneObject]:
+    """The room and a four-legged table in it (its top the support), metres."""
+    top, legs = _table_parts(length, width, height, pedestal=False)
+    return [*_room(),
+            _obj("table", [top], np.eye(4), [0.62, 0.45, 0.3], "support", "table_top",
+                 "table"),
+            _obj("table_legs", legs, np.eye(4), [0.4, 0.3, 0.2], "background",
+                 "table_legs", "table")]
+
+
+def _occluder(rng: np.random.Generator, name: str, to_cam: np.ndarray,
+              side_dir: np.ndarray, radius: float, height: float,
+              gaps: tuple[float, float], spread: float, snap: bool) -> SceneObject:
+    """A table-top object between the target (footprint ``radius``, at the origin) and
+    the camera (unit ``to_cam`` on the table), touching it half the time, else ``gaps``
+    away (m), shifted sideways by up to ``spread`` of both radii; with ``snap`` a touching
+    one is moved along its direction to touch exactly."""
+    occ_parts, r, occ_model, occ_cat = _tabletop_object(rng)
+    touching = rng.random() < 0.5
+    gap = 0.0 if touching else rng.uniform(*gaps)
+    offset = rng.uniform(-spread, spread) * (radius + r)
+    xy = to_cam * (radius + r + gap + 0.002) + side_dir * offset
+    if touching and snap:
+        xy = xy / np.linalg.norm(xy) * (radius + r)
+    pose = translation(xy[0], xy[1], height) @ rot_z(rng.uniform(0, 3))
+    return _obj(name, occ_parts, pose, _color(rng), model=occ_model, category=occ_cat)
+
+
 def _tabletop_object(rng: np.random.Generator) -> tuple[list[Part], float, str, str]:
     """Parts (bottom at z = 0), footprint radius, model id, category."""
     kind = rng.choice(["box", "box", "cylinder", "cylinder", "sphere", "stacked", "bottle"])
@@ -164,12 +192,7 @@ def tabletop(seed: int) -> Scene:
     head = float(rng.choice([1.30, 0.70]))
     height = rng.uniform(0.70, 0.78) if head > 1.0 else rng.uniform(0.40, 0.50)
     length, width = rng.uniform(0.9, 1.6), rng.uniform(0.6, 1.0)
-    top, legs = _table_parts(length, width, height, pedestal=False)
-    objs = _room()
-    objs.append(_obj("table", [top], np.eye(4), [0.62, 0.45, 0.3], "support", "table_top",
-                     "table"))
-    objs.append(_obj("table_legs", legs, np.eye(4), [0.4, 0.3, 0.2], "background",
-                     "table_legs", "table"))
+    objs = _table_room(length, width, height)
     camera = _robot_head_camera(rng, np.array([0.0, 0.0, height]), head)
     n = int(rng.integers(2, 11))
     objs += _place_on_table(rng, n, (length / 2, width / 2), height, camera)
@@ -180,12 +203,7 @@ def occlusion(seed: int) -> Scene:
     """A target object partly hidden by 1–3 others in front of it, some touching it."""
     rng = np.random.default_rng([seed, 2])
     height = rng.uniform(0.70, 0.78)
-    top, legs = _table_parts(1.2, 0.8, height, pedestal=False)
-    objs = _room()
-    objs.append(_obj("table", [top], np.eye(4), [0.62, 0.45, 0.3], "support", "table_top",
-                     "table"))
-    objs.append(_obj("table_legs", legs, np.eye(4), [0.4, 0.3, 0.2], "background",
-                     "table_legs", "table"))
+    objs = _table_room(1.2, 0.8, height)
     camera = _robot_head_camera(rng, np.array([0.0, 0.0, height + 0.05]), 1.30)
     cam_xy = np.asarray(camera.pose)[:2, 3]
     parts, radius, model, category = _tabletop_object(rng)
@@ -193,17 +211,8 @@ def occlusion(seed: int) -> Scene:
                      _color(rng), model=model, category=category))
     to_cam = cam_xy / np.linalg.norm(cam_xy)
     side_dir = np.array([-to_cam[1], to_cam[0]])
-    for i in range(int(rng.integers(1, 4))):
-        occ_parts, r, occ_model, occ_cat = _tabletop_object(rng)
-        touching = rng.random() < 0.5
-        gap = 0.0 if touching else rng.uniform(0.02, 0.1)
-        offset = rng.uniform(-0.6, 0.6) * (radius + r)
-        xy = to_cam * (radius + r + gap + 0.002) + side_dir * offset
-        if touching:
-            xy = xy / np.linalg.norm(xy) * (radius + r)
-        pose = translation(xy[0], xy[1], height) @ rot_z(rng.uniform(0, 3))
-        objs.append(_obj(f"occluder{i}", occ_parts, pose, _color(rng), model=occ_model,
-                         category=occ_cat))
+    objs += [_occluder(rng, f"occluder{i}", to_cam, side_dir, radius, height, (0.02, 0.1),
+                       0.6, snap=True) for i in range(int(rng.integers(1, 4)))]
     return Scene(family="occlusion", seed=seed, camera=camera, objects=objs)
 
 
@@ -264,12 +273,7 @@ def occlusion_wide(seed: int) -> Scene:
     evaluation only."""
     rng = np.random.default_rng([seed, 7])
     height = rng.uniform(0.65, 0.8)
-    top, legs = _table_parts(1.6, 1.2, height, pedestal=False)
-    objs = _room()
-    objs.append(_obj("table", [top], np.eye(4), [0.62, 0.45, 0.3], "support", "table_top",
-                     "table"))
-    objs.append(_obj("table_legs", legs, np.eye(4), [0.4, 0.3, 0.2], "background",
-                     "table_legs", "table"))
+    objs = _table_room(1.6, 1.2, height)
     above, pitch = rng.uniform(0.6, 1.6), np.radians(rng.uniform(25, 70))
     heading = rng.uniform(0, 2 * np.pi)
     target_at = np.array([0.0, 0.0, height + 0.04])
@@ -285,16 +289,9 @@ def occlusion_wide(seed: int) -> Scene:
     # occluders drawn until the target is 15–60 % hidden (rendered without noise), or
     # the last draw after WIDE_DRAWS
     for _ in range(WIDE_DRAWS):
-        occluders = []
-        for i in range(int(rng.integers(1, 4))):
-            occ_parts, r, occ_model, occ_cat = _tabletop_object(rng)
-            touching = rng.random() < 0.5
-            gap = 0.0 if touching else rng.uniform(0.01, 0.06)
-            offset = rng.uniform(-0.8, 0.8) * (radius + r)
-            xy = to_cam * (radius + r + gap + 0.002) + side_dir * offset
-            pose = translation(xy[0], xy[1], height) @ rot_z(rng.uniform(0, 3))
-            occluders.append(_obj(f"occluder{i}", occ_parts, pose, _color(rng),
-                                  model=occ_model, category=occ_cat))
+        occluders = [_occluder(rng, f"occluder{i}", to_cam, side_dir, radius, height,
+                               (0.01, 0.06), 0.8, snap=False)
+                     for i in range(int(rng.integers(1, 4)))]
         scene = Scene(family="occlusion_wide", seed=seed, camera=camera,
                       objects=objs + occluders, noise_scale=noise_scale)
         if WIDE_HIDDEN[0] <= 1 - _target_visible(scene) <= WIDE_HIDDEN[1]:
