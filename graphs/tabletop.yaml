@@ -56,8 +56,13 @@ cells:
       slope_ratio: 3.0  # a step is a break only if 3× the steps beside it: the steep
                         # flank of a distant cylinder changes depth evenly
       regrow: 4         # cut pixels rejoin a part up to 4 px away on its own surface
+      size_depth: 1.5   # beyond 1.5 m the smallest object is an area, not 60 px: far
+                        # objects shrink with depth² (chosen on occlusion_wide seeds 1000..)
   objects:
     cell: MergeParts
+    params:
+      same_colour: 0.04  # parts of one colour that touch, or that something in front
+                         # splits, are one object (occlusion_wide seeds 1000..)
   full_labels:
     cell: UpsampleLabels
   describe:

@@ -87,8 +87,16 @@ def ransac_plane(points: np.ndarray, up: np.ndarray | None, max_angle_deg: float
         # One point and its normal make a hypothesis: draw them among the points whose
         # normal already satisfies the axis constraint (a table seen at a grazing angle
         # may hold a tenth of the points; three random points would rarely all be on it).
-        cos = point_normals @ (np.asarray(up, np.float64) / np.linalg.norm(up))
-        good = np.flatnonzero(np.nan_to_num(cos) >= np.cos(np.deg2rad(max_angle_deg)))
+        unit_up = np.asarray(up, np.float64) / np.linalg.norm(up)
+        cos = point_normals @ unit_up
+        ok = np.nan_to_num(cos) >= np.cos(np.deg2rad(max_angle_deg))
+        if offset_range is not None:
+            # the point itself at a height the surface may have: a floor point whose
+            # noisy normal tilts its plane's offset into range is no table
+            with np.errstate(invalid="ignore"):
+                below = -(points @ unit_up)
+            ok &= (below >= offset_range[0]) & (below <= offset_range[1])
+        good = np.flatnonzero(ok)
         if len(good) < 3:
             return None
         pick = good[rng.integers(0, len(good), size=iterations)]
@@ -123,9 +131,13 @@ def ransac_plane(points: np.ndarray, up: np.ndarray | None, max_angle_deg: float
         inl = np.abs(refine @ normal + offset) < threshold
         if np.count_nonzero(inl) < 3:
             break
-        normal, offset = _refit(refine[inl])
-        if offset < 0:
-            normal, offset = -normal, -offset
+        refit, refit_offset = _refit(refine[inl])
+        if refit_offset < 0:
+            refit, refit_offset = -refit, -refit_offset
+        if offset_range is not None and not (
+                offset_range[0] <= refit_offset <= offset_range[1]):
+            break  # the refit slid onto a surface out of range (a floor under a table)
+        normal, offset = refit, refit_offset
     return normal, offset
 
 

@@ -189,6 +189,9 @@ class OrganizedObjectSegmentation(Cell):
         depth_jump: float = Field(0.02, gt=0, description="Relative depth step that "
                                   "separates surfaces.")
         min_size: int = Field(60, ge=1, description="Smallest object, pixels.")
+        size_depth: float = Field(0.0, ge=0, description="Beyond this depth (m) the "
+                                  "smallest object shrinks with the square of depth: the "
+                                  "same area on the object (0: min_size everywhere).")
         regrow: int = Field(2, ge=0, description="Cut pixels rejoin a segment this close "
                             "(pixels) on the same surface.")
         slope_ratio: float = Field(0.0, ge=0, description="A depth step is a break only "
@@ -217,7 +220,8 @@ class OrganizedObjectSegmentation(Cell):
             margin = 2 * p.crease_step + p.cut_dilation + p.regrow + FOOT_STEPS + 4
             box = (slice(max(rows[0] - margin, 0), rows[-1] + margin + 1),
                    slice(max(cols[0] - margin, 0), cols[-1] + margin + 1))
-            crop = PointCloud(cloud.points[box], None, cloud.normals[box])
+            crop = PointCloud(cloud.points[box], None if cloud.colors is None
+                              else cloud.colors[box], cloud.normals[box])
             objects[box] = self._segment(crop, mask[box], plane)
         if plane is not None and not objects.any():
             self.warn("no objects on the support plane")
@@ -231,7 +235,8 @@ class OrganizedObjectSegmentation(Cell):
             cloud.points, cloud.normals, p.crease_step, p.curvature)
         if p.cut_dilation:
             cut = dilate(cut, p.cut_dilation)
-        objects = label_segments(mask, cut, cloud.points, p.min_size, p.regrow, jump)
+        objects = label_segments(mask, cut, cloud.points, p.min_size, p.regrow, jump,
+                                 p.size_depth)
         if plane is not None and p.foot > 0:
             objects = grow_feet(objects, cloud, plane, p.foot, jump)
         return objects

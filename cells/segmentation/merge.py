@@ -68,6 +68,45 @@ def _touching(part: dict[str, Any], points: np.ndarray, contact: float) -> int:
     return int(np.isfinite(d).sum())
 
 
+def _bridged_pairs(info: dict[int, dict[str, Any]], adjacent: set[tuple[int, int]],
+                   z: np.ndarray, same_colour: float, bridge: float
+                   ) -> set[tuple[int, int]]:
+    """Pairs (a < b) of parts of one colour (``chroma`` within ``same_colour``) not
+    adjacent in the image whose nearest points are within ``bridge`` metres and whose
+    image gap, along the line between those two pixels, is all nearer surface (or no
+    data): an object split by one in front of it (amodal continuation): they join."""
+    out: set[tuple[int, int]] = set()
+    keys = sorted(k for k in info if "chroma" in info[k])
+    width = z.shape[1]
+    flat_z = z.reshape(-1)
+    for i, a in enumerate(keys):
+        for b in keys[i + 1:]:
+            A, B = info[a], info[b]
+            if (a, b) in adjacent or np.abs(A["chroma"] - B["chroma"]).sum() >= same_colour:
+                continue
+            if "tree" not in A:
+                A["tree"] = scipy.spatial.cKDTree(A["all"])
+            d, j = A["tree"].query(B["all"], distance_upper_bound=bridge)
+            if not np.isfinite(d).any():
+                continue
+            k = int(np.argmin(d))
+            pa, pb = int(A["pixels"][j[k]]), int(B["pixels"][k])
+            (ra, ca), (rb, cb) = divmod(pa, width), divmod(pb, width)
+            steps = max(abs(ra - rb), abs(ca - cb))
+            if steps < 2:
+                continue
+            t = np.linspace(0, 1, steps + 1)[1:-1]
+            line = (np.rint(ra + t * (rb - ra)).astype(int) * width
+                    + np.rint(ca + t * (cb - ca)).astype(int))
+            seen = flat_z[line]
+            far = min(flat_z[pa], flat_z[pb])
+            with np.errstate(invalid="ignore"):
+                covered = ~np.isfinite(seen) | (seen < far - 0.01)
+            if covered.all():
+                out.add((a, b))
+    return out
+
+
 class MergeParts(Cell):
     """Merge surface parts into objects (labels stay 0 none, 1 plane, 2.. objects)."""
 
@@ -88,6 +127,18 @@ class MergeParts(Cell):
                                "(metres) touch.")
         min_contact: int = Field(30, ge=1, description="Touching points a part needs "
                                  "to join its neighbour.")
+        same_colour: float = Field(0.0, ge=0, description="Parts that touch and whose "
+                                   "mean chromaticity (r, g, b over their sum) differs "
+                                   "by less than this (L1) join whatever their shapes: "
+                                   "one object of several parts, a cylinder on a box (0: "
+                                   "off; needs the cloud's colours).")
+        bridge: float = Field(0.1, ge=0, description="Two parts of one colour apart in "
+                              "the image join when a nearer surface covers the gap "
+                              "between them and their points are this close (m): one "
+                              "object seen on both sides of what stands in front of it.")
+        colour_contact: int = Field(5, ge=1, description="Touching points two parts of "
+                                    "one colour need to join (their joint may be mostly "
+                                    "hidden).")
 
     def process(self, cloud: PointCloud, labels: np.ndarray, plane: Plane | None
                 ) -> dict[str, Any]:
@@ -98,6 +149,8 @@ class MergeParts(Cell):
         n = int(objects.max())
         flat_obj = objects.reshape(-1)
         pts = cloud.points.reshape(-1, 3)
+        colours = (cloud.colors.reshape(-1, 3) if p.same_colour > 0
+                   and cloud.colors is not None else None)
         info: dict[int, dict[str, Any]] = {}
         members = np.flatnonzero(flat_obj > 0)
         members = members[np.argsort(flat_obj[members], kind="stable")]
@@ -111,7 +164,12 @@ class MergeParts(Cell):
                 continue
             h = heights[part][finite]
             info[k] = {"size": len(idx), "lo": float(h.min()), "hi": float(h.max()),
-                       "pts": pts[idx][:: max(1, len(idx) // 400)], "all": pts[idx]}
+                       "pts": pts[idx][:: max(1, len(idx) // 400)], "all": pts[idx],
+                       "pixels": idx}
+            if colours is not None:
+                rgb = colours[idx].astype(np.float64)
+                info[k]["chroma"] = np.median(rgb / (rgb.sum(axis=1, keepdims=True) + 1),
+                                              axis=0)
         parent = list(range(n + 1))
 
         def root(k: int) -> int:
@@ -120,7 +178,10 @@ class MergeParts(Cell):
                 k = parent[k]
             return k
 
-        pairs = sorted(_adjacent_pairs(objects, p.gap),
+        adjacent = _adjacent_pairs(objects, p.gap)
+        bridged = (set() if colours is None else _bridged_pairs(
+            info, adjacent, cloud.points[..., 2], p.same_colour, p.bridge))
+        pairs = sorted(adjacent | bridged,
                        key=lambda ab: -max(info.get(ab[0], {}).get("size", 0),
                                            info.get(ab[1], {}).get("size", 0)))
         # per merged group (keyed by root): points and height range above the plane
@@ -134,13 +195,18 @@ class MergeParts(Cell):
                 big, small = b, a
             A, B = info[big], info[small]
             _, lo, hi = group[root(big)]
-            if B["lo"] < lo - p.tolerance or B["hi"] > hi + p.tolerance:
+            if (a, b) in bridged or (
+                    "chroma" in A and np.abs(A["chroma"] - B["chroma"]).sum() < p.same_colour
+                    and _touching(A, B["all"], p.contact) >= p.colour_contact):
+                joins = True
+            elif B["lo"] < lo - p.tolerance or B["hi"] > hi + p.tolerance:
                 continue
-            joins = (group[root(small)][0] < p.small_share * group[root(big)][0]
-                     and _touching(A, B["all"], p.contact) >= p.min_contact)
-            if not joins:
-                joins = _inside_footprint(A["pts"], B["pts"], plane,
-                                          p.tolerance) >= p.inside_share
+            else:
+                joins = (group[root(small)][0] < p.small_share * group[root(big)][0]
+                         and _touching(A, B["all"], p.contact) >= p.min_contact)
+                if not joins:
+                    joins = _inside_footprint(A["pts"], B["pts"], plane,
+                                              p.tolerance) >= p.inside_share
             if joins:
                 rb, rs = root(big), root(small)
                 parent[rs] = rb

@@ -86,21 +86,40 @@ def depth_jump_map(z: np.ndarray, jump: float, at_depth: float) -> float | np.nd
         return (jump / at_depth) * np.where(np.isfinite(z), z, at_depth).astype(np.float32)
 
 
+def size_floors(labels: np.ndarray, n: int, z: np.ndarray, min_size: int,
+                size_depth: float) -> np.ndarray:
+    """(n + 1,) the smallest size (pixels) of each segment 1..n of ``labels``:
+    ``min_size``, or with ``size_depth`` > 0, ``min_size`` × (``size_depth`` / z)² beyond
+    ``size_depth`` metres (z the segment's median depth; never under 4 px): the same
+    area on the object, as an object's image shrinks with the square of its distance."""
+    floors = np.full(n + 1, float(min_size))
+    if size_depth <= 0 or n == 0:
+        return floors
+    inside = (labels > 0) & np.isfinite(z)
+    depth = scipy.ndimage.median(z[inside], labels[inside], np.arange(1, n + 1))
+    depth = np.nan_to_num(np.asarray(depth, np.float64), nan=size_depth)
+    floors[1:] = np.maximum(4.0, min_size * (size_depth / np.maximum(depth, size_depth)) ** 2)
+    return floors
+
+
 def label_segments(mask: np.ndarray, cut: np.ndarray, points: np.ndarray, min_size: int,
-                   regrow: int, jump: float | np.ndarray) -> np.ndarray:
+                   regrow: int, jump: float | np.ndarray, size_depth: float = 0.0
+                   ) -> np.ndarray:
     """Connected components of ``mask & ~cut``; cut pixels of ``mask`` join the nearest
     segment within ``regrow`` px when their depth agrees; segments under ``min_size``
-    pixels are dropped. Returns (H, W) int32 labels 1..K, largest first."""
+    pixels are dropped (under ``size_floors`` with ``size_depth``: smaller far away).
+    Returns (H, W) int32 labels 1..K, largest first."""
     core = mask & ~cut
+    z = points[..., 2]
     labels, n = scipy.ndimage.label(core)
     if n == 0:
         return labels.astype(np.int32)
     sizes = np.bincount(labels.ravel(), minlength=n + 1)
-    keep = sizes >= max(1, min_size // 2)
+    keep = sizes >= np.maximum(1, size_floors(labels, n, z, min_size, size_depth) // 2)
     keep[0] = False
     labels[~keep[labels]] = 0
     if regrow > 0:
-        labels = regrow_labels(labels, mask, points[..., 2], regrow, jump)
+        labels = regrow_labels(labels, mask, z, regrow, jump)
     # Small objects can be cut away entirely (their border is all edge): what is left of
     # the candidates, away from every segment, forms segments of its own.
     rest, m = scipy.ndimage.label(mask & (labels == 0))
@@ -111,11 +130,12 @@ def label_segments(mask: np.ndarray, cut: np.ndarray, points: np.ndarray, min_si
         # by a few pixels is clutter and dropped; a region that meets segments only
         # across depth jumps is an object of its own (one partly hidden behind another
         # keeps its own label), when it is big enough.
-        owner, contact = _fringe_owner(rest, m, labels, points[..., 2], jump)
+        owner, contact = _fringe_owner(rest, m, labels, z, jump)
         attached = contact >= FRINGE_CONTACT * np.sqrt(rest_sizes)
         joined = np.where(attached, owner, 0)[rest]
         labels = np.where(joined > 0, joined, labels)
-        big_rest = (rest_sizes >= min_size) & (contact == 0)
+        big_rest = ((rest_sizes >= size_floors(rest, m, z, min_size, size_depth))
+                    & (contact == 0))
         big_rest[0] = False
         if big_rest.any():
             ids = np.zeros(m + 1, labels.dtype)
@@ -127,7 +147,8 @@ def label_segments(mask: np.ndarray, cut: np.ndarray, points: np.ndarray, min_si
     sizes[0] = 0
     order = np.argsort(-sizes)
     rank = np.zeros(n + 1, np.int32)
-    big = order[sizes[order] >= min_size]
+    floors = size_floors(labels, n, z, min_size, size_depth)
+    big = order[sizes[order] >= floors[order]]
     rank[big] = np.arange(1, len(big) + 1, dtype=np.int32)
     return rank[labels]
 

@@ -43,3 +43,17 @@ def test_ransac_keeps_the_plane_near_up_and_its_hull_contains_it():
     hull = plane_hull(table, normal, offset)
     assert inside_hull(np.array([[0.0, 0.0, 0.5], [0.9, 0.0, 0.5]]), normal, hull).tolist() \
         == [True, False]
+
+
+def test_ransac_with_a_height_range_takes_the_table_not_the_larger_floor():
+    rng = np.random.default_rng(2)
+    table = np.column_stack([rng.uniform(-0.4, 0.4, (1500, 2)), np.full(1500, 1.3)])
+    floor = np.column_stack([rng.uniform(-2, 2, (8000, 2)), np.full(8000, 2.1)])
+    points = np.vstack([table, floor])
+    up = np.array([0.0, 0.0, -1.0])
+    # the floor's normals tilted by noise: planes through its points that cut the range
+    normals = np.tile(up, (len(points), 1)) + rng.normal(0, 0.03, (len(points), 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    normal, offset = ransac_plane(points, up, 5.0, 0.01, 100, np.random.default_rng(0),
+                                  offset_range=(0.5, 2.05), point_normals=normals)
+    assert np.isclose(offset, 1.3, atol=0.01)  # the floor (2.1 m below) is out of range

@@ -48,3 +48,16 @@ def test_upsampled_labels_follow_the_full_resolution_depth_edge():
     assert (full[:, :5] == 2).all() and (full[:, 5:] == 0).all()
     z[0, 0] = np.nan
     assert depth_guided_upsample(coarse, z)[0, 0] == 0
+
+
+def test_far_away_the_smallest_object_is_the_same_area_not_the_same_pixels():
+    from cells.segmentation.organized import size_floors
+    labels = np.zeros((20, 20), np.int32)
+    labels[:5, :5], labels[10:15, 10:15] = 1, 2
+    z = np.where(labels == 1, 1.0, 3.0).astype(np.float32)
+    floors = size_floors(labels, 2, z, 60, 1.5)
+    assert floors[1] == 60 and np.isclose(floors[2], 60 * (1.5 / 3.0) ** 2)
+    assert (size_floors(labels, 2, z, 60, 0.0) == 60).all()
+    mask = labels > 0  # a 25-pixel object 3 m away is kept, as is no 25-pixel one at 1 m
+    kept = label_segments(mask, np.zeros_like(mask), _points(z), 60, 0, 0.01, 1.5)
+    assert (kept[10:15, 10:15] > 0).all() and (kept[:5, :5] == 0).all()

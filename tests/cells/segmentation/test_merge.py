@@ -1,0 +1,56 @@
+"""Merging parts into objects by colour: parts of one object share its colour — a cylinder
+standing on a box, two pieces of an object split by what stands in front of it."""
+
+import numpy as np
+
+from cells.geometry.plane import Plane
+from cells.segmentation.merge import MergeParts
+from cells.types import PointCloud
+
+RED, BLUE = (200, 40, 40), (40, 40, 200)
+
+
+def _scene(parts):
+    """An organized 60 × 80 grid, 2 mm a pixel, on a table at y = 0.3 (camera y down);
+    ``parts``: (label, rows, cols, depth m, colour). Returns cloud, part labels, plane."""
+    rows, cols = np.mgrid[0:60, 0:80]
+    points = np.stack([-0.08 + cols * 0.002, 0.18 + rows * 0.002,
+                       np.full(rows.shape, 1.2)], axis=-1).astype(np.float32)
+    colours = np.full((60, 80, 3), 120, np.uint8)
+    labels = np.zeros((60, 80), np.uint32)
+    for label, r, c, depth, colour in parts:
+        labels[r, c] = label
+        points[r, c, 2] = depth
+        colours[r, c] = colour
+    plane = Plane(np.array([0.0, -1.0, 0.0], np.float32), 0.3, np.zeros((60, 80), bool),
+                  np.array([[-1.0, 0.3, 0.5], [1.0, 0.3, 0.5], [1.0, 0.3, 2.0],
+                            [-1.0, 0.3, 2.0]]))
+    return PointCloud(points, colours), labels, plane
+
+
+def _objects(parts, **params):
+    cloud, labels, plane = _scene(parts)
+    out = MergeParts(**params).process(cloud, labels, plane)["labels"]
+    return [len(np.unique(out[labels == k])) == 1 and int(out[labels == k][0])
+            for k, *_ in parts]
+
+
+def test_a_cylinder_on_a_box_of_its_colour_is_one_object_a_box_on_a_box_is_two():
+    box = (2, slice(35, 60), slice(10, 70), 1.0)
+    top = (3, slice(10, 35), slice(30, 50), 1.0)  # above the box's height range
+    one = _objects([(*box, RED), (*top, RED)], same_colour=0.04)
+    assert one[0] and one[0] == one[1]
+    two = _objects([(*box, RED), (*top, BLUE)], same_colour=0.04)
+    assert two[0] != two[1]
+    assert len(set(_objects([(*box, RED), (*top, RED)]))) == 2  # off by default
+
+
+def test_an_object_split_by_one_in_front_of_it_is_joined_across_it():
+    left = (2, slice(35, 60), slice(0, 25), 1.0)
+    right = (3, slice(35, 60), slice(55, 80), 1.0)
+    front = (4, slice(30, 60), slice(25, 55), 0.9)  # 10 cm nearer, another colour
+    got = _objects([(*left, RED), (*right, RED), (*front, BLUE)], same_colour=0.04)
+    assert got[0] == got[1] != got[2]
+    apart = _objects([(*left, RED), (*right, (40, 200, 40)), (*front, BLUE)],
+                     same_colour=0.04)
+    assert len(set(apart)) == 3
