@@ -13,6 +13,22 @@ against the organized depth image it would project into:
 
 This is free-space carving of a primitive prior (as in "visual hull" reasoning): nothing
 is added where the data says empty space.
+
+Beyond the upright primitives the candidates are a cylinder lying on its side, unions of
+two boxes (stacked — a block on a block, a cylinder on a box — or side by side, an L),
+and a symmetry prior for shapes no primitive fits: rotational symmetry about the support
+normal, a surface of revolution whose radius per height comes from the seen points
+(Thrun & Wegbreit, "Shape from symmetry", ICCV 2005; Bohg et al., "Mind the gap", ICRA
+2011). Each candidate is judged by the share of the seen points its surface explains
+(within the tolerance or three times the sensor's noise at their depth) and the share of
+its samples seen in the image that the sensor saw through (free space). The primitives
+come first, as before; only when the chosen one explains under ``good_fit`` of the
+points are the others tried, and one is taken when it is contradicted no more and its
+score (explained − contradicted) beats the primitive's by its price (``COMPLEXITY``).
+When even the best explains under ``min_explained`` of the points, nothing is added
+(``primitive: none``): never worse than the seen points. (Mirror symmetry through the
+upright box's mid-plane was tried too, on occlusion_wide seeds 1000–1029: all five
+objects it was chosen for came out worse, so it is not a candidate.)
 """
 
 from __future__ import annotations
@@ -24,6 +40,7 @@ from typing import Any
 import numpy as np
 from pydantic import Field, field_validator
 
+from cells.geometry.fits import fit_circle
 from cells.geometry.plane import Plane
 from cells.occlusion.codes import MISSING, OCCLUDED, Boundaries
 from cells.sinks.base import FrameFileSink
@@ -144,7 +161,8 @@ def complete_object(obj_points: np.ndarray, label: int, cloud_points: np.ndarray
                     up: np.ndarray, plane_offset: float | None, spacing: float = 0.005,
                     tolerance: float = 0.01, link: float = 0.01,
                     max_contradiction: float = 0.3, allowed: np.ndarray | None = None,
-                    camera: Intrinsics | None = None) -> Completion:
+                    camera: Intrinsics | None = None, min_explained: float = 0.5,
+                    good_fit: float = 0.85) -> Completion:
     """The completion of one object from its finite points (N, 3) and the organized cloud
     it was seen in; ``up``·p + ``plane_offset`` = 0 is the support plane. Points apart
     from the object's main body (mixed pixels between it and the background) are left
@@ -164,40 +182,247 @@ def complete_object(obj_points: np.ndarray, label: int, cloud_points: np.ndarray
     if plane_offset is not None:
         lo[0] = -plane_offset  # standing on the plane
     extents, centre = hi - lo, ((lo + hi) / 2) @ d.box_axes
-    candidates = [("box", {"center": centre.tolist(), "axes": d.box_axes.tolist(),
-                           "extents": extents.tolist()},
-                   box_surface(centre, d.box_axes, extents, spacing))]
-    cyl = d.qualities.get("cylinder", 0.0) > 0 and _cylinder(d, obj_points, plane_offset,
-                                                             spacing)
-    if cyl:
-        candidates.append(cyl)
-    sph = d.qualities.get("sphere", 0.0) > 0 and _sphere(obj_points, spacing)
-    if sph:
-        candidates.append(sph)
-    # The best-fitting prior the depth image does not contradict: a box around a can
-    # sticks out in front of it, where the sensor saw the can (or the table) beyond.
-    candidates.sort(key=lambda c: -d.qualities.get(c[0], 0.0))
-    best, best_ratio, best_keep = None, np.inf, None
-    for cand in candidates:
-        seen, through, pixel, inside = observe_samples(cand[2], cloud_points, tolerance,
-                                                       camera)
-        ratio = through.sum() / max(1, int(seen.sum() + through.sum()))
-        keep = ~(seen | through)
-        if allowed is not None:
-            keep &= ~inside | allowed.reshape(-1)[pixel]
-        if ratio <= max_contradiction:
-            best, best_keep = cand, keep
-            break
-        if ratio < best_ratio:
-            best, best_ratio, best_keep = cand, ratio, keep
-    primitive, params, samples = best
-    return Completion(label, samples[best_keep], primitive, params, spacing)
+    single = ("box", {"center": centre.tolist(), "axes": d.box_axes.tolist(),
+                      "extents": extents.tolist()},
+              box_surface(centre, d.box_axes, extents, spacing))
+    primitives = [single]
+    if d.qualities.get("cylinder", 0.0) > 0:
+        primitives.append(_cylinder(d, obj_points, plane_offset, spacing))
+    if d.qualities.get("sphere", 0.0) > 0:
+        primitives.append(_sphere(obj_points, spacing))
+    # The best-fitting primitive the depth image does not contradict: a box around a
+    # can sticks out in front of it, where the sensor saw the can (or the table) beyond.
+    primitives = [c for c in primitives if c is not None]
+    primitives.sort(key=lambda c: -d.qualities.get(c[0], 0.0))
+    judged = [_judge(c, obj_points, cloud_points, tolerance, spacing, camera)
+              for c in primitives]
+    fitting = [j for j in judged if j["contradiction"] <= max_contradiction]
+    first = fitting[0] if fitting else min(judged, key=lambda j: j["contradiction"])
+    if first["explained"] < good_fit or first["contradiction"] > max_contradiction:
+        # no primitive explains the points well: the unions, the lying cylinder and
+        # the symmetries, each taken only when it explains clearly more
+        floor = -plane_offset if plane_offset is not None else float(lo[0])
+        others = [_lying_cylinder(d, obj_points, floor, spacing),
+                  _two_boxes(d, obj_points, floor, spacing, float(np.prod(extents))),
+                  _revolution(d, obj_points, floor, spacing)]
+        for cand in others:
+            if cand is None:
+                continue
+            j = _judge(cand, obj_points, cloud_points, tolerance, spacing, camera)
+            if (j["contradiction"] <= min(max_contradiction, first["contradiction"])
+                    and j["score"] - COMPLEXITY[cand[0]] > first["score"]):
+                first = j
+    if first["explained"] < min_explained:
+        return Completion(label, np.empty((0, 3)), "none", {}, spacing)
+    keep = ~(first["seen"] | first["through"])
+    if allowed is not None:
+        keep &= ~first["inside"] | allowed.reshape(-1)[first["pixel"]]
+    primitive, params, samples = first["candidate"]
+    return Completion(label, samples[keep], primitive, params, spacing)
+
+
+def _judge(candidate: tuple[str, dict[str, Any], np.ndarray], pts: np.ndarray,
+           cloud_points: np.ndarray, tolerance: float, spacing: float, camera: Intrinsics
+           ) -> dict[str, Any]:
+    """A candidate's agreement with the data: the share of the seen points (N, 3) its
+    surface explains (within ``tolerance``, at least 1.5 sample spacings), the share of
+    its samples seen in the image that the sensor saw through (free space), their
+    difference (``score``), and the per-sample observations."""
+    seen, through, pixel, inside = observe_samples(candidate[2], cloud_points, tolerance,
+                                                   camera)
+    contradiction = through.sum() / max(1, int(seen.sum() + through.sum()))
+    explained = explained_share(candidate[2], pts, max(tolerance, 1.5 * spacing))
+    return {"candidate": candidate, "explained": explained,
+            "contradiction": float(contradiction), "score": explained - contradiction,
+            "seen": seen, "through": through, "pixel": pixel, "inside": inside}
+
+
+COMPLEXITY = {"lying_cylinder": 0.05, "two_boxes": 0.05, "box_cylinder": 0.05,
+              "revolution": 0.08}
+"""What a prior costs in the score beyond its fit (shares of the points): a union or a
+symmetry explains more of any point set than one primitive does, so it must explain
+clearly more to be taken."""
+
+
+KINECT_SIGMA = 1.425e-3
+"""A Kinect's depth noise σ = KINECT_SIGMA · z² (metres; Khoshelham & Elberink 2012)."""
+
+
+def explained_share(samples: np.ndarray, points: np.ndarray, radius: float) -> float:
+    """Share of ``points`` (N, 3) within ``radius`` (m), or three times the sensor's
+    depth noise at their depth when that is more, of a candidate's surface samples
+    (M, 3): how well the prior explains what was seen."""
+    from scipy.spatial import cKDTree
+    if not len(samples) or not len(points):
+        return 0.0
+    d, _ = cKDTree(samples).query(points)
+    return float((d <= np.maximum(radius, 3 * KINECT_SIGMA * points[:, 2] ** 2)).mean())
+
+
+def _lying_cylinder(d: Any, pts: np.ndarray, floor: float, spacing: float
+                    ) -> tuple[str, dict[str, Any], np.ndarray] | None:
+    """A cylinder on its side: axis along the footprint's longer horizontal axis, the
+    cross-section circle fitted to the points across it and touching the plane."""
+    up, a1, a2 = d.box_axes
+    ext = d.box_extents
+    axis, across = (a1, a2) if ext[1] >= ext[2] else (a2, a1)
+    along = pts @ axis
+    uv = np.column_stack([pts @ across, pts @ up - floor])
+    circle = fit_circle(uv)
+    if circle is None or not 0.005 < circle[1] < 0.3:
+        return None
+    c2, radius = refine_circle(uv, circle[0], circle[1])
+    if not 0.005 < radius < 0.3 or abs(c2[1] - radius) > max(0.3 * radius, 0.01):
+        return None  # a lying cylinder rests on the plane
+    lo, hi = np.percentile(along, [2, 98])
+    centre = c2[0] * across + (floor + radius) * up + (lo + hi) / 2 * axis
+    params = {"center": centre.tolist(), "axis": axis.tolist(), "radius": radius,
+              "length": float(hi - lo)}
+    return "lying_cylinder", params, cylinder_surface(centre, axis, radius, float(hi - lo),
+                                                      spacing)
+
+
+def _box_of(coords: np.ndarray, axes: np.ndarray, floor: float | None
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """(centre (3,), extents (3,)) of the box along ``axes`` around ``coords`` (N, 3, the
+    points in those axes), faces at the 2nd/98th percentiles, the bottom at ``floor``."""
+    lo, hi = np.percentile(coords, [2, 98], axis=0)
+    if floor is not None:
+        lo[0] = floor
+    return ((lo + hi) / 2) @ axes, hi - lo
+
+
+def _union(parts: list[tuple[np.ndarray, np.ndarray]], surfaces: list[np.ndarray]
+           ) -> np.ndarray:
+    """Samples of a union of solids: each surface's samples outside the other solids
+    (each a test ``inside(points) -> bool``), so no inner wall is added."""
+    out = []
+    for i, samples in enumerate(surfaces):
+        keep = np.ones(len(samples), bool)
+        for j, (inside, _) in enumerate(parts):
+            if j != i:
+                keep &= ~inside(samples)
+        out.append(samples[keep])
+    return np.concatenate(out)
+
+
+def _inside_box(centre: np.ndarray, axes: np.ndarray, extents: np.ndarray, margin: float):
+    def inside(p: np.ndarray) -> np.ndarray:
+        return (np.abs((p - centre) @ axes.T) < extents / 2 - margin).all(axis=1)
+    return inside
+
+
+def _inside_cylinder(centre: np.ndarray, axis: np.ndarray, radius: float, height: float,
+                     margin: float):
+    def inside(p: np.ndarray) -> np.ndarray:
+        rel = p - centre
+        h = rel @ axis
+        r = np.linalg.norm(rel - h[:, None] * axis, axis=1)
+        return (np.abs(h) < height / 2 - margin) & (r < radius - margin)
+    return inside
+
+
+def _two_boxes(d: Any, pts: np.ndarray, floor: float, spacing: float, volume: float
+               ) -> tuple[str, dict[str, Any], np.ndarray] | None:
+    """Two boxes whose union is the tightest: split along the upright box's axes (up: a
+    block on a block, whose upper part may be a cylinder; across: side by side, an L) at
+    the 20th–80th percentiles; taken when the pair fills under 3/4 of the one box."""
+    axes = d.box_axes
+    coords = pts @ axes.T
+    best = None
+    for i in range(3):
+        for q in range(20, 81, 10):
+            t = float(np.percentile(coords[:, i], q))
+            low, high = coords[:, i] < t, coords[:, i] >= t
+            if low.sum() < 30 or high.sum() < 30:
+                continue
+            c1, e1 = _box_of(coords[low], axes, floor)
+            c2, e2 = _box_of(coords[high], axes, t if i == 0 else floor)
+            if i == 0:
+                e1[0] = t - floor  # the lower block up to the split
+                c1 = c1 + ((floor + t) / 2 - c1 @ axes[0]) * axes[0]
+            total = float(np.prod(e1) + np.prod(e2))
+            if best is None or total < best[0]:
+                best = (total, i, t, (c1, e1), (c2, e2), high)
+    if best is None or best[0] > 0.75 * volume:
+        return None
+    _, i, t, (c1, e1), (c2, e2), high = best
+    margin = spacing / 2
+    solids = [(_inside_box(c1, axes, e1, margin), None), (_inside_box(c2, axes, e2, margin),
+                                                          None)]
+    surfaces = [box_surface(c1, axes, e1, spacing), box_surface(c2, axes, e2, spacing)]
+    params = {"split_axis": i, "lower": {"center": c1.tolist(), "extents": e1.tolist()},
+              "upper": {"center": c2.tolist(), "extents": e2.tolist()},
+              "axes": axes.tolist()}
+    name = "two_boxes"
+    if i == 0:  # a cylinder standing on the lower block, when its points are round
+        top = pts[high]
+        basis = axes[1:]
+        uv = top @ basis.T
+        circle = fit_circle(uv)
+        if circle is not None and circle[1] < min(e2[1], e2[2]):
+            cc, r = refine_circle(uv, circle[0], circle[1])
+            ring = np.abs(np.linalg.norm(uv - cc, axis=1) - r) < max(0.003, 0.1 * r)
+            if ring.mean() > 0.7 and r < 0.3:
+                height = float(e2[0])
+                centre = cc @ basis + (t + height / 2) * axes[0]
+                solids[1] = (_inside_cylinder(centre, axes[0], r, height, margin), None)
+                surfaces[1] = cylinder_surface(centre, axes[0], r, height, spacing)
+                params["upper"] = {"center": centre.tolist(), "radius": r,
+                                   "height": height}
+                name = "box_cylinder"
+    return name, params, _union(solids, surfaces)
+
+
+def _revolution(d: Any, pts: np.ndarray, floor: float, spacing: float
+                ) -> tuple[str, dict[str, Any], np.ndarray] | None:
+    """A surface of revolution about a vertical axis (rotational symmetry about the
+    support normal): the axis through the circle fitted to the points' footprint, the
+    radius per 5 mm of height the median distance of the points there (bins without
+    points take their neighbours'), closed by discs at the top and on the plane."""
+    up = d.box_axes[0]
+    basis = d.box_axes[1:]
+    uv = pts @ basis.T
+    circle = fit_circle(uv)
+    if circle is None or circle[1] > 0.3:
+        return None
+    centre2, _ = refine_circle(uv, circle[0], circle[1])
+    h = pts @ up - floor
+    top = float(np.percentile(h, 98))
+    if top < 2 * spacing:
+        return None
+    r = np.linalg.norm(uv - centre2, axis=1)
+    edges = np.arange(0.0, top + spacing, spacing)
+    mids = (edges[:-1] + edges[1:]) / 2
+    which = np.clip(np.digitize(h, edges) - 1, 0, len(mids) - 1)
+    radius = np.full(len(mids), np.nan)
+    for k in np.unique(which):
+        radius[k] = np.median(r[which == k])
+    known = np.isfinite(radius)
+    radius = np.interp(mids, mids[known], radius[known])
+    if radius.max() > 0.3:
+        return None
+    axis_at = centre2 @ basis
+    rings = []
+    for height, rad in zip(mids, radius):
+        n = max(8, int(np.ceil(2 * np.pi * rad / spacing)))
+        a = np.linspace(0, 2 * np.pi, n, endpoint=False)
+        rings.append(axis_at + (floor + height) * up
+                     + rad * (np.cos(a)[:, None] * basis[0] + np.sin(a)[:, None] * basis[1]))
+    for height, rad in ((0.0, radius[0]), (top, radius[-1])):  # bottom and top discs
+        for rr in np.arange(0.0, rad, spacing):
+            n = max(1, int(np.ceil(2 * np.pi * rr / spacing)))
+            a = np.linspace(0, 2 * np.pi, n, endpoint=False)
+            rings.append(axis_at + (floor + height) * up
+                         + rr * (np.cos(a)[:, None] * basis[0] + np.sin(a)[:, None] * basis[1]))
+    params = {"axis_point": (axis_at + floor * up).tolist(), "axis": up.tolist(),
+              "radii": np.round(radius, 4).tolist(), "step": spacing}
+    return "revolution", params, np.concatenate(rings)
 
 
 def _cylinder(d: Any, pts: np.ndarray, plane_offset: float | None, spacing: float
               ) -> tuple[str, dict[str, Any], np.ndarray] | None:
     """An upright cylinder on the plane: axis 'up', circle refined on the points."""
-    from cells.geometry.fits import fit_circle
     axis = d.box_axes[0]
     u = d.box_axes[1]
     basis = np.stack([u, np.cross(axis, u)])
