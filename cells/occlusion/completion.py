@@ -53,8 +53,9 @@ from graphkit import Cell, Input, Output, Params
 @dataclass(eq=False)
 class Completion:
     """One object's completion: the added points (M, 3), camera frame, metres; the prior
-    (``box``, ``cylinder`` or ``sphere``) and its parameters; sample spacing (m) for
-    areas."""
+    (``box``, ``cylinder``, ``sphere``, ``lying_cylinder``, ``two_boxes``,
+    ``box_cylinder``, ``revolution``, or ``none`` when nothing was added) and its
+    parameters; sample spacing (m) for areas."""
 
     label: int
     added: np.ndarray
@@ -558,6 +559,12 @@ class CompleteObjects(Cell):
                                  "seen, metres.")
         min_points: int = Field(50, ge=3, description="Objects with fewer points are "
                                 "left alone.")
+        min_explained: float = Field(0.5, ge=0, le=1, description="A prior must "
+                                     "explain this share of the seen points, or nothing "
+                                     "is added.")
+        good_fit: float = Field(0.85, ge=0, le=1, description="A primitive explaining "
+                                "this share is taken; below it the unions, the lying "
+                                "cylinder and the surface of revolution compete.")
 
     def process(self, cloud: PointCloud, labels: np.ndarray, plane: Plane | None,
                 boundaries: list | None, classes: Boundaries | None = None
@@ -580,7 +587,8 @@ class CompleteObjects(Cell):
                              "missing": int((edges & (classes.classes == MISSING)).sum())}
             c = complete_object(pts, label, cloud.points, plane.normal.astype(np.float64),
                                 float(plane.offset), p.spacing, p.tolerance,
-                                allowed=allowed, camera=camera)
+                                allowed=allowed, camera=camera,
+                                min_explained=p.min_explained, good_fit=p.good_fit)
             out.append(c)
             report.append(_as_dict(c, by_label.get(label), completed))
         return {"completions": out, "report": report}

@@ -154,3 +154,44 @@ def test_the_report_says_which_boundary_parts_were_completed(rendered):
     assert can["occluded"] <= report[3]["boundary_pixels"]["occluded"]
     edges = completing_edges(truth.labels, b.classes, 3)
     assert edges.sum() == can["occluded"] + can["missing"]
+
+
+def _wide_scene() -> Scene:
+    """A can lying on its side and a cylinder standing on a box, each half hidden by a
+    tall box in front of it (the shapes of the occlusion_wide family)."""
+    top, _legs = families._table_parts(1.2, 0.8, 0.75, pedestal=False)
+    lying = families._lying(cylinder_part(0.04, 0.16), 0.04)
+    objs = [families._obj("table", [top], np.eye(4), [0.6, 0.4, 0.3], "support"),
+            families._obj("lying", [lying], translation(-0.18, 0.0, 0.75), [0.2, 0.5, 0.8]),
+            families._obj("composite", [box_part(0.12, 0.1, 0.06, (0, 0, 0.03)),
+                                        cylinder_part(0.035, 0.1, (0, 0, 0.11))],
+                          translation(0.15, 0.05, 0.75), [0.8, 0.2, 0.2]),
+            families._obj("front", [box_part(0.05, 0.04, 0.25, (0, 0, 0.125))],
+                          translation(0.12, -0.12, 0.75), [0.3, 0.8, 0.3]),
+            families._obj("front2", [box_part(0.05, 0.04, 0.12, (0, 0, 0.06))],
+                          translation(-0.15, -0.12, 0.75), [0.3, 0.8, 0.5])]
+    cam = Camera(pose=look_at((0.0, -0.8, 1.25), (0.0, 0.0, 0.8)).tolist())
+    return Scene(camera=cam, objects=objs)
+
+
+@pytest.mark.parametrize("label, priors", [(2, {"lying_cylinder"}),
+                                           (3, {"box_cylinder", "two_boxes"})])
+def test_shapes_no_upright_primitive_fits_get_their_own_prior(label, priors):
+    frame, truth = render_scene(_wide_scene(), seed=0)
+    cloud = frame.to_cloud()
+    plane = SupportPlane().process(OrganizedNormals().process(cloud)["cloud"], frame)["plane"]
+    pts = cloud.points[(truth.labels == label) & cloud.valid_mask()].astype(np.float64)
+    done = complete_object(pts, label, cloud.points, plane.normal.astype(np.float64),
+                           float(plane.offset))
+    assert done.primitive in priors
+    d, _ = cKDTree(_true_surface(truth.object(label))).query(done.added)
+    assert np.mean(d < 0.01) > 0.8  # the added surface is the object's
+
+
+def test_nothing_is_added_when_no_prior_explains_the_points(rendered):
+    _, _, cloud, plane = rendered
+    rng = np.random.default_rng(0)  # a scatter no surface fits: points in a 20 cm cube
+    blob = rng.uniform(-0.1, 0.1, (400, 3)) + [0.0, 0.1, 1.0]
+    done = complete_object(blob, 9, cloud.points, plane.normal.astype(np.float64),
+                           float(plane.offset), link=0.2)
+    assert done.primitive == "none" and len(done.added) == 0
