@@ -524,11 +524,24 @@ def summaries_by_label(boundaries: list | None) -> dict[int, dict[str, int]]:
             for b in boundaries or []}
 
 
+def _rounded(params: dict[str, Any]) -> dict[str, Any]:
+    """A prior's parameters for JSON: numbers and arrays to 5 decimals, nested parts
+    (a union's lower and upper solid) alike."""
+    out: dict[str, Any] = {}
+    for k, v in params.items():
+        if isinstance(v, dict):
+            out[k] = _rounded(v)
+        elif isinstance(v, int):
+            out[k] = v
+        else:
+            out[k] = np.round(np.asarray(v, np.float64), 5).tolist()
+    return out
+
+
 def _as_dict(c: Completion, boundary: dict[str, int] | None,
              completed: dict[str, int] | None = None) -> dict[str, Any]:
     out = {"label": c.label, "primitive": c.primitive,
-           "params": {k: np.round(np.asarray(v, np.float64), 5).tolist()
-                      for k, v in c.params.items()},
+           "params": _rounded(c.params),
            "added_points": len(c.added), "added_area_m2": round(c.added_area, 6),
            "boundary_pixels": boundary or {}}
     if completed is not None:

@@ -1,5 +1,7 @@
 """Completing hidden surface with an upright primitive, carved by what the sensor saw."""
 
+import json
+
 import numpy as np
 import pytest
 from scipy.spatial import cKDTree
@@ -8,6 +10,7 @@ from cells.features.normals import OrganizedNormals
 from cells.occlusion.baselines import ConvexHullCompletion, NoCompletion, hull_samples
 from cells.occlusion.completion import (
     CompleteObjects,
+    _as_dict,
     box_surface,
     complete_object,
     completing_edges,
@@ -184,6 +187,8 @@ def test_shapes_no_upright_primitive_fits_get_their_own_prior(label, priors):
     done = complete_object(pts, label, cloud.points, plane.normal.astype(np.float64),
                            float(plane.offset))
     assert done.primitive in priors
+    report = json.loads(json.dumps(_as_dict(done, None)))  # the report writes it
+    assert report["primitive"] == done.primitive and report["params"]
     d, _ = cKDTree(_true_surface(truth.object(label))).query(done.added)
     assert np.mean(d < 0.01) > 0.8  # the added surface is the object's
 
