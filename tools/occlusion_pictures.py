@@ -108,7 +108,7 @@ def draw(scene: Path, got: dict[str, Any], out: Path) -> Path:
     if meshes and plane is not None:
         centre = np.concatenate([m.mesh.vertices for m in meshes]).mean(axis=0)
         rot, c = side_rotation(plane.normal.astype(np.float64), centre)
-        shift = lambda a: (a - c) @ rot.T + c  # noqa: E731
+        shift = lambda a: (a - c) @ rot.T + c
         turned = [type(m)(m.label, type(m.mesh)(shift(m.mesh.vertices), m.mesh.triangles))
                   for m in meshes]
         near = pts[np.linalg.norm(pts - centre, axis=1) < 0.5]
