@@ -96,6 +96,8 @@ def size_floors(labels: np.ndarray, n: int, z: np.ndarray, min_size: int,
     if size_depth <= 0 or n == 0:
         return floors
     inside = (labels > 0) & np.isfinite(z)
+    if not inside.any():  # no segment has a measured depth
+        return floors
     depth = scipy.ndimage.median(z[inside], labels[inside], np.arange(1, n + 1))
     depth = np.nan_to_num(np.asarray(depth, np.float64), nan=size_depth)
     floors[1:] = np.maximum(4.0, min_size * (size_depth / np.maximum(depth, size_depth)) ** 2)
