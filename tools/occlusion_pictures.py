@@ -20,6 +20,7 @@ import argparse
 import json
 import sys
 import tempfile
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -84,12 +85,12 @@ def _view(ax: Any, pts: np.ndarray, meshes: list, rotate: np.ndarray, title: str
     ax.axis("off")
 
 
-def side_rotation(normal: np.ndarray, centre: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(R, centre): the view turned 90° about the plane normal ``normal`` through
-    ``centre`` (3,), so the camera's depth axis becomes the image's horizontal."""
+def side_rotation(normal: np.ndarray) -> np.ndarray:
+    """(3, 3) the rotation by 90° about the plane normal ``normal``, so the camera's depth
+    axis becomes the image's horizontal (Rodrigues at 90°: I + K + K²)."""
     n = normal / np.linalg.norm(normal)
     k = np.array([[0, -n[2], n[1]], [n[2], 0, -n[0]], [-n[1], n[0], 0]])
-    return np.eye(3) + k + k @ k * 1.0, centre  # Rodrigues at 90°: I + K + K²
+    return np.eye(3) + k + k @ k
 
 
 def draw(scene: Path, got: dict[str, Any], out: Path) -> Path:
@@ -107,12 +108,15 @@ def draw(scene: Path, got: dict[str, Any], out: Path) -> Path:
     _view(axes[1], pts, meshes, np.eye(3), "repaired meshes, front")
     if meshes and plane is not None:
         centre = np.concatenate([m.mesh.vertices for m in meshes]).mean(axis=0)
-        rot, c = side_rotation(plane.normal.astype(np.float64), centre)
-        shift = lambda a: (a - c) @ rot.T + c
-        turned = [type(m)(m.label, type(m.mesh)(shift(m.mesh.vertices), m.mesh.triangles))
+        rot = side_rotation(plane.normal.astype(np.float64))
+
+        def turn(a: np.ndarray) -> np.ndarray:  # about the meshes' centre
+            return (a - centre) @ rot.T + centre
+
+        turned = [replace(m, mesh=replace(m.mesh, vertices=turn(m.mesh.vertices)))
                   for m in meshes]
         near = pts[np.linalg.norm(pts - centre, axis=1) < 0.5]
-        _view(axes[2], shift(near), turned, np.eye(3), "side (turned 90° about up)")
+        _view(axes[2], turn(near), turned, np.eye(3), "side (turned 90° about up)")
     else:
         axes[2].axis("off")
     out.mkdir(parents=True, exist_ok=True)

@@ -33,7 +33,7 @@ objects it was chosen for came out worse, so it is not a candidate.)
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -97,6 +97,15 @@ def box_surface(center: np.ndarray, axes: np.ndarray, extents: np.ndarray,
     return np.concatenate(out)
 
 
+def _ring(radius: float, u: np.ndarray, v: np.ndarray, spacing: float, fewest: int
+          ) -> np.ndarray:
+    """(n, 3) offsets of a circle of ``radius`` in the plane of unit vectors u, v, about
+    ``spacing`` apart (at least ``fewest``)."""
+    n = max(fewest, int(np.ceil(2 * np.pi * radius / spacing)))
+    a = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    return radius * (np.cos(a)[:, None] * u + np.sin(a)[:, None] * v)
+
+
 def cylinder_surface(center: np.ndarray, axis: np.ndarray, radius: float, height: float,
                      spacing: float) -> np.ndarray:
     """(N, 3) samples of a closed cylinder (side and both discs)."""
@@ -104,16 +113,11 @@ def cylinder_surface(center: np.ndarray, axis: np.ndarray, radius: float, height
     u = np.cross(axis, [1.0, 0, 0] if abs(axis[0]) < 0.9 else [0, 1.0, 0])
     u /= np.linalg.norm(u)
     v = np.cross(axis, u)
-    n_ang = max(8, int(np.ceil(2 * np.pi * radius / spacing)))
-    ang = np.linspace(0, 2 * np.pi, n_ang, endpoint=False)
     hs = np.linspace(-height / 2, height / 2, max(2, int(np.ceil(height / spacing)) + 1))
-    ring = np.cos(ang)[:, None] * u + np.sin(ang)[:, None] * v
-    side = center + (radius * ring)[None, :, :] + hs[:, None, None] * axis
+    side = center + _ring(radius, u, v, spacing, 8)[None, :, :] + hs[:, None, None] * axis
     discs = []
     for r in np.arange(spacing, radius, spacing):
-        n = max(6, int(np.ceil(2 * np.pi * r / spacing)))
-        a = np.linspace(0, 2 * np.pi, n, endpoint=False)
-        circle = r * (np.cos(a)[:, None] * u + np.sin(a)[:, None] * v)
+        circle = _ring(r, u, v, spacing, 6)
         discs += [center + circle + sign * height / 2 * axis for sign in (-1, 1)]
     discs += [center[None] + sign * height / 2 * axis for sign in (-1, 1)]
     return np.concatenate([side.reshape(-1, 3), *discs])
@@ -177,12 +181,11 @@ def complete_object(obj_points: np.ndarray, label: int, cloud_points: np.ndarray
     if clusters:
         obj_points = obj_points[clusters[0]]
     d = describe(obj_points, label, up, plane_offset)
-    # the box's faces at the 2nd/98th percentiles: min/max would sit on the noise
     coords = obj_points @ d.box_axes.T
-    lo, hi = np.percentile(coords, [2, 98], axis=0)
-    if plane_offset is not None:
-        lo[0] = -plane_offset  # standing on the plane
-    extents, centre = hi - lo, ((lo + hi) / 2) @ d.box_axes
+    # standing on the plane; without one, on its lowest points
+    floor = (-plane_offset if plane_offset is not None
+             else float(np.percentile(coords[:, 0], 2)))
+    centre, extents = _box_of(coords, d.box_axes, floor)
     single = ("box", {"center": centre.tolist(), "axes": d.box_axes.tolist(),
                       "extents": extents.tolist()},
               box_surface(centre, d.box_axes, extents, spacing))
@@ -195,14 +198,17 @@ def complete_object(obj_points: np.ndarray, label: int, cloud_points: np.ndarray
     # can sticks out in front of it, where the sensor saw the can (or the table) beyond.
     primitives = [c for c in primitives if c is not None]
     primitives.sort(key=lambda c: -d.qualities.get(c[0], 0.0))
-    judged = [_judge(c, obj_points, cloud_points, tolerance, spacing, camera)
-              for c in primitives]
-    fitting = [j for j in judged if j["contradiction"] <= max_contradiction]
-    first = fitting[0] if fitting else min(judged, key=lambda j: j["contradiction"])
-    if first["explained"] < good_fit or first["contradiction"] > max_contradiction:
+    first = None
+    for cand in primitives:  # the first one free space allows, else the least contradicted
+        j = _judge(cand, obj_points, cloud_points, tolerance, spacing, camera)
+        if first is None or j.contradiction < first.contradiction:
+            first = j
+        if j.contradiction <= max_contradiction:
+            first = j
+            break
+    if first.explained < good_fit or first.contradiction > max_contradiction:
         # no primitive explains the points well: the unions, the lying cylinder and
         # the symmetries, each taken only when it explains clearly more
-        floor = -plane_offset if plane_offset is not None else float(lo[0])
         others = [_lying_cylinder(d, obj_points, floor, spacing),
                   _two_boxes(d, obj_points, floor, spacing, float(np.prod(extents))),
                   _revolution(d, obj_points, floor, spacing)]
@@ -210,32 +216,48 @@ def complete_object(obj_points: np.ndarray, label: int, cloud_points: np.ndarray
             if cand is None:
                 continue
             j = _judge(cand, obj_points, cloud_points, tolerance, spacing, camera)
-            if (j["contradiction"] <= min(max_contradiction, first["contradiction"])
-                    and j["score"] - COMPLEXITY[cand[0]] > first["score"]):
+            if (j.contradiction <= min(max_contradiction, first.contradiction)
+                    and j.score - COMPLEXITY[cand[0]] > first.score):
                 first = j
-    if first["explained"] < min_explained:
+    if first.explained < min_explained:
         return Completion(label, np.empty((0, 3)), "none", {}, spacing)
-    keep = ~(first["seen"] | first["through"])
+    keep = ~(first.seen | first.through)
     if allowed is not None:
-        keep &= ~first["inside"] | allowed.reshape(-1)[first["pixel"]]
-    primitive, params, samples = first["candidate"]
+        keep &= ~first.inside | allowed.reshape(-1)[first.pixel]
+    primitive, params, samples = first.candidate
     return Completion(label, samples[keep], primitive, params, spacing)
+
+
+@dataclass(eq=False)
+class _Verdict:
+    """A candidate (name, params, samples (M, 3)) against the data: the share of the seen
+    points its surface explains, the share of its samples seen in the image that the
+    sensor saw through (free space), and per sample: seen, seen through, its flat pixel
+    and whether it projects into the image (``observe_samples``)."""
+
+    candidate: tuple[str, dict[str, Any], np.ndarray]
+    explained: float
+    contradiction: float
+    seen: np.ndarray
+    through: np.ndarray
+    pixel: np.ndarray
+    inside: np.ndarray
+
+    @property
+    def score(self) -> float:
+        return self.explained - self.contradiction
 
 
 def _judge(candidate: tuple[str, dict[str, Any], np.ndarray], pts: np.ndarray,
            cloud_points: np.ndarray, tolerance: float, spacing: float, camera: Intrinsics
-           ) -> dict[str, Any]:
-    """A candidate's agreement with the data: the share of the seen points (N, 3) its
-    surface explains (within ``tolerance``, at least 1.5 sample spacings), the share of
-    its samples seen in the image that the sensor saw through (free space), their
-    difference (``score``), and the per-sample observations."""
+           ) -> _Verdict:
+    """The candidate's verdict: explained within ``tolerance`` (at least 1.5 sample
+    spacings, or the sensor's noise), contradicted by what the sensor saw beyond it."""
     seen, through, pixel, inside = observe_samples(candidate[2], cloud_points, tolerance,
                                                    camera)
-    contradiction = through.sum() / max(1, int(seen.sum() + through.sum()))
+    contradiction = float(through.sum() / max(1, int(seen.sum() + through.sum())))
     explained = explained_share(candidate[2], pts, max(tolerance, 1.5 * spacing))
-    return {"candidate": candidate, "explained": explained,
-            "contradiction": float(contradiction), "score": explained - contradiction,
-            "seen": seen, "through": through, "pixel": pixel, "inside": inside}
+    return _Verdict(candidate, explained, contradiction, seen, through, pixel, inside)
 
 
 COMPLEXITY = {"lying_cylinder": 0.05, "two_boxes": 0.05, "box_cylinder": 0.05,
@@ -283,38 +305,39 @@ def _lying_cylinder(d: Any, pts: np.ndarray, floor: float, spacing: float
                                                       spacing)
 
 
-def _box_of(coords: np.ndarray, axes: np.ndarray, floor: float | None
+def _box_of(coords: np.ndarray, axes: np.ndarray, floor: float
             ) -> tuple[np.ndarray, np.ndarray]:
     """(centre (3,), extents (3,)) of the box along ``axes`` around ``coords`` (N, 3, the
-    points in those axes), faces at the 2nd/98th percentiles, the bottom at ``floor``."""
+    points in those axes), faces at the 2nd/98th percentiles (min/max would sit on the
+    noise), the bottom at ``floor``."""
     lo, hi = np.percentile(coords, [2, 98], axis=0)
-    if floor is not None:
-        lo[0] = floor
+    lo[0] = floor
     return ((lo + hi) / 2) @ axes, hi - lo
 
 
-def _union(parts: list[tuple[np.ndarray, np.ndarray]], surfaces: list[np.ndarray]
+def _union(solids: list[Callable[[np.ndarray], np.ndarray]], surfaces: list[np.ndarray]
            ) -> np.ndarray:
     """Samples of a union of solids: each surface's samples outside the other solids
-    (each a test ``inside(points) -> bool``), so no inner wall is added."""
+    (each a test ``inside(points (N, 3)) -> bool (N,)``), so no inner wall is added."""
     out = []
     for i, samples in enumerate(surfaces):
         keep = np.ones(len(samples), bool)
-        for j, (inside, _) in enumerate(parts):
+        for j, inside in enumerate(solids):
             if j != i:
                 keep &= ~inside(samples)
         out.append(samples[keep])
     return np.concatenate(out)
 
 
-def _inside_box(centre: np.ndarray, axes: np.ndarray, extents: np.ndarray, margin: float):
+def _inside_box(centre: np.ndarray, axes: np.ndarray, extents: np.ndarray, margin: float
+                ) -> Callable[[np.ndarray], np.ndarray]:
     def inside(p: np.ndarray) -> np.ndarray:
         return (np.abs((p - centre) @ axes.T) < extents / 2 - margin).all(axis=1)
     return inside
 
 
 def _inside_cylinder(centre: np.ndarray, axis: np.ndarray, radius: float, height: float,
-                     margin: float):
+                     margin: float) -> Callable[[np.ndarray], np.ndarray]:
     def inside(p: np.ndarray) -> np.ndarray:
         rel = p - centre
         h = rel @ axis
@@ -349,8 +372,7 @@ def _two_boxes(d: Any, pts: np.ndarray, floor: float, spacing: float, volume: fl
         return None
     _, i, t, (c1, e1), (c2, e2), high = best
     margin = spacing / 2
-    solids = [(_inside_box(c1, axes, e1, margin), None), (_inside_box(c2, axes, e2, margin),
-                                                          None)]
+    solids = [_inside_box(c1, axes, e1, margin), _inside_box(c2, axes, e2, margin)]
     surfaces = [box_surface(c1, axes, e1, spacing), box_surface(c2, axes, e2, spacing)]
     params = {"split_axis": i, "lower": {"center": c1.tolist(), "extents": e1.tolist()},
               "upper": {"center": c2.tolist(), "extents": e2.tolist()},
@@ -367,7 +389,7 @@ def _two_boxes(d: Any, pts: np.ndarray, floor: float, spacing: float, volume: fl
             if ring.mean() > 0.7 and r < 0.3:
                 height = float(e2[0])
                 centre = cc @ basis + (t + height / 2) * axes[0]
-                solids[1] = (_inside_cylinder(centre, axes[0], r, height, margin), None)
+                solids[1] = _inside_cylinder(centre, axes[0], r, height, margin)
                 surfaces[1] = cylinder_surface(centre, axes[0], r, height, spacing)
                 params["upper"] = {"center": centre.tolist(), "radius": r,
                                    "height": height}
@@ -406,16 +428,12 @@ def _revolution(d: Any, pts: np.ndarray, floor: float, spacing: float
     axis_at = centre2 @ basis
     rings = []
     for height, rad in zip(mids, radius):
-        n = max(8, int(np.ceil(2 * np.pi * rad / spacing)))
-        a = np.linspace(0, 2 * np.pi, n, endpoint=False)
         rings.append(axis_at + (floor + height) * up
-                     + rad * (np.cos(a)[:, None] * basis[0] + np.sin(a)[:, None] * basis[1]))
+                     + _ring(rad, basis[0], basis[1], spacing, 8))
     for height, rad in ((0.0, radius[0]), (top, radius[-1])):  # bottom and top discs
         for rr in np.arange(0.0, rad, spacing):
-            n = max(1, int(np.ceil(2 * np.pi * rr / spacing)))
-            a = np.linspace(0, 2 * np.pi, n, endpoint=False)
             rings.append(axis_at + (floor + height) * up
-                         + rr * (np.cos(a)[:, None] * basis[0] + np.sin(a)[:, None] * basis[1]))
+                         + _ring(rr, basis[0], basis[1], spacing, 1))
     params = {"axis_point": (axis_at + floor * up).tolist(), "axis": up.tolist(),
               "radii": np.round(radius, 4).tolist(), "step": spacing}
     return "revolution", params, np.concatenate(rings)

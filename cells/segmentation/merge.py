@@ -9,8 +9,12 @@ lid, a bowl's inner wall; a round A's footprint is its fitted circle) or B is sm
 to A's object (a handle, under ``small_share`` of its points) — and in both cases B touches A
 in space: at least ``min_contact`` of B's points lie within ``contact`` of A's (a handle
 grows out of its mug; a small object beside a big one only meets it in the image).
-Stacked objects are not merged: the upper one lies above the lower one's height range.
-Parts merge into the largest first, transitively.
+Stacked objects are not merged: the upper one lies above the lower one's height range —
+unless colour says otherwise (``same_colour``): parts of one colour (their median
+chromaticity, r, g, b over their sum) join when they touch, whatever their shapes (a
+cylinder glued on a box, the two arms of an L), and when a nearer surface covers the
+whole image gap between them (one object seen on both sides of what stands in front of
+it). Parts merge into the largest first, transitively.
 """
 
 from __future__ import annotations
@@ -68,13 +72,19 @@ def _touching(part: dict[str, Any], points: np.ndarray, contact: float) -> int:
     return int(np.isfinite(d).sum())
 
 
+def _same_colour(a: dict[str, Any], b: dict[str, Any], limit: float) -> bool:
+    """Whether two parts' median chromaticities differ by less than ``limit`` (L1)."""
+    return ("chroma" in a and "chroma" in b
+            and float(np.abs(a["chroma"] - b["chroma"]).sum()) < limit)
+
+
 def _bridged_pairs(info: dict[int, dict[str, Any]], adjacent: set[tuple[int, int]],
                    z: np.ndarray, same_colour: float, bridge: float
                    ) -> set[tuple[int, int]]:
     """Pairs (a < b) of parts of one colour (``chroma`` within ``same_colour``) not
     adjacent in the image whose nearest points are within ``bridge`` metres and whose
     image gap, along the line between those two pixels, is all nearer surface (or no
-    data): an object split by one in front of it (amodal continuation): they join."""
+    data): an object split by one in front of it (amodal continuation)."""
     out: set[tuple[int, int]] = set()
     keys = sorted(k for k in info if "chroma" in info[k])
     width = z.shape[1]
@@ -82,7 +92,7 @@ def _bridged_pairs(info: dict[int, dict[str, Any]], adjacent: set[tuple[int, int
     for i, a in enumerate(keys):
         for b in keys[i + 1:]:
             A, B = info[a], info[b]
-            if (a, b) in adjacent or np.abs(A["chroma"] - B["chroma"]).sum() >= same_colour:
+            if (a, b) in adjacent or not _same_colour(A, B, same_colour):
                 continue
             if "tree" not in A:
                 A["tree"] = scipy.spatial.cKDTree(A["all"])
@@ -128,7 +138,7 @@ class MergeParts(Cell):
         min_contact: int = Field(30, ge=1, description="Touching points a part needs "
                                  "to join its neighbour.")
         same_colour: float = Field(0.0, ge=0, description="Parts that touch and whose "
-                                   "mean chromaticity (r, g, b over their sum) differs "
+                                   "median chromaticity (r, g, b over their sum) differs "
                                    "by less than this (L1) join whatever their shapes: "
                                    "one object of several parts, a cylinder on a box (0: "
                                    "off; needs the cloud's colours).")
@@ -195,9 +205,8 @@ class MergeParts(Cell):
                 big, small = b, a
             A, B = info[big], info[small]
             _, lo, hi = group[root(big)]
-            if (a, b) in bridged or (
-                    "chroma" in A and np.abs(A["chroma"] - B["chroma"]).sum() < p.same_colour
-                    and _touching(A, B["all"], p.contact) >= p.colour_contact):
+            if (a, b) in bridged or (_same_colour(A, B, p.same_colour) and _touching(
+                    A, B["all"], p.contact) >= p.colour_contact):
                 joins = True
             elif B["lo"] < lo - p.tolerance or B["hi"] > hi + p.tolerance:
                 continue
