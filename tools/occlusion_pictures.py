@@ -29,6 +29,7 @@ from data_paths import real_data
 from real_report import label_colours
 
 from graphkit import RunContext, load_graph
+from graphkit.errors import GraphkitError
 from graphkit.schedulers import SequentialScheduler
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -143,7 +144,11 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     rows = []
     for scene in scenes:
-        got = repair(scene, registered=not opts.unregistered)
+        try:
+            got = repair(scene, registered=not opts.unregistered)
+        except GraphkitError as exc:  # an unreadable file: named, the pictures so far kept
+            print(f"error: {scene}: {exc}", file=sys.stderr)
+            return 2
         png = draw(scene, got, opts.out)
         triangles = {m.label: len(m.mesh.triangles) for m in got["mesh"] or []}
         objects = [{"label": r["label"], "primitive": r["primitive"],

@@ -33,9 +33,9 @@ objects it was chosen for came out worse, so it is not a candidate.)
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Collection, Iterator
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from pydantic import Field, field_validator
@@ -67,6 +67,11 @@ class Completion:
     def added_area(self) -> float:
         """Area of surface added, m² (samples × spacing²)."""
         return float(len(self.added) * self.spacing ** 2)
+
+
+PRIORS = ("box", "cylinder", "sphere", "lying_cylinder", "two_boxes", "revolution")
+"""The shape priors a completion may take (``two_boxes`` includes a cylinder on a box)."""
+PriorName = Literal["box", "cylinder", "sphere", "lying_cylinder", "two_boxes", "revolution"]
 
 
 def pinhole(points: np.ndarray) -> tuple[float, float, float, float]:
@@ -167,14 +172,16 @@ def complete_object(obj_points: np.ndarray, label: int, cloud_points: np.ndarray
                     tolerance: float = 0.01, link: float = 0.01,
                     max_contradiction: float = 0.3, allowed: np.ndarray | None = None,
                     camera: Intrinsics | None = None, min_explained: float = 0.5,
-                    good_fit: float = 0.85) -> Completion:
+                    good_fit: float = 0.85, priors: Collection[str] = PRIORS
+                    ) -> Completion:
     """The completion of one object from its finite points (N, 3) and the organized cloud
     it was seen in; ``up``·p + ``plane_offset`` = 0 is the support plane. Points apart
     from the object's main body (mixed pixels between it and the background) are left
     out of the fit: the largest cluster of points closer than ``link`` is kept. With
     ``allowed`` (bool (H, W), ``hidden_region``), hidden samples are kept only where they
     project onto an allowed pixel or out of the image. ``camera``: the cloud's intrinsics
-    (fitted once per frame by the caller; fitted here when not given)."""
+    (fitted once per frame by the caller; fitted here when not given). ``priors``: the
+    candidates to consider (of ``PRIORS``; ``two_boxes`` includes a cylinder on a box)."""
     camera = camera or Intrinsics.from_cloud(cloud_points)
     from cells.segmentation.clusters import euclidean_clusters
     clusters = euclidean_clusters(obj_points, link, 1)
@@ -189,10 +196,10 @@ def complete_object(obj_points: np.ndarray, label: int, cloud_points: np.ndarray
     single = ("box", {"center": centre.tolist(), "axes": d.box_axes.tolist(),
                       "extents": extents.tolist()},
               box_surface(centre, d.box_axes, extents, spacing))
-    primitives = [single]
-    if d.qualities.get("cylinder", 0.0) > 0:
+    primitives = [single] if "box" in priors else []
+    if "cylinder" in priors and d.qualities.get("cylinder", 0.0) > 0:
         primitives.append(_cylinder(d, obj_points, plane_offset, spacing))
-    if d.qualities.get("sphere", 0.0) > 0:
+    if "sphere" in priors and d.qualities.get("sphere", 0.0) > 0:
         primitives.append(_sphere(obj_points, spacing))
     # The best-fitting primitive the depth image does not contradict: a box around a
     # can sticks out in front of it, where the sensor saw the can (or the table) beyond.
@@ -206,20 +213,22 @@ def complete_object(obj_points: np.ndarray, label: int, cloud_points: np.ndarray
         if j.contradiction <= max_contradiction:
             first = j
             break
-    if first.explained < good_fit or first.contradiction > max_contradiction:
+    if first is None or first.explained < good_fit or first.contradiction > max_contradiction:
         # no primitive explains the points well: the unions, the lying cylinder and
         # the symmetries, each taken only when it explains clearly more
-        others = [_lying_cylinder(d, obj_points, floor, spacing),
-                  _two_boxes(d, obj_points, floor, spacing, float(np.prod(extents))),
-                  _revolution(d, obj_points, floor, spacing)]
-        for cand in others:
+        makers = {"lying_cylinder": lambda: _lying_cylinder(d, obj_points, floor, spacing),
+                  "two_boxes": lambda: _two_boxes(d, obj_points, floor, spacing,
+                                                  float(np.prod(extents))),
+                  "revolution": lambda: _revolution(d, obj_points, floor, spacing)}
+        for name, make in makers.items():
+            cand = make() if name in priors else None
             if cand is None:
                 continue
             j = _judge(cand, obj_points, cloud_points, tolerance, spacing, camera)
-            if (j.contradiction <= min(max_contradiction, first.contradiction)
-                    and j.score - COMPLEXITY[cand[0]] > first.score):
+            if first is None or (j.contradiction <= min(max_contradiction, first.contradiction)
+                                 and j.score - COMPLEXITY[cand[0]] > first.score):
                 first = j
-    if first.explained < min_explained:
+    if first is None or first.explained < min_explained:
         return Completion(label, np.empty((0, 3)), "none", {}, spacing)
     keep = ~(first.seen | first.through)
     if allowed is not None:
@@ -596,6 +605,9 @@ class CompleteObjects(Cell):
         good_fit: float = Field(0.85, ge=0, le=1, description="A primitive explaining "
                                 "this share is taken; below it the unions, the lying "
                                 "cylinder and the surface of revolution compete.")
+        priors: list[PriorName] = Field(list(PRIORS), min_length=1, description="The "
+                                        "shape priors to consider, to compare them or "
+                                        "leave one out.")
 
     def process(self, cloud: PointCloud, labels: np.ndarray, plane: Plane | None,
                 boundaries: list | None, classes: Boundaries | None = None
@@ -619,7 +631,8 @@ class CompleteObjects(Cell):
             c = complete_object(pts, label, cloud.points, plane.normal.astype(np.float64),
                                 float(plane.offset), p.spacing, p.tolerance,
                                 allowed=allowed, camera=camera,
-                                min_explained=p.min_explained, good_fit=p.good_fit)
+                                min_explained=p.min_explained, good_fit=p.good_fit,
+                                priors=p.priors)
             out.append(c)
             report.append(_as_dict(c, by_label.get(label), completed))
         return {"completions": out, "report": report}

@@ -200,3 +200,14 @@ def test_nothing_is_added_when_no_prior_explains_the_points(rendered):
     done = complete_object(blob, 9, cloud.points, plane.normal.astype(np.float64),
                            float(plane.offset), link=0.2)
     assert done.primitive == "none" and len(done.added) == 0
+
+
+def test_the_priors_to_consider_are_a_param_and_an_unknown_one_is_refused(rendered):
+    from pydantic import ValidationError
+    _, truth, cloud, plane = rendered
+    pts = cloud.points[(truth.labels == 3) & cloud.valid_mask()].astype(np.float64)
+    done = complete_object(pts, 3, cloud.points, plane.normal.astype(np.float64),
+                           float(plane.offset), priors=("box",))
+    assert done.primitive == "box"  # the can, with only the box to choose
+    with pytest.raises(ValidationError, match="'cone'"):
+        CompleteObjects(priors=["box", "cone"])
