@@ -53,16 +53,18 @@ cells:
       crease_step: 1    # half-image pixels are 2 sensor pixels: test the crease at 1
       depth_jump: 0.01  # a 1 % depth step separates surfaces at jump_depth …
       jump_depth: 0.75  # … and grows with depth² beyond, as the Kinect's noise does
+      max_jump: 0.02    # … up to 2 % of the depth (from 1.5 m): objects far away stay
+                        # apart (chosen on occlusion_wide seeds 1000..1079)
       slope_ratio: 3.0  # a step is a break only if 3× the steps beside it: the steep
                         # flank of a distant cylinder changes depth evenly
       regrow: 4         # cut pixels rejoin a part up to 4 px away on its own surface
       size_depth: 1.5   # beyond 1.5 m the smallest object is an area, not 60 px: far
-                        # objects shrink with depth² (chosen on occlusion_wide seeds 1000..)
+                        # objects shrink with depth² (chosen on occlusion_wide seeds 1000..1039)
   objects:
     cell: MergeParts
     params:
       same_colour: 0.04  # parts of one colour that touch, or that something in front
-                         # splits, are one object (occlusion_wide seeds 1000..)
+                         # splits, are one object (occlusion_wide seeds 1000..1039)
   full_labels:
     cell: UpsampleLabels
   describe:

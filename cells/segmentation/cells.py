@@ -188,6 +188,8 @@ class OrganizedObjectSegmentation(Cell):
                                   "everywhere).")
         depth_jump: float = Field(0.02, gt=0, description="Relative depth step that "
                                   "separates surfaces.")
+        max_jump: float = Field(0.0, ge=0, description="The separating step grows with "
+                                "depth up to this share of the depth (0: no bound).")
         min_size: int = Field(60, ge=1, description="Smallest object, pixels.")
         size_depth: float = Field(0.0, ge=0, description="Beyond this depth (m) the "
                                   "smallest object shrinks with the square of depth: the "
@@ -230,7 +232,7 @@ class OrganizedObjectSegmentation(Cell):
     def _segment(self, cloud: PointCloud, mask: np.ndarray, plane: Plane | None
                  ) -> np.ndarray:
         p = self.params
-        jump = depth_jump_map(cloud.points[..., 2], p.depth_jump, p.jump_depth)
+        jump = depth_jump_map(cloud.points[..., 2], p.depth_jump, p.jump_depth, p.max_jump)
         cut = depth_breaks(cloud.points, jump, p.slope_ratio) | concave_creases(
             cloud.points, cloud.normals, p.crease_step, p.curvature)
         if p.cut_dilation:

@@ -75,15 +75,19 @@ def concave_creases(points: np.ndarray, normals: np.ndarray, step: int,
     return out
 
 
-def depth_jump_map(z: np.ndarray, jump: float, at_depth: float) -> float | np.ndarray:
+def depth_jump_map(z: np.ndarray, jump: float, at_depth: float, most: float = 0.0
+                   ) -> float | np.ndarray:
     """The relative depth step that separates surfaces, per pixel: ``jump`` at
     ``at_depth`` metres, growing in proportion to depth beyond (a step ∝ z², as the
-    Kinect's depth noise and quantization grow: Khoshelham & Elberink, Sensors 2012);
-    ``at_depth`` 0: ``jump`` everywhere."""
+    Kinect's depth noise and quantization grow: Khoshelham & Elberink, Sensors 2012),
+    up to ``most`` (relative; 0: no bound) — far away the gap between two objects
+    standing one behind the other does not grow with z², and an unbounded step merges
+    them; ``at_depth`` 0: ``jump`` everywhere."""
     if at_depth <= 0:
         return jump
     with np.errstate(invalid="ignore"):
-        return (jump / at_depth) * np.where(np.isfinite(z), z, at_depth).astype(np.float32)
+        out = (jump / at_depth) * np.where(np.isfinite(z), z, at_depth).astype(np.float32)
+    return np.minimum(out, np.float32(most)) if most > 0 else out
 
 
 def size_floors(labels: np.ndarray, n: int, z: np.ndarray, min_size: int,

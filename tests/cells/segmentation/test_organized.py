@@ -18,6 +18,7 @@ def test_the_separating_step_grows_with_depth_squared():
     jump = depth_jump_map(z, 0.01, 1.0)
     assert np.allclose(jump, [[0.005, 0.01, 0.01, 0.02]])  # NaN: as at the reference
     assert depth_jump_map(z, 0.01, 0.0) == 0.01
+    assert np.allclose(depth_jump_map(z, 0.01, 1.0, most=0.015), [[0.005, 0.01, 0.01, 0.015]])
     # a 1.5 cm step at 1.2 m: a break for 1 % of the depth, not for the Kinect-like map
     z = np.full((6, 8), 1.2, np.float32)
     z[:, 4:] += 0.015
