@@ -137,11 +137,19 @@ def main(argv: list[str] | None = None) -> int:
                         "not registered to the colour camera (mOSD's are)")
     parser.add_argument("--json", action="store_true")
     opts = parser.parse_args(argv)
-    scenes = opts.scenes or [real_data("mosd") / f"{s}.pcd" for s in SCENES]
-    missing = [s for s in scenes if not s.is_file()]
-    if missing:
-        print(f"error: no such file: {missing[0]}", file=sys.stderr)
-        return 2
+    if opts.scenes:
+        scenes = opts.scenes
+        missing = [s for s in scenes if not s.is_file()]
+        if missing:
+            print(f"error: no such file: {missing[0]}", file=sys.stderr)
+            return 2
+    else:  # those of the five a clone without ../shared carries (tests/data/mosd)
+        scenes = [real_data("mosd") / f"{s}.pcd" for s in SCENES]
+        scenes = [s for s in scenes if s.is_file()]
+        if not scenes:
+            print(f"error: none of {', '.join(SCENES)} in {real_data('mosd')}",
+                  file=sys.stderr)
+            return 2
     rows = []
     for scene in scenes:
         try:
