@@ -11,14 +11,13 @@ from cells.occlusion.baselines import ConvexHullCompletion, NoCompletion, hull_s
 from cells.occlusion.completion import (
     CompleteObjects,
     _as_dict,
-    box_surface,
     complete_object,
     completing_edges,
-    cylinder_surface,
     hidden_region,
     hidden_samples,
     pinhole,
 )
+from cells.occlusion.priors import box_surface, cylinder_surface
 from cells.occlusion.rules import classify_boundaries
 from cells.segmentation.cells import SupportPlane
 from cells.sim import families
