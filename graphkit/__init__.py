@@ -7,6 +7,7 @@ from graphkit.build import load_graph
 from graphkit.cell import (
     Cell,
     EndOfStream,
+    Interrupted,
     Params,
     RunContext,
     Seekable,
@@ -32,7 +33,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "Cell", "CellDefinitionError", "CellFailure", "Edge", "EndOfStream", "Graph",
-    "GraphBuilder", "GraphCheckError", "GraphkitError", "Input", "Location", "Node",
+    "GraphBuilder", "GraphCheckError", "GraphkitError", "Input", "Interrupted", "Location", "Node",
     "Output", "Params", "Port", "Problem", "Registry", "RegistryError", "RunContext",
     "Seekable", "Signal", "SkipIteration", "UsageError", "cell", "default_registry", "load_graph",
 ]

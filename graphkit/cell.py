@@ -36,6 +36,7 @@ import pydantic
 
 from graphkit.errors import CellDefinitionError, UsageError
 from graphkit.ports import Port
+from graphkit.timing import LiveStats
 
 
 class Params(pydantic.BaseModel):
@@ -72,6 +73,11 @@ class SkipIteration(Signal):
     """Raised by any cell to drop the rest of the current iteration and go to the next."""
 
 
+class Interrupted(Signal):
+    """Raised by a source that was waiting for data when the run was asked to stop
+    (:attr:`RunContext.stop_requested`): the run ends as a Ctrl-C ends it."""
+
+
 class Seekable(abc.ABC):
     """A source that can address its frames by index, so a scheduler may spread frames
     over workers (the Dask scheduler seeks each worker's copy to its frame). Mix it into
@@ -104,6 +110,29 @@ class RunContext:
         self.allow_outside = allow_outside
         self._local = threading.local()  # the frame each scheduler thread works on
         self.warnings: dict[tuple[str, str], list[int]] = {}  # -> [count, first frame]
+        self.live = False  # sources feed frames as a sensor does (graphkit run --live)
+        self.live_stats = LiveStats()
+        self._stop_flag: Any = None
+
+    @property
+    def stop_requested(self) -> bool:
+        """Whether the run was asked to stop (Ctrl-C): a source blocked waiting for data
+        checks it and raises :class:`Interrupted`."""
+        return bool(self._stop_flag is not None and self._stop_flag.requested)
+
+    def attach_stop_flag(self, flag: Any) -> None:
+        """Called by the scheduler with the flag its Ctrl-C handler sets."""
+        self._stop_flag = flag
+
+    @property
+    def frame_origin_ns(self) -> int | None:
+        """When the data of the calling thread's frame was produced (wall clock ns, set
+        by a live source), for the end-to-end latency; None when unknown."""
+        return getattr(self._local, "origin", None)
+
+    @frame_origin_ns.setter
+    def frame_origin_ns(self, value: int | None) -> None:
+        self._local.origin = value
 
     @property
     def frame(self) -> int:

@@ -68,12 +68,48 @@ class CellTiming:
         }
 
 
+class LiveStats:
+    """What a live run's sources saw: messages received and dropped oldest-first (the
+    graph fell behind), and each frame's end-to-end latency, from when its data was
+    produced (the publisher's timestamp) to the end of its iteration. Thread-safe
+    counters; latencies in a bounded ring like the cell timings."""
+
+    def __init__(self) -> None:
+        self.received = 0
+        self.dropped = 0
+        self.latency = CellTiming("latency", "live")
+
+    @property
+    def active(self) -> bool:
+        return self.received > 0 or self.latency.calls > 0
+
+    def count(self, received: int, dropped: int) -> None:
+        """Set the totals a source counted so far."""
+        self.received, self.dropped = received, dropped
+
+    def as_dict(self) -> dict[str, Any]:
+        recent = self.latency.samples
+        p95 = (statistics.quantiles(recent, n=20, method="inclusive")[18]
+               if len(recent) >= 2 else (recent[0] if recent else 0))
+        return {"received": self.received, "dropped": self.dropped,
+                "drop_rate": self.dropped / self.received if self.received else 0.0,
+                "latency_median_ms": statistics.median(recent) * 1e-6 if recent else 0.0,
+                "latency_p95_ms": p95 * 1e-6}
+
+    def line(self) -> str:
+        d = self.as_dict()
+        return (f"live: {d['received']} frame(s) received, {d['dropped']} dropped "
+                f"({100 * d['drop_rate']:.1f} %), end-to-end latency median "
+                f"{d['latency_median_ms']:.1f} ms, p95 {d['latency_p95_ms']:.1f} ms")
+
+
 @dataclass
 class RunStats:
     """Timings of a whole run: one :class:`CellTiming` per cell plus frame wall times."""
 
     cells: dict[str, CellTiming] = field(default_factory=dict)
     frame_timing: CellTiming = field(default_factory=lambda: CellTiming("frame", "frame"))
+    live: LiveStats | None = None  # set by a run whose sources were live
 
     @property
     def frames(self) -> int:
@@ -88,12 +124,15 @@ class RunStats:
 
     def as_dict(self) -> dict[str, Any]:
         recent = self.frame_timing.samples
-        return {
+        out = {
             "frames": self.frames,
             "frame_total_ms": self.frames_total_ns * 1e-6,
             "frame_median_ms": statistics.median(recent) * 1e-6 if recent else 0.0,
             "cells": [c.summary(self.frames_total_ns) for c in self.cells.values()],
         }
+        if self.live is not None:
+            out["live"] = self.live.as_dict()
+        return out
 
     def write_json(self, path: str | Path, extra: dict[str, Any] | None = None) -> None:
         """Write the stats as JSON atomically (temporary file, then rename)."""

@@ -41,6 +41,10 @@ class FrameSource(ABC):
     def close(self) -> None:
         """Release what ``open`` acquired."""
 
+    def problems(self) -> list[tuple[str, int]]:
+        """Bad input skipped since the last call: (message, how many). None by default."""
+        return []
+
 
 def expand_paths(path: str | list[str] | None, suffixes: tuple[str, ...]) -> list[Path]:
     """Files named by ``path``: a file, a folder (its files with ``suffixes``), a glob, or a

@@ -2,7 +2,9 @@
 
 Backends: ``sim`` (default: simulated Kinect v1 with ground truth), ``pcd``, ``ply``,
 ``rgbd`` (depth PNG folders), ``rosbag`` (ROS 1/2 bags), ``dataset`` (folders written by
-``tools/make_dataset.py``), ``freenect`` (a live Kinect v1). Every shipped graph names this
+``tools/make_dataset.py``), ``freenect`` (a live Kinect v1), ``ros2`` (live ROS 2 topics
+over Zenoh). Under ``graphkit run --live`` a recorded or simulated backend is fed as a
+sensor: at its pace, the oldest frames dropped when the graph falls behind. Every shipped graph names this
 cell ``kinect``, so ``--set kinect.backend=pcd --set kinect.path=FILE`` works on all of them.
 """
 
@@ -14,12 +16,13 @@ from typing import Any, Literal
 import pydantic
 from pydantic import Field
 
+from cells.ros.params import NodeParams
 from cells.sim.kinect_model import KinectNoise, OdometryNoise
 from cells.sources.base import FrameSource
 from cells.types import GroundTruth, PointCloud, RGBDFrame
 from graphkit import Cell, EndOfStream, Output, Params, Seekable
 
-Backend = Literal["sim", "pcd", "ply", "rgbd", "rosbag", "dataset", "freenect"]
+Backend = Literal["sim", "pcd", "ply", "rgbd", "rosbag", "dataset", "freenect", "ros2"]
 # the params that only some backends read (backend, loop, realtime and rate: all of them)
 BACKEND_PARAMS: dict[str, set[str]] = {
     "sim": {"family", "seed", "scenes", "frames_per_scene", "scene_file", "noise", "odometry",
@@ -28,6 +31,8 @@ BACKEND_PARAMS: dict[str, set[str]] = {
     "rgbd": {"path", "depth_scale", "intrinsics"},
     "rosbag": {"path", "topic", "info_topic"},
     "freenect": {"device"},
+    "ros2": {"topic", "info_topic", "color_topic", "world_frame", "camera_frame",
+             "timeout", "sync_tolerance", "ros2"},
 }
 FILE_BACKENDS = tuple(b for b, names in BACKEND_PARAMS.items() if "path" in names)
 
@@ -68,10 +73,28 @@ class KinectParams(Params):
     intrinsics: str | None = Field(None, description="rgbd: intrinsics JSON path or "
                                    "'kinect_v1' (default: <folder>/intrinsics.json).")
     topic: str | None = Field(None, description="rosbag: PointCloud2 or depth Image topic "
-                              "(default: the first one found).")
+                              "(default: the first one found); ros2: the topic to "
+                              "subscribe to (default /camera/depth/points; a depth Image "
+                              "when info_topic is given).")
     info_topic: str | None = Field(None, description="rosbag: CameraInfo topic for depth "
-                                   "images (default: the first one).")
+                                   "images (default: the first one); ros2: the "
+                                   "CameraInfo of the depth images on 'topic'.")
     device: int = Field(0, ge=0, description="freenect: device index.")
+    color_topic: str | None = Field(None, description="ros2: colour Image matched to each "
+                                    "depth image by timestamp.")
+    world_frame: str | None = Field(None, description="ros2: take the camera pose in this "
+                                    "tf frame (map, odom) from /tf and /tf_static.")
+    camera_frame: str | None = Field(None, description="ros2: the camera's tf frame "
+                                     "(default: the message header's frame_id).")
+    queue: int = Field(1, ge=1, le=1000, description="Frames waiting for the graph when it "
+                       "falls behind a live source (ros2, or any backend under --live); "
+                       "older ones are dropped.")
+    timeout: float | None = Field(None, gt=0, description="ros2: end the stream after this "
+                                  "many seconds without a message (default: wait).")
+    sync_tolerance: float = Field(0.02, ge=0, description="ros2: largest stamp difference "
+                                  "(s) between a depth image and its colour image.")
+    ros2: NodeParams = Field(default_factory=NodeParams, description="ros2: the ROS 2 node "
+                             "and its Zenoh session.")
 
     @pydantic.model_validator(mode="after")
     def _consistent(self) -> KinectParams:
@@ -131,6 +154,9 @@ def make_backend(p: KinectParams) -> FrameSource:
     if p.backend == "dataset":
         from cells.sources.dataset import DatasetSource
         return DatasetSource(_one(p))
+    if p.backend == "ros2":
+        from cells.sources.ros2 import Ros2Source
+        return Ros2Source(p)
     from cells.sources.freenect import FreenectSource
     return FreenectSource(p.device)
 
@@ -165,10 +191,23 @@ class KinectSource(Cell, Seekable):
         self._first_stamp: float | None = None
 
     def start(self) -> None:
-        self._backend = make_backend(self.params)
+        backend = make_backend(self.params)
+        stop = (lambda: self.context.stop_requested) if self.context else (lambda: False)
+        if getattr(backend, "live", False):
+            backend.stop_requested = stop
+        elif self.context is not None and self.context.live:
+            from cells.sources.live import LiveFeed
+            backend = LiveFeed(backend, self.params.rate, self.params.queue,
+                               self.params.loop, stop)
+        self._backend = backend
         self._backend.open()
         self._index = self._emitted = 0
         self._t0 = self._first_stamp = None
+
+    @property
+    def live(self) -> bool:
+        """Whether frames arrive as from a sensor (ros2, or any backend under --live)."""
+        return bool(getattr(self._backend, "live", False))
 
     def process(self) -> dict[str, Any]:
         backend = self._backend
@@ -181,18 +220,31 @@ class KinectSource(Cell, Seekable):
             sample = backend.read(self._index)
         except IndexError:
             raise EndOfStream from None
+        finally:
+            self._report(backend)
         self._index += 1
-        if self.params.realtime:
+        if self.params.realtime and not self.live:
             self._pace(sample.timestamp)
         self._emitted += 1
         return {"frame": sample.frame, "cloud": sample.cloud, "truth": sample.truth}
+
+    def _report(self, backend: FrameSource) -> None:
+        """Bad input the backend skipped becomes warnings (one per kind, counted); a live
+        backend's counts and the frame's origin go to the run's live stats."""
+        for message, n in backend.problems():
+            for _ in range(n):
+                self.warn(message)
+        if self.live and self.context is not None:
+            self.context.live_stats.count(*backend.counts())
+            self.context.frame_origin_ns = backend.origin_ns
 
     # -- frame addressing (used by schedulers that spread frames over workers) ----------
     def frame_count(self) -> int | None:
         """Frames this source will give (None: endless or unknown; loop counts once)."""
         if self._backend is None:
             raise RuntimeError("frame_count() needs start() first")
-        if self.params.backend in ("rosbag", "freenect") or self.params.loop:
+        if (self.params.backend in ("rosbag", "freenect", "ros2") or self.params.loop
+                or self.live):
             return None  # read in order only, or endless
         return self._backend.count()
 

@@ -13,7 +13,7 @@ from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from graphkit.cell import Cell, EndOfStream, RunContext, SkipIteration
+from graphkit.cell import Cell, EndOfStream, Interrupted, RunContext, SkipIteration
 from graphkit.errors import CellFailure, GraphkitError
 from graphkit.graph import Graph
 from graphkit.schedulers.plan import (
@@ -109,6 +109,7 @@ class SequentialScheduler:
             result.collected[name] = []
         context = context or RunContext(".", graph.name)
         flag = StopFlag()
+        context.attach_stop_flag(flag)
         restore = install_sigint(flag) if handle_sigint else None
         started: list[Step] = []
         try:
@@ -124,6 +125,8 @@ class SequentialScheduler:
             if restore is not None:
                 restore()
             result.warnings = context.warning_lines()
+            if context.live_stats.active:
+                result.stats.live = context.live_stats
         stop_steps(started, result)
         return result
 
@@ -136,10 +139,15 @@ class SequentialScheduler:
         timing = self.timing
         clock = time.perf_counter_ns
         frame = 0
+        live = context.live_stats
         while frames is None or frame < frames:
             context.frame = frame
+            context.frame_origin_ns = None
             t0 = clock()
             status = run_iteration(steps, slots, frame, flag, timing)
+            origin = context.frame_origin_ns
+            if origin is not None and status is OK:
+                live.latency.record(time.time_ns() - origin)
             if isinstance(status, CellFailure):
                 if self.on_error == "stop":
                     raise status
@@ -196,6 +204,8 @@ def run_iteration(steps: list[Step], slots: list[Any], frame: int, flag: StopFla
             if timing:
                 step.timing.record(clock() - t0)
             return ENDED
+        except Interrupted:
+            return INTERRUPTED
         except Exception as err:
             if timing:
                 step.timing.record(clock() - t0)

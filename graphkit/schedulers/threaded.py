@@ -173,6 +173,7 @@ class ThreadedScheduler:
                    context)
         flag = StopFlag()
         run.flag = flag
+        context.attach_stop_flag(flag)
         restore = install_sigint(flag) if handle_sigint else None
         started: list[Step] = []
         try:

@@ -1,0 +1,268 @@
+"""A ROS 2 participant over Zenoh, as ``rmw_zenoh_cpp`` makes one: a Zenoh session, a node
+liveliness token, publishers and subscriptions with their tokens, attachments on every
+sample. The cells of one process that name the same node share it.
+
+No ROS install is needed: messages are CDR through ``rosbags`` (``cells.ros.messages``),
+keys and tokens follow ``cells.ros.wire``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from cells.buffers import DropOldest
+from cells.errors import DataError, DeviceError
+from cells.ros import messages, wire
+
+log = logging.getLogger("graphkit.ros2")
+DEFAULT_CONNECT = ("tcp/localhost:7447",)  # rmw_zenoh's router
+DEFAULT_LISTEN = ("tcp/localhost:0",)
+
+
+@dataclass(frozen=True)
+class NodeSettings:
+    """Which ROS 2 node a cell belongs to and how its Zenoh session is configured."""
+
+    node: str = "graphkit"
+    namespace: str = "/"
+    domain: int = 0
+    connect: tuple[str, ...] = DEFAULT_CONNECT
+    listen: tuple[str, ...] = DEFAULT_LISTEN
+    config: str | None = None  # a Zenoh JSON5 config file instead of connect/listen
+
+    def zenoh_config(self) -> Any:
+        import zenoh
+        path = self.config or os.environ.get("ZENOH_SESSION_CONFIG_URI")
+        if path:
+            try:
+                return zenoh.Config.from_file(path)
+            except Exception as err:
+                raise DataError(f"Zenoh config '{path}': {err}") from err
+        cfg = zenoh.Config()
+        cfg.insert_json5("mode", '"peer"')
+        cfg.insert_json5("scouting/multicast/enabled", "false")
+        cfg.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
+        cfg.insert_json5("listen/endpoints", json.dumps(list(self.listen)))
+        return cfg
+
+
+@dataclass
+class Problems:
+    """Counts of bad input by kind, with the first message of each; thread-safe. The
+    first of a kind is logged at once; cells report the counts as warnings."""
+
+    counts: dict[str, int] = field(default_factory=dict)
+    first: dict[str, str] = field(default_factory=dict)
+    _lock: threading.Lock = field(default_factory=threading.Lock)
+    _reported: dict[str, int] = field(default_factory=dict)
+
+    def add(self, kind: str, message: str) -> None:
+        with self._lock:
+            n = self.counts.get(kind, 0)
+            self.counts[kind] = n + 1
+            if n == 0:
+                self.first[kind] = message
+        if n == 0:
+            log.warning("%s (further ones are counted)", message)
+
+    def new_since_last(self) -> list[tuple[str, int]]:
+        """(first message of the kind, how many new) for kinds seen since the last call."""
+        out = []
+        with self._lock:
+            for kind, n in self.counts.items():
+                seen = self._reported.get(kind, 0)
+                if n > seen:
+                    out.append((self.first[kind], n - seen))
+                    self._reported[kind] = n
+        return out
+
+
+@dataclass
+class Received:
+    """One sample as it arrived: its key, CDR payload, attachment and arrival time."""
+
+    key: str
+    payload: bytes
+    attachment: wire.Attachment
+    arrived_ns: int
+
+
+class Publisher:
+    """Publishes one topic: CDR payload, rmw_zenoh attachment, an ``MP`` token."""
+
+    def __init__(self, node: Participant, topic: str, msgtype: str, qos: wire.Qos):
+        import zenoh
+        self.topic, self.msgtype = topic, msgtype
+        h = messages.type_hash(msgtype)
+        self.key = wire.topic_key(node.settings.domain, topic, msgtype, h)
+        self.token = node.token("MP", topic, msgtype, qos)
+        self.gid = wire.gid(self.token)
+        self._sequence = 0
+        self._lock = threading.Lock()
+        self._pub = node.session.declare_publisher(
+            self.key, reliability=(zenoh.Reliability.RELIABLE if qos.reliable
+                                   else zenoh.Reliability.BEST_EFFORT),
+            congestion_control=zenoh.CongestionControl.DROP)
+        self._live = node.session.liveliness().declare_token(self.token)
+
+    def publish(self, msg: Any, stamp_ns: int | None = None) -> bytes:
+        """Serialize and send ``msg``; returns the CDR bytes sent."""
+        return self.publish_cdr(messages.serialize(msg, self.msgtype), stamp_ns)
+
+    def publish_cdr(self, payload: bytes, stamp_ns: int | None = None) -> bytes:
+        with self._lock:
+            self._sequence += 1
+            seq = self._sequence
+        att = wire.Attachment(seq, time.time_ns() if stamp_ns is None else stamp_ns,
+                              self.gid)
+        self._pub.put(payload, attachment=att.encode())
+        return payload
+
+    def close(self) -> None:
+        for handle in (self._live, self._pub):
+            try:
+                handle.undeclare()
+            except Exception:  # the session may be closed already
+                pass
+
+
+class Subscription:
+    """Receives one topic into a drop-oldest buffer; an ``MS`` token says it listens.
+
+    It listens under the topic for every type and hash, so a publisher of another type or
+    type version is reported (once per kind, counted) instead of silently missed. Samples
+    without rmw_zenoh's attachment are dropped, as rmw_zenoh drops them."""
+
+    def __init__(self, node: Participant, topic: str, msgtype: str, qos: wire.Qos,
+                 depth: int, history: bool = False,
+                 on_sample: Callable[[Received], None] | None = None):
+        self.topic, self.msgtype = topic, msgtype
+        self.node = node
+        self.hash = messages.type_hash(msgtype)
+        self.dds = wire.dds_type(msgtype)
+        self.prefix = f"{node.settings.domain}/{topic.strip('/')}/"
+        self.token = node.token("MS", topic, msgtype, qos)
+        self.buffer = DropOldest(depth)
+        self._on_sample = on_sample or self.buffer.put
+        key = self.prefix + "**"
+        if history:  # transient local: ask late-joining publishers' caches too
+            from zenoh.ext import HistoryConfig, declare_advanced_subscriber
+            self._sub = declare_advanced_subscriber(
+                node.session, key, self._receive,
+                history=HistoryConfig(detect_late_publishers=True))
+        else:
+            self._sub = node.session.declare_subscriber(key, self._receive)
+        self._live = node.session.liveliness().declare_token(self.token)
+
+    def _receive(self, sample: Any) -> None:
+        try:
+            key = str(sample.key_expr)
+            rest = key[len(self.prefix):].split("/")
+            if len(rest) != 2:
+                return  # a topic below this one
+            dds, hash_ = rest
+            if dds != self.dds:
+                self.node.problems.add(
+                    f"type:{self.topic}", f"{self.topic}: a publisher sends {dds}, not "
+                    f"{self.msgtype}; its samples are skipped")
+                return
+            if hash_ != self.hash:
+                self.node.problems.add(
+                    f"hash:{self.topic}", f"{self.topic}: type hash mismatch ({hash_} is "
+                    f"not {self.msgtype}'s {self.hash}): the publisher's definition "
+                    "differs; its samples are skipped")
+                return
+            raw = sample.attachment.to_bytes() if sample.attachment is not None else None
+            try:
+                att = wire.Attachment.decode(raw)
+            except wire.WireError as err:
+                self.node.problems.add(f"attachment:{self.topic}",
+                                       f"{self.topic}: {err}; sample skipped")
+                return
+            self._on_sample(Received(key, sample.payload.to_bytes(), att, time.time_ns()))
+        except Exception as err:  # never let a bad sample kill zenoh's thread
+            self.node.problems.add(f"receive:{self.topic}",
+                                   f"{self.topic}: sample skipped ({type(err).__name__}: "
+                                   f"{err})")
+
+    def close(self) -> None:
+        for handle in (self._live, self._sub):
+            try:
+                handle.undeclare()
+            except Exception:
+                pass
+
+
+class Participant:
+    """One ROS 2 node on one Zenoh session (``rmw_zenoh``'s context and node)."""
+
+    def __init__(self, settings: NodeSettings):
+        import zenoh
+        self.settings = settings
+        try:
+            self.session = zenoh.open(settings.zenoh_config())
+        except DataError:
+            raise
+        except Exception as err:
+            raise DeviceError(f"cannot open a Zenoh session ({err}); check the "
+                              "'connect'/'listen' endpoints") from err
+        self.zid = str(self.session.zid())
+        self._next_id = 0
+        self._lock = threading.Lock()
+        self.problems = Problems()
+        self.node_id = self._take_id()
+        self.node_token = wire.Token(settings.domain, self.zid, self.node_id, self.node_id,
+                                     "NN", settings.namespace, settings.node).key()
+        self._node_live = self.session.liveliness().declare_token(self.node_token)
+        self.users = 0
+
+    def _take_id(self) -> int:
+        with self._lock:
+            i = self._next_id
+            self._next_id += 1
+            return i
+
+    def token(self, kind: str, topic: str, msgtype: str, qos: wire.Qos) -> str:
+        s = self.settings
+        return wire.Token(s.domain, self.zid, self.node_id, self._take_id(), kind,
+                          s.namespace, s.node, topic, msgtype, messages.type_hash(msgtype),
+                          qos).key()
+
+    def topic(self, name: str, remap: dict[str, str] | None = None) -> str:
+        return wire.resolve_topic(name, self.settings.namespace, remap, self.settings.node)
+
+    def close(self) -> None:
+        try:
+            self._node_live.undeclare()
+        finally:
+            self.session.close()
+
+
+_NODES: dict[NodeSettings, Participant] = {}
+_NODES_LOCK = threading.Lock()
+
+
+def acquire(settings: NodeSettings) -> Participant:
+    """The process's participant for ``settings``, opened on first use."""
+    with _NODES_LOCK:
+        node = _NODES.get(settings)
+        if node is None:
+            node = _NODES[settings] = Participant(settings)
+        node.users += 1
+        return node
+
+
+def release(node: Participant) -> None:
+    """Give back a participant; the last user closes it."""
+    with _NODES_LOCK:
+        node.users -= 1
+        if node.users <= 0:
+            _NODES.pop(node.settings, None)
+            node.close()
