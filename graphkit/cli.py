@@ -49,6 +49,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("file")
     _graph_options(run)
     run.add_argument("--frames", type=int, metavar="N", help="stop after N iterations")
+    run.add_argument("--live", action="store_true",
+                     help="run as on a robot until Ctrl-C: sources feed frames at the "
+                     "sensor's pace, the oldest dropped when the graph falls behind; "
+                     "drops and end-to-end latency in the stats")
     run.add_argument("--out", metavar="DIR",
                      help="folder every sink writes into (default runs/<graph>-<timestamp>/)")
     run.add_argument("--stats", metavar="FILE", help="write per-cell timing as JSON")
@@ -239,6 +243,11 @@ def cmd_run(opts: argparse.Namespace) -> int:
         graph = _replayed(graph, opts.replays)
     out_dir = Path(opts.out) if opts.out else _default_out(graph.name)
     context = RunContext(out_dir, graph.name, allow_outside=opts.allow_absolute_paths)
+    if opts.live:
+        if opts.scheduler != "sequential":
+            raise UsageError("--live runs with the sequential scheduler (frames are "
+                             "taken as they come, newest first)")
+        context.live = True
     _check_cluster_options(opts)
     recorder = None
     viewers: list[Any] = []
@@ -304,6 +313,8 @@ def cmd_run(opts: argparse.Namespace) -> int:
                                              "warnings": result.warnings})
     if not opts.quiet and not opts.no_timing:
         _print_table(result.stats)
+    if result.stats.live is not None and not opts.quiet:
+        print(result.stats.live.line(), file=sys.stderr)
     if not opts.quiet:
         for line in result.warnings:
             print(f"warning: {line}", file=sys.stderr)

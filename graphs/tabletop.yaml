@@ -17,6 +17,8 @@ doc: >
 args:
   family: tabletop
   frames: 1
+  backend: {default: sim, doc: "KinectSource backend (ros2: live ROS 2 topics)"}
+  write_every: {default: 1, doc: "write the label PCDs and object JSONs every Nth frame (0: none)"}
 outputs:
   labels: restore.labels
   image_labels: full_labels.labels  # the labels of the organized image, as 'organized'
@@ -24,10 +26,13 @@ outputs:
   truth: kinect.truth
   cloud: kinect.cloud
   plane: plane.plane
+  frame: kinect.frame
+  objects: describe.objects
+  detections: recognize.detections
 cells:
   kinect:
     cell: KinectSource
-    params: {family: "${family}"}  # the scene family: --arg family=occlusion …
+    params: {family: "${family}", backend: "${backend}"}  # --arg family=occlusion …
     discard: [truth]
   organize:
     cell: OrganizeCloud  # an unorganized cloud scattered into its camera's image
@@ -77,10 +82,10 @@ cells:
     cell: AttachLabels
   write_labels:
     cell: PcdWriter
-    params: {prefix: "labels/frame_"}  # one folder per output kind
+    params: {prefix: "labels/frame_", every: "${write_every}"}  # a folder per kind
   write_objects:
     cell: ObjectsJsonWriter
-    params: {prefix: "objects/frame_"}  # one folder per output kind
+    params: {prefix: "objects/frame_", every: "${write_every}"}
 connections:
   - kinect.cloud -> [organize.cloud, restore.original]
   - kinect.frame -> organize.frame

@@ -55,7 +55,7 @@ from cells.occlusion.priors import (
     two_boxes,
     upright_cylinder,
 )
-from cells.sinks.base import FrameFileSink
+from cells.sinks.base import FrameFileParams, FrameFileSink
 from cells.sinks.paths import check_prefix
 from cells.tabletop.describe import describe
 from cells.types import Intrinsics, PointCloud
@@ -385,7 +385,7 @@ class CompletionWriter(FrameFileSink):
                     "<prefix>NNNNNN_<label>_mesh.ply, holes in the report",
                     default=None))
 
-    class Params(Params):
+    class Params(FrameFileParams):
         prefix: str = Field("repaired/frame_", description="File name prefix in the run "
                             "folder.")
 
@@ -393,6 +393,8 @@ class CompletionWriter(FrameFileSink):
 
     def process(self, cloud: PointCloud, labels: np.ndarray, completions: list,
                 report: list, meshes: list | None) -> None:
+        if self.skips():
+            return
         import json
 
         from cells.o3d import open3d as o3d

@@ -129,8 +129,8 @@ class Publisher:
         for handle in (self._live, self._pub):
             try:
                 handle.undeclare()
-            except Exception:  # the session may be closed already
-                pass
+            except Exception as err:  # the session may be closed already
+                log.debug("undeclare %s: %s", self.topic, err)
 
 
 class Subscription:
@@ -196,8 +196,8 @@ class Subscription:
         for handle in (self._live, self._sub):
             try:
                 handle.undeclare()
-            except Exception:
-                pass
+            except Exception as err:  # the session may be closed already
+                log.debug("undeclare %s: %s", self.topic, err)
 
 
 class Participant:

@@ -55,7 +55,7 @@ class Qos:
         parts = text.split(":")
         if len(parts) != 6 or "," not in parts[2]:
             raise WireError(f"QoS part '{text}' is not rmw_zenoh's six ':'-separated parts")
-        history, _, depth = parts[2].partition(",")
+        _history, _, depth = parts[2].partition(",")
         try:
             return cls(int(parts[0] or RELIABLE), int(parts[1] or VOLATILE),
                        int(depth or DEFAULT_DEPTH))

@@ -6,9 +6,9 @@ import json
 
 from pydantic import Field, field_validator
 
-from cells.sinks.base import FrameFileSink
+from cells.sinks.base import FrameFileParams, FrameFileSink
 from cells.sinks.paths import check_prefix
-from graphkit import Input, Params
+from graphkit import Input
 from graphkit.atomic import atomic_write_text
 
 
@@ -18,13 +18,15 @@ class DetectionsJsonWriter(FrameFileSink):
 
     inputs = (Input("detections", list, "Detection list"),)
 
-    class Params(Params):
+    class Params(FrameFileParams):
         prefix: str = Field("detections_", description="File name prefix in the run "
                             "folder.")
 
         _prefix = field_validator("prefix")(classmethod(lambda cls, v: check_prefix(v)))
 
     def process(self, detections: list) -> None:
+        if self.skips():
+            return
         atomic_write_text(self.frame_path(".json"),
                           json.dumps([d.as_dict() for d in detections], indent=1))
         self.advance()

@@ -6,9 +6,9 @@ import json
 
 from pydantic import Field, field_validator
 
-from cells.sinks.base import FrameFileSink
+from cells.sinks.base import FrameFileParams, FrameFileSink
 from cells.sinks.paths import check_prefix
-from graphkit import Input, Params
+from graphkit import Input
 from graphkit.atomic import atomic_write_text
 
 
@@ -19,12 +19,14 @@ class ObjectsJsonWriter(FrameFileSink):
     inputs = (Input("objects", list, "ObjectDescription list"),
               Input("detections", list, "Detection per object, same order", default=None))
 
-    class Params(Params):
+    class Params(FrameFileParams):
         prefix: str = Field("objects_", description="File name prefix in the run folder.")
 
         _prefix = field_validator("prefix")(classmethod(lambda cls, v: check_prefix(v)))
 
     def process(self, objects: list, detections: list | None) -> None:
+        if self.skips():
+            return
         entries = []
         for i, obj in enumerate(objects):
             entry = obj.as_dict()

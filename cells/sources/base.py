@@ -77,17 +77,33 @@ def estimate_intrinsics(points: np.ndarray) -> Intrinsics:
     by least squares of u = fx·x/z + cx and v = fy·y/z + cy over the finite points.
     Falls back to the Kinect v1 intrinsics when fewer than 10 points are finite."""
     h, w = points.shape[:2]
-    valid = np.isfinite(points).all(axis=-1) & (points[..., 2] > 0)
-    if valid.sum() < 10:
+    z = points[..., 2]
+    valid = (z > 0) & np.isfinite(z) & np.isfinite(points[..., 0]) & np.isfinite(
+        points[..., 1])
+    if np.count_nonzero(valid) < 10:
         return Intrinsics.kinect_v1(w, h)
     rows, cols = np.nonzero(valid)
-    p = points[valid].astype(np.float64)
-    xs, ys = p[:, 0] / p[:, 2], p[:, 1] / p[:, 2]
-    fx, cx = np.linalg.lstsq(np.stack([xs, np.ones_like(xs)], 1), cols, rcond=None)[0]
-    fy, cy = np.linalg.lstsq(np.stack([ys, np.ones_like(ys)], 1), rows, rcond=None)[0]
+    z = z[valid].astype(np.float64)
+    xs = points[..., 0][valid] / z
+    ys = points[..., 1][valid] / z
+    fx, cx = _line_fit(xs, cols)
+    fy, cy = _line_fit(ys, rows)
     if not (fx > 0 and fy > 0):
         return Intrinsics.kinect_v1(w, h)
     return Intrinsics(w, h, float(fx), float(fy), float(cx), float(cy))
+
+
+def _line_fit(t: np.ndarray, u: np.ndarray) -> tuple[float, float]:
+    """Least-squares slope and intercept of u = a·t + b (closed form: a few sums, not a
+    QR of an (N, 2) matrix)."""
+    n = float(len(t))
+    st, su = float(t.sum()), float(u.sum())
+    stt, stu = float(t @ t), float(t @ u.astype(np.float64))
+    det = n * stt - st * st
+    if det <= 0:
+        return 0.0, 0.0
+    a = (n * stu - st * su) / det
+    return a, (su - a * st) / n
 
 
 def frame_from_cloud(cloud: PointCloud, index: int, timestamp: float = 0.0

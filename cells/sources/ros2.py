@@ -22,8 +22,8 @@ from cells.errors import DataError
 from cells.ros import messages, wire
 from cells.ros.node import Participant, Received, Subscription, acquire, release
 from cells.ros.tf import TransformTree
-from cells.sources.base import FrameSource, Sample, estimate_intrinsics
-from cells.types import Intrinsics, PointCloud, RGBDFrame
+from cells.sources.base import FrameSource, Sample, frame_from_cloud
+from cells.types import PointCloud, RGBDFrame
 from graphkit import Interrupted
 
 POLL_S = 0.05  # how often a waiting read checks for a stop
@@ -50,7 +50,6 @@ class Ros2Source(FrameSource):
         self._info: Any = None
         self._colors: Subscription | None = None
         self._tf = TransformTree()
-        self._intrinsics: dict[tuple[int, int], Intrinsics] = {}
         self.origin_ns: int | None = None
 
     # -- set-up ---------------------------------------------------------------------------
@@ -163,17 +162,10 @@ class Ros2Source(FrameSource):
                 return pose
             time.sleep(0.005)
 
-    def _cloud_frame(self, cloud: PointCloud, stamp_ns: int, index: int) -> RGBDFrame | None:
-        if not cloud.organized:
-            return None
-        h, w = cloud.points.shape[:2]
-        k = self._intrinsics.get((w, h))
-        if k is None:
-            k = estimate_intrinsics(cloud.points)
-            if np.isfinite(cloud.points).all(axis=-1).sum() >= 10:
-                self._intrinsics[(w, h)] = k  # one camera: fitted once
-        depth = np.where(cloud.valid_mask(), cloud.points[..., 2], np.nan).astype(np.float32)
-        return RGBDFrame(depth, k, cloud.colors, None, stamp_ns * 1e-9, index)
+    @staticmethod
+    def _cloud_frame(cloud: PointCloud, stamp_ns: int, index: int) -> RGBDFrame | None:
+        """As the file backends make it: depth = z, intrinsics fitted to the cloud."""
+        return frame_from_cloud(cloud, index, stamp_ns * 1e-9)
 
     def _depth_frame(self, msg: Any, stamp_ns: int, index: int, topic: str) -> RGBDFrame:
         try:
