@@ -229,13 +229,21 @@ def cloud_message(cloud: PointCloud, stamp_ns: int, frame_id: str,
                data=packed.view(np.uint8), is_dense=bool(np.isfinite(pts).all()))
 
 
-def depth_message(depth: np.ndarray, stamp_ns: int, frame_id: str) -> Any:
-    """A 16UC1 (millimetres, 0 for none) depth Image of ``depth`` (H, W) metres."""
-    mm = np.where(np.isfinite(depth), np.round(depth * 1000.0), 0).clip(0, 65535)
+def depth_message(depth: np.ndarray, stamp_ns: int, frame_id: str,
+                  encoding: str = "32FC1") -> Any:
+    """A depth Image of ``depth`` (H, W) metres: 32FC1 metres (NaN for none), or 16UC1
+    millimetres (0 for none), the two a Kinect driver publishes."""
     h, w = depth.shape
+    if encoding == "16UC1":
+        mm = np.where(np.isfinite(depth), np.round(depth * 1000.0), 0).clip(0, 65535)
+        data, step = mm.astype("<u2").view(np.uint8).reshape(-1), 2 * w
+    elif encoding == "32FC1":
+        data = np.ascontiguousarray(depth, "<f4").view(np.uint8).reshape(-1)
+        step = 4 * w
+    else:
+        raise ValueError(f"depth encoding '{encoding}' is not 16UC1 or 32FC1")
     return new(IMAGE, header=header(stamp_ns, frame_id), height=h, width=w,
-               encoding="16UC1", is_bigendian=0, step=2 * w,
-               data=mm.astype("<u2").view(np.uint8).reshape(-1))
+               encoding=encoding, is_bigendian=0, step=step, data=data)
 
 
 def color_message(color: np.ndarray, stamp_ns: int, frame_id: str) -> Any:

@@ -38,19 +38,37 @@ class NodeSettings:
     config: str | None = None  # a Zenoh JSON5 config file instead of connect/listen
 
     def zenoh_config(self) -> Any:
+        """The session's config: the given file (or ``$ZENOH_SESSION_CONFIG_URI``), else
+        rmw_zenoh's defaults (peer, no multicast, connect/listen); then
+        ``$ZENOH_CONFIG_OVERRIDE`` on top, as rmw_zenoh applies it."""
         import zenoh
         path = self.config or os.environ.get("ZENOH_SESSION_CONFIG_URI")
         if path:
             try:
-                return zenoh.Config.from_file(path)
+                cfg = zenoh.Config.from_file(path)
             except Exception as err:
                 raise DataError(f"Zenoh config '{path}': {err}") from err
-        cfg = zenoh.Config()
-        cfg.insert_json5("mode", '"peer"')
-        cfg.insert_json5("scouting/multicast/enabled", "false")
-        cfg.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
-        cfg.insert_json5("listen/endpoints", json.dumps(list(self.listen)))
+        else:
+            cfg = zenoh.Config()
+            cfg.insert_json5("mode", '"peer"')
+            cfg.insert_json5("scouting/multicast/enabled", "false")
+            cfg.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
+            cfg.insert_json5("listen/endpoints", json.dumps(list(self.listen)))
+        _override(cfg, os.environ.get("ZENOH_CONFIG_OVERRIDE", ""))
         return cfg
+
+
+def _override(cfg: Any, text: str) -> None:
+    """Apply rmw_zenoh's ``ZENOH_CONFIG_OVERRIDE``: ``key=json5;key=json5``, e.g.
+    ``connect/endpoints=["tcp/192.168.1.2:7447"];mode="client"``."""
+    for item in filter(None, (t.strip() for t in text.split(";"))):
+        key, eq, value = item.partition("=")
+        if not eq:
+            raise DataError(f"ZENOH_CONFIG_OVERRIDE: '{item}' is not key=value")
+        try:
+            cfg.insert_json5(key.strip(), value.strip())
+        except Exception as err:
+            raise DataError(f"ZENOH_CONFIG_OVERRIDE: '{item}': {err}") from err
 
 
 @dataclass
@@ -111,6 +129,16 @@ class Publisher:
                                    else zenoh.Reliability.BEST_EFFORT),
             congestion_control=zenoh.CongestionControl.DROP)
         self._live = node.session.liveliness().declare_token(self.token)
+
+    def wait_for_subscribers(self, timeout: float = 5.0) -> bool:
+        """Wait until a subscriber matches this publisher's key (Zenoh's matching
+        status); False when none did within ``timeout`` s."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if self._pub.matching_status.matching:
+                return True
+            time.sleep(0.01)
+        return False
 
     def publish(self, msg: Any, stamp_ns: int | None = None) -> bytes:
         """Serialize and send ``msg``; returns the CDR bytes sent."""

@@ -73,7 +73,7 @@ class Ros2Source(FrameSource):
                 self._subscribe(node.topic("/tf", self.remap), messages.TF,
                                 wire.Qos(depth=100), 1, self._take_tf)
                 self._subscribe(node.topic("/tf_static", self.remap), messages.TF,
-                                wire.STATIC_QOS, 1, self._take_tf, history=True)
+                                wire.STATIC_QOS, 1, self._take_static, history=True)
         except Exception:
             self.close()
             raise
@@ -85,9 +85,12 @@ class Ros2Source(FrameSource):
         self._subs.append(sub)
         return sub
 
-    def _take_tf(self, sample: Received) -> None:
+    def _take_static(self, sample: Received) -> None:
+        self._take_tf(sample, static=True)
+
+    def _take_tf(self, sample: Received, static: bool = False) -> None:
         try:
-            self._tf.add(messages.deserialize(sample.payload, messages.TF))
+            self._tf.add(messages.deserialize(sample.payload, messages.TF), static)
         except DataError as err:
             self.node.problems.add("tf-bad", f"a /tf message is unusable ({err}); its "
                                    "other transforms are kept")
@@ -145,7 +148,7 @@ class Ros2Source(FrameSource):
             cloud = frame.to_cloud()
         if self.world_frame is not None:
             camera = self.camera_frame or msg.header.frame_id
-            pose = self._pose(camera)
+            pose = self._pose(camera, stamp_ns)
             if pose is None:
                 raise DataError(f"tf|no transform from '{camera}' to '{self.world_frame}' "
                                 f"on /tf or /tf_static (frames known: "
@@ -154,10 +157,12 @@ class Ros2Source(FrameSource):
                 frame.pose = pose
         return Sample(frame, cloud, None, stamp_ns * 1e-9)
 
-    def _pose(self, camera: str, wait_s: float = 0.1) -> np.ndarray | None:
+    def _pose(self, camera: str, stamp_ns: int, wait_s: float = 0.1) -> np.ndarray | None:
+        """The camera pose at the frame's stamp, waiting briefly for a transform that
+        has not arrived yet."""
         deadline = time.monotonic() + wait_s
         while True:
-            pose = self._tf.pose(self.world_frame, camera)
+            pose = self._tf.pose(self.world_frame, camera, stamp_ns)
             if pose is not None or time.monotonic() >= deadline:
                 return pose
             time.sleep(0.005)
