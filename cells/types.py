@@ -241,6 +241,8 @@ class RGBDFrame:
     intrinsics : the depth camera.
     pose : (4, 4) float64 camera-to-world transform, or None when unknown.
     timestamp : seconds; index : frame number in its stream.
+    stamp_ns : the sensor message's stamp exactly (ROS header, nanoseconds), when the
+    frame came from one: results published for the frame carry it back.
     """
 
     depth: np.ndarray
@@ -249,6 +251,7 @@ class RGBDFrame:
     pose: np.ndarray | None = None
     timestamp: float = 0.0
     index: int = 0
+    stamp_ns: int | None = None
 
     def __post_init__(self) -> None:
         self.depth = _as(self.depth, np.float32, "depth")
@@ -271,6 +274,8 @@ class RGBDFrame:
             [self.intrinsics.width, self.intrinsics.height, self.intrinsics.fx,
              self.intrinsics.fy, self.intrinsics.cx, self.intrinsics.cy], np.float64),
                   "timestamp": np.float64(self.timestamp), "index": np.int64(self.index)}
+        if self.stamp_ns is not None:
+            arrays["stamp_ns"] = np.int64(self.stamp_ns)
         if self.color is not None:
             arrays["color"] = self.color
         if self.pose is not None:
@@ -284,7 +289,8 @@ class RGBDFrame:
             return cls(z["depth"], Intrinsics(int(w), int(h), fx, fy, cx, cy),
                        z.get("color", None),
                        z.get("pose", None), float(z["timestamp"]),
-                       int(z["index"]))
+                       int(z["index"]),
+                       int(z["stamp_ns"]) if "stamp_ns" in z else None)
 
     def __graphkit_preview__(self) -> dict[str, Any]:
         """Depth and colour images for the HTML report."""

@@ -58,7 +58,10 @@ class Ros2Publisher(Cell):
 
     @staticmethod
     def stamp_ns(frame: RGBDFrame | None) -> int:
-        """The frame's stamp in ns (now when there is no frame or it has no stamp)."""
+        """The frame's stamp in ns: its sensor message's exactly, else from its
+        timestamp; now when there is no frame or it has no stamp."""
+        if frame is not None and frame.stamp_ns is not None:
+            return frame.stamp_ns
         if frame is not None and frame.timestamp > 0:
             return round(frame.timestamp * 1e9)
         return time.time_ns()

@@ -146,6 +146,8 @@ class Ros2Source(FrameSource):
         else:
             frame = self._depth_frame(msg, stamp_ns, index, topic)
             cloud = frame.to_cloud()
+        if frame is not None:
+            frame.stamp_ns = stamp_ns
         if self.world_frame is not None:
             camera = self.camera_frame or msg.header.frame_id
             pose = self._pose(camera, stamp_ns)

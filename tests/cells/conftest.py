@@ -1,12 +1,10 @@
 """Fixtures for cell tests: the real data the tests carry and small synthetic scenes."""
 
-import socket
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from cells.ros.node import NodeSettings
 from cells.sim.scene import Camera, Scene, SceneObject, box_part, look_at, translation
 
 # The small real files the tests need, carried in the repository (tests/data/README.md).
@@ -38,29 +36,3 @@ def facing_scene(distance: float, box: tuple[float, float, float] | None = None,
 def rng() -> np.random.Generator:
     return np.random.default_rng(1234)
 
-
-# -- in-process Zenoh peers: a camera node listening on a free localhost port, and the
-# ``ros2`` params that connect the cells under test to it (no router, no multicast) -----
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-@pytest.fixture
-def endpoint() -> str:
-    return f"tcp/127.0.0.1:{free_port()}"
-
-
-@pytest.fixture
-def camera_settings(endpoint) -> NodeSettings:
-    """The publishing side (a Kinect driver): listens, connects nowhere."""
-    return NodeSettings("kinect", "/", 0, (), (endpoint,))
-
-
-@pytest.fixture
-def ros2_params(endpoint) -> dict:
-    """The graph side: connects to the camera, listens nowhere."""
-    return {"connect": [endpoint], "listen": []}
