@@ -102,14 +102,23 @@ class Problems:
         return out
 
 
-@dataclass
 class Received:
-    """One sample as it arrived: its key, CDR payload, attachment and arrival time."""
+    """One sample as it arrived: its key, attachment and arrival time (wall clock ns),
+    and its CDR payload, copied out of Zenoh's buffer only when first read (a frame
+    dropped unread is never copied)."""
 
-    key: str
-    payload: bytes
-    attachment: wire.Attachment
-    arrived_ns: int
+    __slots__ = ("_bytes", "_raw", "arrived_ns", "attachment", "key")
+
+    def __init__(self, key: str, raw: Any, attachment: wire.Attachment, arrived_ns: int):
+        self.key, self._raw, self.attachment, self.arrived_ns = key, raw, attachment, arrived_ns
+        self._bytes: bytes | None = None
+
+    @property
+    def payload(self) -> bytes:
+        if self._bytes is None:
+            raw, self._raw = self._raw, None
+            self._bytes = raw if isinstance(raw, bytes) else raw.to_bytes()
+        return self._bytes
 
 
 class Publisher:
@@ -123,6 +132,7 @@ class Publisher:
         self.token = node.token("MP", topic, msgtype, qos)
         self.gid = wire.gid(self.token)
         self._sequence = 0
+        self.last_sent_ns = 0  # the attachment stamp of the last sample sent
         self._lock = threading.Lock()
         self._pub = node.session.declare_publisher(
             self.key, reliability=(zenoh.Reliability.RELIABLE if qos.reliable
@@ -150,6 +160,7 @@ class Publisher:
             seq = self._sequence
         att = wire.Attachment(seq, time.time_ns() if stamp_ns is None else stamp_ns,
                               self.gid)
+        self.last_sent_ns = att.stamp_ns
         self._pub.put(payload, attachment=att.encode())
         return payload
 
@@ -214,7 +225,7 @@ class Subscription:
                 self.node.problems.add(f"attachment:{self.topic}",
                                        f"{self.topic}: {err}; sample skipped")
                 return
-            self._on_sample(Received(key, sample.payload.to_bytes(), att, time.time_ns()))
+            self._on_sample(Received(key, sample.payload, att, time.time_ns()))
         except Exception as err:  # never let a bad sample kill zenoh's thread
             self.node.problems.add(f"receive:{self.topic}",
                                    f"{self.topic}: sample skipped ({type(err).__name__}: "

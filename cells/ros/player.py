@@ -40,21 +40,22 @@ class CameraPlayer:
 
     def publish(self, cloud: PointCloud, frame: RGBDFrame | None = None,
                 stamp_ns: int | None = None) -> int:
-        """Publish one frame (its pose on /tf first, when known); returns the stamp."""
+        """Publish one frame (its pose on /tf first, when known); returns its header stamp.
+        The attachments carry the time of sending, as rmw_zenoh's do."""
         stamp = time.time_ns() if stamp_ns is None else stamp_ns
         cam = self.camera_frame
         if "tf" in self.pubs and frame is not None and frame.pose is not None:
             self.pubs["tf"].publish(messages.tf_message([messages.transform_message(
                 frame.pose, stamp, self.world_frame, cam)]))
         if self.mode == "cloud":
-            self.pubs["cloud"].publish(messages.cloud_message(cloud, stamp, cam), stamp)
+            self.pubs["cloud"].publish(messages.cloud_message(cloud, stamp, cam))
             return stamp
         if frame is None:
             raise ValueError("depth mode publishes RGB-D frames; this one is a bare cloud")
         self.pubs["info"].publish(messages.camera_info_message(frame.intrinsics, stamp, cam))
         if frame.color is not None:
             self.pubs["color"].publish(messages.color_message(frame.color, stamp, cam))
-        self.pubs["depth"].publish(messages.depth_message(frame.depth, stamp, cam), stamp)
+        self.pubs["depth"].publish(messages.depth_message(frame.depth, stamp, cam))
         return stamp
 
     def close(self) -> None:

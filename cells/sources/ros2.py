@@ -51,6 +51,8 @@ class Ros2Source(FrameSource):
         self._colors: Subscription | None = None
         self._tf = TransformTree()
         self.origin_ns: int | None = None
+        self.wait_ns = 0
+        self.got_ns = 0  # when the graph took the last message (wall clock ns)
 
     # -- set-up ---------------------------------------------------------------------------
     def open(self) -> None:
@@ -108,18 +110,20 @@ class Ros2Source(FrameSource):
         return self.node.problems.new_since_last() if self.node else []
 
     def read(self, index: int) -> Sample:
-        """The next good message; IndexError after ``timeout`` s without one."""
-        waited = 0.0
+        """The next good message; IndexError after ``timeout`` s without one. Sets
+        ``wait_ns``: how long it waited for the message (not processing)."""
+        start = idle_from = time.perf_counter_ns()
         while True:
             if self.stop_requested():
                 raise Interrupted
             item = self._main.buffer.get(POLL_S)
             if item is None:
-                waited += POLL_S
-                if self.timeout is not None and waited >= self.timeout:
+                idle = (time.perf_counter_ns() - idle_from) * 1e-9
+                if self.timeout is not None and idle >= self.timeout:
                     raise IndexError(index)
                 continue
-            waited = 0.0
+            self.wait_ns = time.perf_counter_ns() - start
+            self.got_ns = time.time_ns()
             try:
                 return self._sample(item, index)
             except DataError as err:
@@ -128,6 +132,7 @@ class Ros2Source(FrameSource):
                     kind, text = "bad", str(err)
                 self.node.problems.add(f"{kind}:{self._main.topic}",
                                        f"{self._main.topic}: {text}; frame skipped")
+                idle_from = time.perf_counter_ns()
 
     def _sample(self, item: Received, index: int) -> Sample:
         topic = self._main.topic

@@ -1,0 +1,88 @@
+"""A participant as a ROS 2 system sees it: its node, publisher and subscription tokens
+in rmw_zenoh's layout, attachments numbered from 1 with the publisher's GID, tokens gone
+when it closes."""
+
+import time
+
+import pytest
+
+from cells.errors import DataError
+from cells.ros import messages, wire
+from cells.ros.node import NodeSettings, Publisher, Subscription, _override, acquire, release
+
+
+def _tokens(session, domain=0):
+    out = []
+    for reply in session.liveliness().get(f"@ros2_lv/{domain}/**", timeout=2.0):
+        if reply.ok is not None:
+            out.append(wire.parse_token(str(reply.ok.key_expr)))
+    return out
+
+
+def test_a_ros2_system_lists_the_node_and_its_topics(camera_settings, endpoint):
+    watcher = acquire(camera_settings)  # stands for `ros2 node list` / `ros2 topic list`
+    node = acquire(NodeSettings("graphkit", "/robot", 0, (endpoint,), ()))
+    try:
+        pub = Publisher(node, node.topic("~/labels"), messages.CLOUD, wire.RESULT_QOS)
+        sub = Subscription(node, node.topic("points"), messages.CLOUD, wire.SENSOR_QOS, 1)
+        time.sleep(0.3)
+        mine = [t for t in _tokens(watcher.session) if t.zid == node.zid]
+        kinds = {t.kind: t for t in mine}
+        assert set(kinds) == {"NN", "MP", "MS"}
+        assert (kinds["NN"].namespace, kinds["NN"].node) == ("/robot", "graphkit")
+        p = kinds["MP"]
+        assert (p.topic, p.msgtype, p.type_hash, p.qos) == (
+            "/robot/graphkit/labels", messages.CLOUD, messages.type_hash(messages.CLOUD),
+            wire.RESULT_QOS)
+        assert (kinds["MS"].topic, kinds["MS"].qos) == ("/robot/points", wire.SENSOR_QOS)
+        assert len({t.eid for t in mine}) == 3  # one entity id each
+        pub.close()
+        sub.close()
+    finally:
+        release(node)
+    time.sleep(0.3)
+    assert not [t for t in _tokens(watcher.session) if t.zid == node.zid]
+    release(watcher)
+
+
+def test_samples_carry_rmw_zenoh_attachments(camera_settings, endpoint):
+    node = acquire(camera_settings)
+    listener = acquire(NodeSettings("listener", "/", 0, (endpoint,), ()))
+    try:
+        sub = Subscription(listener, "/chatter", "std_msgs/msg/String", wire.RESULT_QOS, 10)
+        pub = Publisher(node, "/chatter", "std_msgs/msg/String", wire.RESULT_QOS)
+        assert pub.key == ("0/chatter/std_msgs::msg::dds_::String_/"
+                           + messages.type_hash("std_msgs/msg/String"))
+        assert pub.wait_for_subscribers()
+        before = time.time_ns()
+        for i in range(3):
+            pub.publish(messages.new("std_msgs/msg/String", data=f"hello {i}"))
+        got = [sub.buffer.get(2.0) for _ in range(3)]
+    finally:
+        release(listener)
+        release(node)
+    assert [g.attachment.sequence for g in got] == [1, 2, 3]
+    assert all(g.attachment.gid == wire.gid(pub.token) for g in got)
+    assert all(before <= g.attachment.stamp_ns <= time.time_ns() for g in got)
+    assert [messages.deserialize(g.payload, "std_msgs/msg/String").data for g in got] == [
+        "hello 0", "hello 1", "hello 2"]
+
+
+def test_cells_with_equal_settings_share_one_node(camera_settings):
+    a, b = acquire(camera_settings), acquire(camera_settings)
+    try:
+        assert a is b and a.users == 2
+    finally:
+        release(a)
+        release(b)
+
+
+def test_config_override_as_rmw_zenoh_reads_it():
+    import zenoh
+    cfg = zenoh.Config()
+    _override(cfg, 'mode="client";connect/endpoints=["tcp/10.0.0.1:7447"]')
+    assert cfg.get_json("mode") == '"client"'
+    with pytest.raises(DataError, match="not key=value"):
+        _override(cfg, "mode")
+    with pytest.raises(DataError, match="ZENOH_CONFIG_OVERRIDE"):
+        _override(cfg, "no/such/key=1")
