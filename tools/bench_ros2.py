@@ -27,7 +27,6 @@ import statistics
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 
@@ -157,8 +156,8 @@ def soak(files: list[Path], rate: float, duration: float, warmup: float) -> dict
     with tempfile.TemporaryDirectory() as out:
         stats = Path(out) / "stats.json"
         cmd = [sys.executable, "-m", "graphkit.cli", "run", str(GRAPH), "--live", "-q",
-               "--out", out, "--stats", str(stats), *sum(
-                   (["--set", o] for o in connect_overrides(endpoint)), []),
+               "--out", out, "--stats", str(stats),
+               *[arg for o in connect_overrides(endpoint) for arg in ("--set", o)],
                "--set", "tabletop/kinect.timeout=10"]
         child = subprocess.Popen(cmd, cwd=ROOT, stderr=subprocess.PIPE, text=True)
         try:

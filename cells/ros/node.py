@@ -36,6 +36,7 @@ class NodeSettings:
     connect: tuple[str, ...] = DEFAULT_CONNECT
     listen: tuple[str, ...] = DEFAULT_LISTEN
     config: str | None = None  # a Zenoh JSON5 config file instead of connect/listen
+    flavour: str = "rmw_zenoh"  # or "bridge": zenoh-bridge-ros2dds's keys
 
     def zenoh_config(self) -> Any:
         """The session's config: the given file (or ``$ZENOH_SESSION_CONFIG_URI``), else
@@ -128,7 +129,9 @@ class Publisher:
         import zenoh
         self.topic, self.msgtype = topic, msgtype
         h = messages.type_hash(msgtype)
-        self.key = wire.topic_key(node.settings.domain, topic, msgtype, h)
+        bridge = node.settings.flavour == "bridge"
+        self.key = (wire.bridge_key(topic) if bridge
+                    else wire.topic_key(node.settings.domain, topic, msgtype, h))
         self.token = node.token("MP", topic, msgtype, qos)
         self.gid = wire.gid(self.token)
         self._sequence = 0
@@ -138,7 +141,8 @@ class Publisher:
             self.key, reliability=(zenoh.Reliability.RELIABLE if qos.reliable
                                    else zenoh.Reliability.BEST_EFFORT),
             congestion_control=zenoh.CongestionControl.DROP)
-        self._live = node.session.liveliness().declare_token(self.token)
+        self._live = (None if bridge
+                      else node.session.liveliness().declare_token(self.token))
 
     def wait_for_subscribers(self, timeout: float = 5.0) -> bool:
         """Wait until a subscriber matches this publisher's key (Zenoh's matching
@@ -167,7 +171,8 @@ class Publisher:
     def close(self) -> None:
         for handle in (self._live, self._pub):
             try:
-                handle.undeclare()
+                if handle is not None:
+                    handle.undeclare()
             except Exception as err:  # the session may be closed already
                 log.debug("undeclare %s: %s", self.topic, err)
 
@@ -177,7 +182,10 @@ class Subscription:
 
     It listens under the topic for every type and hash, so a publisher of another type or
     type version is reported (once per kind, counted) instead of silently missed. Samples
-    without rmw_zenoh's attachment are dropped, as rmw_zenoh drops them."""
+    without rmw_zenoh's attachment are dropped, as rmw_zenoh drops them.
+
+    Through zenoh-bridge-ros2dds (``flavour`` "bridge") the key is the topic name alone:
+    the type cannot be checked, and samples come without attachments."""
 
     def __init__(self, node: Participant, topic: str, msgtype: str, qos: wire.Qos,
                  depth: int, history: bool = False,
@@ -186,19 +194,31 @@ class Subscription:
         self.node = node
         self.hash = messages.type_hash(msgtype)
         self.dds = wire.dds_type(msgtype)
+        self.bridge = node.settings.flavour == "bridge"
         self.prefix = f"{node.settings.domain}/{topic.strip('/')}/"
         self.token = node.token("MS", topic, msgtype, qos)
         self.buffer = DropOldest(depth)
         self._on_sample = on_sample or self.buffer.put
-        key = self.prefix + "**"
+        key = wire.bridge_key(topic) if self.bridge else self.prefix + "**"
         if history:  # transient local: ask late-joining publishers' caches too
             from zenoh.ext import HistoryConfig, declare_advanced_subscriber
             self._sub = declare_advanced_subscriber(
                 node.session, key, self._receive,
                 history=HistoryConfig(detect_late_publishers=True))
         else:
-            self._sub = node.session.declare_subscriber(key, self._receive)
-        self._live = node.session.liveliness().declare_token(self.token)
+            self._sub = node.session.declare_subscriber(
+                key, self._receive_bridged if self.bridge else self._receive)
+        self._live = (None if self.bridge
+                      else node.session.liveliness().declare_token(self.token))
+
+    def _receive_bridged(self, sample: Any) -> None:
+        now = time.time_ns()
+        raw = sample.attachment.to_bytes() if sample.attachment is not None else None
+        try:
+            att = wire.Attachment.decode(raw)
+        except wire.WireError:
+            att = wire.Attachment(0, now, bytes(16))  # the bridge sends none
+        self._on_sample(Received(str(sample.key_expr), sample.payload, att, now))
 
     def _receive(self, sample: Any) -> None:
         try:
@@ -234,7 +254,8 @@ class Subscription:
     def close(self) -> None:
         for handle in (self._live, self._sub):
             try:
-                handle.undeclare()
+                if handle is not None:
+                    handle.undeclare()
             except Exception as err:  # the session may be closed already
                 log.debug("undeclare %s: %s", self.topic, err)
 

@@ -4,6 +4,7 @@ session. Cells with equal ``ros2`` params share one node."""
 from __future__ import annotations
 
 import os
+from typing import Literal
 
 import pydantic
 from pydantic import Field
@@ -27,6 +28,10 @@ class NodeParams(Params):
                                      "instead of connect/listen.")
     remap: dict[str, str] = Field(default_factory=dict, description="Topic remapping, "
                                   "from → to, like ROS's --remap.")
+    wire: Literal["rmw_zenoh", "bridge"] = Field(
+        "rmw_zenoh", description="rmw_zenoh's keys and attachments (a ROS 2 system with "
+        "RMW_IMPLEMENTATION=rmw_zenoh_cpp), or zenoh-bridge-ros2dds's (a DDS-based system "
+        "behind the bridge: keys are topic names, types unchecked).")
 
     @pydantic.field_validator("namespace")
     @classmethod
@@ -57,4 +62,4 @@ class NodeParams(Params):
                 raise WireError(f"ROS_DOMAIN_ID='{env}' is not a domain number")
             domain = int(env)
         return NodeSettings(self.node, self.namespace, domain, tuple(self.connect),
-                            tuple(self.listen), self.zenoh_config)
+                            tuple(self.listen), self.zenoh_config, self.wire)

@@ -14,6 +14,11 @@ From ros2/rmw_zenoh ``docs/design.md``, ``liveliness_utils.cpp`` and
 - attachment of every sample: int64 sequence number (from 1), int64 source timestamp (ns
   since the epoch), the publisher's 16-byte GID, serialized by zenoh-ext (33 bytes);
 - GID: XXH3-128 of the entity's liveliness token, low 64 bits then high, little-endian.
+
+zenoh-bridge-ros2dds (eclipse-zenoh/zenoh-plugin-ros2dds), which links DDS-based ROS 2
+systems to Zenoh, uses other keys: the topic name alone (:func:`bridge_key`), CDR
+payloads without attachments. rmw_zenoh and the bridge do not interoperate; a node
+speaks one or the other (``NodeSettings.flavour``).
 """
 
 from __future__ import annotations
@@ -121,6 +126,13 @@ def check_topic(name: str) -> None:
 def topic_key(domain: int, topic: str, msgtype: str, hash_: str) -> str:
     """The data key expression of ``topic`` (fully qualified) for one type and hash."""
     return f"{domain}/{topic.strip('/')}/{dds_type(msgtype)}/{hash_}"
+
+
+def bridge_key(topic: str) -> str:
+    """The key zenoh-bridge-ros2dds gives a DDS topic (``ros2_name_to_key_expr``): the
+    fully qualified name without its leading slash (the bridge's own namespace, when it
+    is given one, comes first: remap the topic to match)."""
+    return topic.strip("/")
 
 
 def mangle(part: str) -> str:

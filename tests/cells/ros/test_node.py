@@ -86,3 +86,29 @@ def test_config_override_as_rmw_zenoh_reads_it():
         _override(cfg, "mode")
     with pytest.raises(DataError, match="ZENOH_CONFIG_OVERRIDE"):
         _override(cfg, "no/such/key=1")
+
+
+def test_through_zenoh_bridge_ros2dds_keys_are_topic_names(camera_settings, endpoint):
+    """A DDS system behind zenoh-bridge-ros2dds: the bridge puts CDR on the topic's name
+    (no attachment, no type in the key); our publisher answers on its topic's name."""
+    bridge = acquire(camera_settings)  # stands for the bridge
+    node = acquire(NodeSettings("graphkit", "/", 0, (endpoint,), (), flavour="bridge"))
+    try:
+        sub = Subscription(node, "/camera/depth/points", "std_msgs/msg/String",
+                           wire.SENSOR_QOS, 4)
+        pub = Publisher(node, "/graphkit/labels", "std_msgs/msg/String", wire.RESULT_QOS)
+        assert pub.key == "graphkit/labels"
+        seen = []
+        listener = bridge.session.declare_subscriber("graphkit/labels", seen.append)
+        time.sleep(0.3)
+        bridge.session.put("camera/depth/points", messages.serialize(
+            messages.new("std_msgs/msg/String", data="from dds"), "std_msgs/msg/String"))
+        got = sub.buffer.get(2.0)
+        pub.publish(messages.new("std_msgs/msg/String", data="to dds"))
+        time.sleep(0.3)
+        listener.undeclare()
+    finally:
+        release(node)
+        release(bridge)
+    assert messages.deserialize(got.payload, "std_msgs/msg/String").data == "from dds"
+    assert len(seen) == 1
