@@ -47,8 +47,8 @@ def check_empty_cloud(cls: type[Cell]) -> None:
 @functools.cache
 def recorded_inputs() -> dict[str, list[tuple[str, Any, dict[str, Any]]]]:
     """Cell class name → [(node id, params, inputs)], the first frame's inputs of every
-    node of every shipped graph (``graphs/*.yaml``, one frame of the simulated Kinect each),
-    recorded as the cells received them."""
+    node of every shipped graph (``graphs/*.yaml``, one frame of the simulated Kinect each:
+    a live ROS 2 source is swapped for it), recorded as the cells received them."""
     from importlib import resources
 
     from graphkit.build import is_subgraph, load_graph
@@ -76,6 +76,10 @@ def recorded_inputs() -> dict[str, list[tuple[str, Any, dict[str, Any]]]]:
             if is_subgraph(path):  # run by the graphs that include it
                 continue
             graph = load_graph(path)
+            live = [nid for nid, n in graph.nodes.items()
+                    if getattr(n.params, "backend", None) == "ros2"]
+            if live:
+                graph = load_graph(path, overrides=[f"{nid}.backend=sim" for nid in live])
             SequentialScheduler(observers=[Recorder()]).run(
                 graph, frames=1, context=RunContext(out, graph.name))
     return recorded

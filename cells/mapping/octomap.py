@@ -32,6 +32,7 @@ class OccupancyMap:
         self.tree.setClampingThresMax(clamp_max)
         self.resolution = resolution
         self.frames = 0
+        self._settings = (resolution, prob_hit, prob_miss, clamp_min, clamp_max, occupancy)
 
     def insert(self, points: np.ndarray, origin: np.ndarray, max_range: float) -> None:
         """Rays from ``origin`` (3,) to world points (N, 3), metres."""
@@ -69,6 +70,22 @@ class OccupancyMap:
                 and bool(np.array_equal(a[np.lexsort(a.T)], b[np.lexsort(b.T)])))
 
     __hash__ = None  # type: ignore[assignment]  # a live, changing map
+
+    def __deepcopy__(self, memo: dict) -> OccupancyMap:
+        """A separate map with the same settings and cells (through OctoMap's binary
+        format: the octree itself cannot be pickled)."""
+        import os
+        import tempfile
+        copy = OccupancyMap(*self._settings)
+        fd, path = tempfile.mkstemp(suffix=".bt")
+        os.close(fd)
+        try:
+            self.tree.writeBinary(path)
+            copy.tree.readBinary(path)
+        finally:
+            os.unlink(path)
+        copy.frames = self.frames
+        return copy
 
     def save(self, path: str | Path) -> None:
         """Write the tree as an OctoMap binary ``.bt`` file (octovis, ROS octomap)."""

@@ -123,6 +123,16 @@ def check_topic(name: str) -> None:
                         "letters, digits and '_', not starting with a digit)")
 
 
+def check_name(name: str) -> str:
+    """A topic name as a param gives it (absolute, relative or ``~/``-private), returned
+    when valid; ValueError (for pydantic) naming the rule when not."""
+    try:
+        resolve_topic(name, "/", node="node")
+    except WireError as err:
+        raise ValueError(str(err)) from None
+    return name
+
+
 def topic_key(domain: int, topic: str, msgtype: str, hash_: str) -> str:
     """The data key expression of ``topic`` (fully qualified) for one type and hash."""
     return f"{domain}/{topic.strip('/')}/{dds_type(msgtype)}/{hash_}"

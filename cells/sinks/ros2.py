@@ -2,7 +2,7 @@
 for RViz, Foxglove and the rest of a robot: labelled clouds (``PointCloud2`` with a
 ``label`` field), detections (``vision_msgs/Detection3DArray``), markers of objects,
 furniture and repaired meshes (``visualization_msgs/MarkerArray``) and the OctoMap
-(``octomap_msgs/Octomap``).
+(``octomap_msgs/Octomap``, in ``cells.mapping.publish``).
 
 Results are reliable, keep-last 10. Each message carries the stamp of the frame it was
 computed from (``frame``), so a subscriber can match it to the sensor data.
@@ -13,7 +13,7 @@ from __future__ import annotations
 import time
 from typing import Any, ClassVar
 
-from pydantic import Field
+from pydantic import Field, field_validator
 
 from cells.ros import messages, results, wire
 from cells.ros.node import Publisher, acquire, release
@@ -29,6 +29,8 @@ class PublisherParams(Params):
                           "results (the camera's optical frame).")
     ros2: NodeParams = Field(default_factory=NodeParams, description="The ROS 2 node and "
                              "its Zenoh session.")
+
+    _topic = field_validator("topic")(classmethod(lambda cls, v: wire.check_name(v)))
 
 
 class Ros2Publisher(Cell):
@@ -75,7 +77,8 @@ class Ros2Publisher(Cell):
             self._node = None
 
 
-def _params(default_topic: str) -> type[PublisherParams]:
+def publisher_params(default_topic: str) -> type[PublisherParams]:
+    """Publisher params whose ``topic`` defaults to ``default_topic``."""
     class P(PublisherParams):
         topic: str = Field(default_topic, description="Topic to publish on (relative: "
                            "under the namespace; '~/x': under the node).")
@@ -92,7 +95,7 @@ class PublishCloud(Ros2Publisher):
                     default=None),
               Input("frame", RGBDFrame | None, "the frame the cloud came from (its stamp)",
                     default=None))
-    Params = _params("~/labels")
+    Params = publisher_params("~/labels")
     msgtype = messages.CLOUD
 
     def process(self, cloud: PointCloud, labels: Any, frame: RGBDFrame | None) -> None:
@@ -110,7 +113,7 @@ class PublishDetections(Ros2Publisher):
                     default=None),
               Input("frame", RGBDFrame | None, "the frame they came from (its stamp)",
                     default=None))
-    Params = _params("~/detections")
+    Params = publisher_params("~/detections")
     msgtype = messages.DETECTIONS
 
     def process(self, objects: list | None, detections: list | None,
@@ -119,7 +122,7 @@ class PublishDetections(Ros2Publisher):
             self.stamp_ns(frame), self.params.frame_id, objects, detections))
 
 
-class MarkerParams(_params("~/markers")):
+class MarkerParams(publisher_params("~/markers")):
     world_frame: str = Field("map", description="tf frame of furniture boxes (they are "
                              "in the world frame).")
 
@@ -146,31 +149,3 @@ class PublishMarkers(Ros2Publisher):
         self.publisher.publish(results.markers_message(
             self.stamp_ns(frame), self.params.frame_id, objects, detections, furniture,
             meshes, self.params.world_frame))
-
-
-class OctomapParams(_params("~/octomap")):
-    frame_id: str = Field("map", description="tf frame of the map (the world frame).")
-    every: int = Field(10, ge=1, description="Publish every Nth frame: a map changes "
-                       "slowly and its message grows with it.")
-
-
-class PublishOctomap(Ros2Publisher):
-    """Publish the OctoMap as an ``octomap_msgs/Octomap`` (binary OcTree, as
-    ``octomap_server`` does), every ``every`` frames."""
-
-    inputs = (Input("map", object, "OccupancyMap (the live map)"),
-              Input("frame", RGBDFrame | None, "the frame just inserted (its stamp)",
-                    default=None))
-    Params = OctomapParams
-    msgtype = messages.OCTOMAP
-
-    def start(self) -> None:
-        super().start()
-        self._calls = 0
-
-    def process(self, map: Any, frame: RGBDFrame | None) -> None:
-        self._calls += 1
-        if (self._calls - 1) % self.params.every:
-            return
-        self.publisher.publish(results.octomap_message(
-            map.tree, map.resolution, self.stamp_ns(frame), self.params.frame_id))

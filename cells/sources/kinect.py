@@ -100,6 +100,11 @@ class KinectParams(Params):
     def _consistent(self) -> KinectParams:
         if self.backend in FILE_BACKENDS and self.path is None:
             raise ValueError(f"backend '{self.backend}' needs 'path'")
+        if self.backend == "ros2":
+            from cells.ros.wire import check_name
+            for name in (self.topic, self.info_topic, self.color_topic):
+                if name is not None:
+                    check_name(name)
         if self.bin_models is not None and self.family != "bin":
             raise ValueError(f"'bin_models' fills simulated bins: it needs family 'bin', "
                              f"not '{self.family}'")

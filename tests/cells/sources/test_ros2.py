@@ -190,5 +190,7 @@ def test_bad_params_are_refused_before_anything_runs():
     import pydantic
     with pytest.raises(pydantic.ValidationError, match="not a valid ROS 2 namespace"):
         KinectSource(backend="ros2", ros2={"namespace": "/3d"})
+    with pytest.raises(pydantic.ValidationError, match="not a valid ROS 2 topic name"):
+        KinectSource(backend="ros2", topic="camera//points")
     with pytest.raises(pydantic.ValidationError, match="does not apply to backend"):
         KinectSource(backend="pcd", path="x.pcd", world_frame="map")
