@@ -86,7 +86,7 @@ def peer(endpoint: str, files: list[Path], n: int) -> None:
     detections, then sends the next; prints the end-to-end latencies (ns) as JSON."""
     camera = NodeSettings("kinect", "/", 0, (), (endpoint,))
     clouds = [read_pcd(f) for f in files]
-    cam = CameraPlayer(camera)
+    cam = CameraPlayer(camera, block=True)  # frames go one at a time: none lost
     robot = acquire(camera)
     results = Subscription(robot, "/graphkit/detections", messages.DETECTIONS,
                            wire.RESULT_QOS, 10)

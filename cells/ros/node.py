@@ -123,9 +123,13 @@ class Received:
 
 
 class Publisher:
-    """Publishes one topic: CDR payload, rmw_zenoh attachment, an ``MP`` token."""
+    """Publishes one topic: CDR payload, rmw_zenoh attachment, an ``MP`` token.
 
-    def __init__(self, node: Participant, topic: str, msgtype: str, qos: wire.Qos):
+    Reliable topics block briefly when Zenoh's queue is full (a large labelled cloud is
+    not lost to a busy moment); best-effort ones drop, as a sensor's do."""
+
+    def __init__(self, node: Participant, topic: str, msgtype: str, qos: wire.Qos,
+                 block: bool | None = None):
         import zenoh
         self.topic, self.msgtype = topic, msgtype
         h = messages.type_hash(msgtype)
@@ -140,7 +144,9 @@ class Publisher:
         self._pub = node.session.declare_publisher(
             self.key, reliability=(zenoh.Reliability.RELIABLE if qos.reliable
                                    else zenoh.Reliability.BEST_EFFORT),
-            congestion_control=zenoh.CongestionControl.DROP)
+            congestion_control=(zenoh.CongestionControl.BLOCK
+                                if (qos.reliable if block is None else block)
+                                else zenoh.CongestionControl.DROP))
         self._live = (None if bridge
                       else node.session.liveliness().declare_token(self.token))
 

@@ -19,22 +19,25 @@ CAMERA_FRAME = "camera_depth_optical_frame"
 
 
 class CameraPlayer:
-    """A simulated camera node publishing one frame per :meth:`publish` call."""
+    """A simulated camera node publishing one frame per :meth:`publish` call: sensor
+    data best effort, as a driver sends it; ``block`` makes Zenoh wait rather than drop
+    when busy (tests that must see every frame)."""
 
     def __init__(self, settings: NodeSettings, mode: Literal["cloud", "depth"] = "cloud",
                  world_frame: str | None = None, camera_frame: str = CAMERA_FRAME,
                  cloud_topic: str = CLOUD_TOPIC, depth_topic: str = DEPTH_TOPIC,
-                 info_topic: str = INFO_TOPIC, color_topic: str = COLOR_TOPIC):
+                 info_topic: str = INFO_TOPIC, color_topic: str = COLOR_TOPIC,
+                 block: bool = False):
         self.node = acquire(settings)
         self.mode, self.world_frame, self.camera_frame = mode, world_frame, camera_frame
         q = wire.SENSOR_QOS
         self.pubs: dict[str, Publisher] = {}
         if mode == "cloud":
-            self.pubs["cloud"] = Publisher(self.node, cloud_topic, messages.CLOUD, q)
+            self.pubs["cloud"] = Publisher(self.node, cloud_topic, messages.CLOUD, q, block)
         else:
-            self.pubs["depth"] = Publisher(self.node, depth_topic, messages.IMAGE, q)
-            self.pubs["info"] = Publisher(self.node, info_topic, messages.INFO, q)
-            self.pubs["color"] = Publisher(self.node, color_topic, messages.IMAGE, q)
+            self.pubs["depth"] = Publisher(self.node, depth_topic, messages.IMAGE, q, block)
+            self.pubs["info"] = Publisher(self.node, info_topic, messages.INFO, q, block)
+            self.pubs["color"] = Publisher(self.node, color_topic, messages.IMAGE, q, block)
         if world_frame is not None:
             self.pubs["tf"] = Publisher(self.node, "/tf", messages.TF, wire.Qos(depth=100))
 

@@ -32,6 +32,31 @@ def _run(path, overrides, collect, tmp, live=False, frames=None):
     return result
 
 
+def _exchange(send, subs, waits=(60, 5, 5, 5)):
+    """Send a frame (``send()`` returns its stamp) and collect each subscription's message
+    of that stamp. Right after matching, Zenoh may not route the very first sample, so a
+    frame without results is sent again (a new stamp); results of other stamps are
+    skipped. Returns {subscription: message}."""
+    for wait in waits:
+        stamp = send()
+        got = {}
+        deadline = time.monotonic() + wait
+        while len(got) < len(subs) and time.monotonic() < deadline:
+            for sub in subs:
+                if sub in got:
+                    continue
+                item = sub.buffer.get(0.05)
+                if item is None:
+                    continue
+                msg = messages.deserialize(item.payload, sub.msgtype)
+                head = msg.markers[0] if sub.msgtype == messages.MARKERS else msg
+                if messages.stamp_of(head) == stamp:  # stamped as the cloud it came from
+                    got[sub] = msg
+        if len(got) == len(subs):
+            return got
+    raise AssertionError("no results for the frame")
+
+
 def _connect(cells, ros2_params):
     import json
     value = json.dumps(ros2_params["connect"])
@@ -47,30 +72,27 @@ def test_ros2_tabletop_publishes_what_the_offline_run_computes(
                    ["restore.labels", "describe.objects", "recognize.detections"],
                    tmp_path / "offline")
     # the robot side: a camera node and a node listening to graphkit's results
-    cam = CameraPlayer(camera_settings)
+    cam = CameraPlayer(camera_settings, block=True)
     robot = acquire(camera_settings)
     labels_sub = Subscription(robot, "/graphkit/labels", messages.CLOUD, wire.RESULT_QOS,
                               10)
     dets_sub = Subscription(robot, "/graphkit/detections", messages.DETECTIONS,
                             wire.RESULT_QOS, 10)
     overrides = _connect(["tabletop/kinect", "labels", "detections", "markers"],
-                         ros2_params) + ["tabletop/kinect.timeout=5"]
+                         ros2_params) + ["tabletop/kinect.timeout=2"]
     box: dict = {}
     run = threading.Thread(target=lambda: box.update(result=_run(
-        REPO / "graphs/ros2_tabletop.yaml", overrides, [], tmp_path / "live", live=True,
-        frames=len(files))))
+        REPO / "graphs/ros2_tabletop.yaml", overrides, [], tmp_path / "live", live=True)))
     run.start()
     got_labels, got_dets = [], []
     try:
         assert cam.pubs["cloud"].wait_for_subscribers(10)
+        time.sleep(0.3)  # the graph's publishers match the robot too
         for f in files:  # one at a time: the next only after the results came
-            stamp = cam.publish(read_pcd(f))
-            for sub, out in ((labels_sub, got_labels), (dets_sub, got_dets)):
-                item = sub.buffer.get(30)
-                assert item is not None, f"no result for {f}"
-                msg = messages.deserialize(item.payload, sub.msgtype)
-                assert messages.stamp_of(msg) == stamp  # stamped as the cloud it came from
-                out.append(msg)
+            cloud = read_pcd(f)
+            got = _exchange(lambda c=cloud: cam.publish(c), [labels_sub, dets_sub])
+            got_labels.append(got[labels_sub])
+            got_dets.append(got[dets_sub])
         run.join(60)
     finally:
         labels_sub.close()
@@ -79,7 +101,7 @@ def test_ros2_tabletop_publishes_what_the_offline_run_computes(
         cam.close()
     assert not run.is_alive()
     live = box["result"]
-    assert live.iterations == len(files) and live.stats.live.dropped == 0
+    assert live.iterations >= len(files) and live.stopped_by == "end-of-stream"
     for i, msg in enumerate(got_labels):
         expected = offline.collected["restore.labels"][i]
         labels = messages.cloud_from_msg(msg).labels
@@ -102,6 +124,18 @@ def test_ros2_tabletop_publishes_what_the_offline_run_computes(
             np.testing.assert_allclose([p.x, p.y, p.z], np.asarray(det.pose)[:3, 3])
 
 
+def _with_markers(graph, tmp_path):
+    """office_objects.yaml with its furniture published as markers (in the world frame)."""
+    text = graph.read_text().replace("connections:\n", "connections:\n"
+                                     "  - recognize.objects -> markers.furniture\n"
+                                     "  - kinect.frame -> markers.frame\n", 1)
+    text = text.replace("\nconnections:", "\n  markers:\n    cell: PublishMarkers\n"
+                        "connections:", 1)
+    path = tmp_path / "office_live.yaml"
+    path.write_text(text)
+    return path
+
+
 def test_office_objects_live_with_poses_from_tf(tmp_path, camera_settings, ros2_params):
     n = 2
     sim_params = ["kinect.scenes=2", "kinect.seed=3", "write_objects.every=0"]
@@ -109,30 +143,54 @@ def test_office_objects_live_with_poses_from_tf(tmp_path, camera_settings, ros2_
                    tmp_path / "offline")
     sim = KinectSource(family="office", scenes=n, seed=3, truth=False)
     sim.start()
-    cam = CameraPlayer(camera_settings, world_frame="map")
-    overrides = _connect(["kinect"], ros2_params) + [
-        "kinect.backend=ros2", "kinect.world_frame=map", "kinect.timeout=5",
-        "kinect.queue=4", "write_objects.every=0"]
+    cam = CameraPlayer(camera_settings, world_frame="map", block=True)
+    overrides = _connect(["kinect", "markers"], ros2_params) + [
+        "kinect.backend=ros2", "kinect.world_frame=map", "kinect.timeout=2",
+        "write_objects.every=0"]
+    graph = REPO / "graphs/office_objects.yaml"
+    robot = acquire(camera_settings)
+    markers = Subscription(robot, "/graphkit/markers", messages.MARKERS, wire.RESULT_QOS,
+                           10)
     box: dict = {}
     run = threading.Thread(target=lambda: box.update(result=_run(
-        REPO / "graphs/office_objects.yaml", overrides, ["recognize.objects"],
-        tmp_path / "live", live=True, frames=n)))
+        _with_markers(graph, tmp_path), overrides, ["recognize.objects", "kinect.frame"],
+        tmp_path / "live", live=True)))
     run.start()
     try:
         assert cam.pubs["cloud"].wait_for_subscribers(10)
-        time.sleep(0.3)  # the /tf subscription matches too
-        for _ in range(n):
+        time.sleep(0.3)  # the /tf subscription and the robot's match too
+        published = []
+        for _ in range(n):  # one at a time, each sent again until its markers come
             out = sim.process()
-            cam.publish(out["cloud"], out["frame"])
+            got = _exchange(lambda o=out: cam.publish(o["cloud"], o["frame"]), [markers])
+            published.append(got[markers])
         run.join(60)
     finally:
+        markers.close()
+        release(robot)
         cam.close()
         sim.stop()
     assert not run.is_alive()
-    live = box["result"].collected["recognize.objects"]
+    result = box["result"]
+    # the frames that made it (a frame sent again is there twice), one per scene
+    seen, live = set(), []
+    for objs, frame in zip(result.collected["recognize.objects"],
+                           result.collected["kinect.frame"], strict=True):
+        key = frame.depth.tobytes()
+        if key not in seen:
+            seen.add(key)
+            live.append(objs)
     for a_list, b_list in zip(offline.collected["recognize.objects"], live, strict=True):
         assert [o.cls for o in a_list] == [o.cls for o in b_list]
         for a, b in zip(a_list, b_list, strict=True):
             np.testing.assert_allclose(b.center, a.center, atol=1e-4)
             np.testing.assert_allclose(b.size, a.size, atol=1e-4)
     assert sum(len(x) for x in live) > 0  # furniture found: a real comparison
+    for msg, objs in zip(published, offline.collected["recognize.objects"], strict=True):
+        boxes = [m for m in msg.markers if m.ns == "furniture"]
+        names = [m.text.split()[0] for m in msg.markers if m.ns == "furniture_labels"]
+        assert names == [o.cls for o in objs]
+        for m, o in zip(boxes, objs, strict=True):
+            assert m.header.frame_id == "map"
+            p = m.pose.position
+            np.testing.assert_allclose([p.x, p.y, p.z], o.center, atol=1e-4)

@@ -2,9 +2,11 @@
 CDR payload captured from ROS 2 Jazzy's demo nodes (rmw_zenoh_cpp 0.2.13, domain 87), the
 tokens of rmw_zenoh's docs/design.md, and the RIHS01 hashes ROS publishes for its types."""
 
+import numpy as np
 import pytest
 
 from cells.ros import messages, wire
+from cells.types import Intrinsics, PointCloud
 
 # captured from rmw_zenoh_cpp 0.2.13 (ROS 2 Jazzy): demo_nodes_cpp talker and listener,
 # tf2_ros static_transform_publisher
@@ -138,3 +140,55 @@ def test_topic_names_resolve_as_ros_resolves_them():
     for bad in ("/a//b", "/3d/points", "/a b", ""):
         with pytest.raises(wire.WireError):
             wire.resolve_topic(bad)
+
+
+DDS_NAMES = {
+    messages.CLOUD: "sensor_msgs::msg::dds_::PointCloud2_",
+    messages.IMAGE: "sensor_msgs::msg::dds_::Image_",
+    messages.INFO: "sensor_msgs::msg::dds_::CameraInfo_",
+    messages.TF: "tf2_msgs::msg::dds_::TFMessage_",
+    messages.DETECTIONS: "vision_msgs::msg::dds_::Detection3DArray_",
+    messages.MARKERS: "visualization_msgs::msg::dds_::MarkerArray_",
+}
+
+
+@pytest.mark.parametrize("msgtype", sorted(DDS_NAMES))
+def test_keys_and_tokens_of_each_type_have_rmw_zenoh_layout(msgtype):
+    """design.md: key ``<domain>/<fully_qualified_name>/<type_name>/<type_hash>``, token
+    ``@ros2_lv/<domain>/<zid>/<nid>/<id>/<entity>/<enclave>/<namespace>/<node>/<topic>/
+    <type>/<hash>/<qos>``, with the hash ROS gives the type."""
+    h = messages.type_hash(msgtype)
+    assert h == ROS_HASHES[msgtype]
+    assert wire.topic_key(3, "/robot/x", msgtype, h) == f"3/robot/x/{DDS_NAMES[msgtype]}/{h}"
+    token = wire.Token(3, "ff01", 0, 7, "MS", "/", "graphkit", "/robot/x", msgtype, h,
+                       wire.SENSOR_QOS).key()
+    assert token == (f"@ros2_lv/3/ff01/0/7/MS/%/%/graphkit/%robot%x/{DDS_NAMES[msgtype]}/"
+                     f"{h}/2::,5:,:,:,,")
+    back = wire.parse_token(token)
+    assert (back.msgtype, back.type_hash, back.topic) == (msgtype, h, "/robot/x")
+
+
+@pytest.mark.parametrize("msgtype", sorted(DDS_NAMES))
+def test_each_type_survives_cdr(msgtype):
+    """An empty-ish message of each type encodes and decodes to itself through rosbags'
+    CDR, with the 4-byte little-endian encapsulation header ROS writes."""
+    samples = {
+        messages.CLOUD: lambda: messages.cloud_message(
+            PointCloud(np.zeros((2, 2, 3), np.float32)), 5, "cam"),
+        messages.IMAGE: lambda: messages.color_message(np.zeros((2, 2, 3), np.uint8), 5,
+                                                       "cam"),
+        messages.INFO: lambda: messages.camera_info_message(Intrinsics(4, 3, 2, 2, 1, 1), 5,
+                                                            "cam"),
+        messages.TF: lambda: messages.tf_message([messages.transform_message(
+            np.eye(4), 5, "map", "cam")]),
+        messages.DETECTIONS: lambda: messages.new(messages.DETECTIONS,
+                                                  header=messages.header(5, "cam"),
+                                                  detections=[]),
+        messages.MARKERS: lambda: messages.new(messages.MARKERS, markers=[]),
+    }
+    data = messages.serialize(samples[msgtype](), msgtype)
+    assert data[:4] == b"\x00\x01\x00\x00"
+    again = messages.serialize(messages.deserialize(data, msgtype), msgtype)
+    assert again == data
+    if msgtype not in (messages.MARKERS, messages.TF):  # those two have no header
+        assert messages.cdr_stamp(data) == 5

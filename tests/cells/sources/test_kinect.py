@@ -241,7 +241,7 @@ def test_a_param_of_another_backend_is_refused_where_it_is_written(tmp_path, cap
     assert main(["check", str(graph)]) == 2
     err = capsys.readouterr().err
     assert f"{graph}:4:41: param 'topic' of cell 'kinect' (KinectSource) does not apply " \
-           "to backend 'pcd' (it is for rosbag)" in err
+           "to backend 'pcd' (it is for rosbag and ros2)" in err
     with pytest.raises(pydantic.ValidationError, match="'family' does not apply to "
                        "backend 'pcd'"):
         KinectSource(backend="pcd", path="x.pcd", family="bin")

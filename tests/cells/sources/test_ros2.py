@@ -31,7 +31,30 @@ def _source(ros2_params, tmp_path=None, **params):
 
 
 def _camera(camera_settings, **kw):
-    return CameraPlayer(camera_settings, **kw)
+    return CameraPlayer(camera_settings, block=True, **kw)
+
+
+def _deliver(cam, src, cloud, frame=None, period=0.5):
+    """Publish until the source has a frame (right after the subscription matches, Zenoh
+    may not route the very first sample yet); returns the source's outputs."""
+    return _until_received(lambda: cam.publish(cloud, frame), src, period)
+
+
+def _until_received(publish, src, period=0.5):
+    import threading
+    got = threading.Event()
+
+    def repeat():
+        while not got.is_set():
+            publish()
+            got.wait(period)
+    sender = threading.Thread(target=repeat)
+    sender.start()
+    try:
+        return src.process()
+    finally:
+        got.set()
+        sender.join()
 
 
 def test_organized_cloud_arrives_as_sent(camera_settings, ros2_params, mosd_cloud):
@@ -39,8 +62,8 @@ def test_organized_cloud_arrives_as_sent(camera_settings, ros2_params, mosd_clou
     cam = _camera(camera_settings)
     try:
         assert cam.pubs["cloud"].wait_for_subscribers()
-        stamp = cam.publish(mosd_cloud)
-        out = src.process()
+        before = time.time_ns()
+        out = _deliver(cam, src, mosd_cloud)
     finally:
         cam.close()
         src.stop()
@@ -48,7 +71,7 @@ def test_organized_cloud_arrives_as_sent(camera_settings, ros2_params, mosd_clou
     assert got.points.shape == mosd_cloud.points.shape
     np.testing.assert_array_equal(got.points, mosd_cloud.points)  # NaN where NaN
     np.testing.assert_array_equal(got.colors, mosd_cloud.colors)
-    assert out["frame"].timestamp == pytest.approx(stamp * 1e-9)
+    assert before <= out["frame"].stamp_ns <= time.time_ns()
     assert out["frame"].intrinsics.fx == pytest.approx(525.0, abs=0.01)
 
 
@@ -62,8 +85,7 @@ def test_unorganized_cloud_gives_no_frame(camera_settings, ros2_params, mosd_clo
     cam = _camera(camera_settings)
     try:
         assert cam.pubs["cloud"].wait_for_subscribers()
-        cam.publish(flat)
-        out = src.process()
+        out = _deliver(cam, src, flat)
     finally:
         cam.close()
         src.stop()
@@ -84,13 +106,15 @@ def test_depth_image_with_camera_info_colour_and_tf(camera_settings, ros2_params
     try:
         assert cam.pubs["depth"].wait_for_subscribers()
         time.sleep(0.3)  # the info, colour and tf subscriptions match too
-        sent = []
-        for _ in range(3):
+        first = sim.process()
+        sent = [first["frame"]]
+        got = [_deliver(cam, src, first["cloud"], first["frame"])["frame"]]
+        for _ in range(2):
             out = sim.process()
             cam.publish(out["cloud"], out["frame"])
             sent.append(out["frame"])
             time.sleep(0.05)
-        got = [src.process()["frame"] for _ in range(3)]
+        got += [src.process()["frame"] for _ in range(2)]
     finally:
         cam.close()
         src.stop()
@@ -108,10 +132,13 @@ def test_the_oldest_frames_are_dropped_when_the_graph_falls_behind(
     cam = _camera(camera_settings)
     try:
         assert cam.pubs["cloud"].wait_for_subscribers()
+        _deliver(cam, src, mosd_cloud, period=1.0)  # the route is up
+        time.sleep(0.3)
+        received, dropped = src._backend.counts()
         stamps = [cam.publish(mosd_cloud, stamp_ns=10**18 + i) for i in range(8)]
         time.sleep(0.5)
         got = [src.process()["frame"].timestamp for _ in range(2)]
-        assert src._backend.counts() == (8, 6)
+        assert src._backend.counts() == (received + 8, dropped + 6)
     finally:
         cam.close()
         src.stop()
@@ -127,11 +154,14 @@ def test_the_stream_ends_after_the_timeout(ros2_params):
         src.stop()
 
 
-def _bad_inputs(node, mosd_cloud):
+def _bad_inputs(node, src, mosd_cloud):
     """Publish one of each bad kind on /camera/depth/points."""
     topic = "/camera/depth/points"
-    good = Publisher(node, topic, messages.CLOUD, wire.SENSOR_QOS)
+    good = Publisher(node, topic, messages.CLOUD, wire.SENSOR_QOS, block=True)
     assert good.wait_for_subscribers()
+    _until_received(lambda: good.publish(messages.cloud_message(mosd_cloud, 1, "cam")), src)
+    time.sleep(0.6)  # a second warm-up copy, if one was sent, has arrived: drop it
+    src._backend._main.buffer.items.clear()
     good.publish_cdr(b"\x00\x01\x00\x00garbage")  # malformed CDR
     lying = messages.cloud_message(mosd_cloud, 1, "cam")
     lying.row_step *= 2  # claims twice the bytes it holds
@@ -152,7 +182,7 @@ def test_bad_input_is_skipped_with_one_warning_per_kind(camera_settings, ros2_pa
     src = _source(ros2_params, tmp_path, queue=10)
     node = acquire(camera_settings)
     try:
-        pub = _bad_inputs(node, mosd_cloud)
+        pub = _bad_inputs(node, src, mosd_cloud)
         time.sleep(0.3)
         out = src.process()  # the good frame, past the bad ones
         pub.close()
@@ -172,11 +202,13 @@ def test_bad_input_is_skipped_with_one_warning_per_kind(camera_settings, ros2_pa
 
 def test_a_missing_transform_skips_the_frame(camera_settings, ros2_params, mosd_cloud,
                                              tmp_path):
-    src = _source(ros2_params, tmp_path, world_frame="map", timeout=1.0)
+    src = _source(ros2_params, tmp_path, world_frame="map", timeout=0.5)
     cam = _camera(camera_settings)
     try:
         assert cam.pubs["cloud"].wait_for_subscribers()
-        cam.publish(mosd_cloud)
+        for _ in range(3):  # the first may come before Zenoh routes it
+            cam.publish(mosd_cloud)
+            time.sleep(0.2)
         with pytest.raises(EndOfStream):  # skipped, then nothing more came
             src.process()
     finally:
