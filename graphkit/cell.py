@@ -122,7 +122,17 @@ class RunContext:
 
     def attach_stop_flag(self, flag: Any) -> None:
         """Called by the scheduler with the flag its Ctrl-C handler sets."""
+        if self._stop_flag is not None and self._stop_flag.requested:
+            flag.requested = True  # asked before the run started
         self._stop_flag = flag
+
+    def request_stop(self) -> None:
+        """Stop the run as Ctrl-C does, from another thread (a program embedding a live
+        graph): after the current cell; a source waiting for data stops waiting."""
+        if self._stop_flag is None:
+            from types import SimpleNamespace
+            self._stop_flag = SimpleNamespace(requested=True)
+        self._stop_flag.requested = True
 
     @property
     def frame_origin_ns(self) -> int | None:

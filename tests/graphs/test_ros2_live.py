@@ -22,9 +22,9 @@ from tests.conftest import REPO
 MOSD = ["learn0.pcd", "learn6.pcd", "learn25.pcd"]
 
 
-def _run(path, overrides, collect, tmp, live=False, frames=None):
+def _run(path, overrides, collect, tmp, live=False, frames=None, context=None):
     graph = load_graph(path, overrides=overrides)
-    context = RunContext(tmp, graph.name)
+    context = context or RunContext(tmp, graph.name)
     context.live = live
     result = SequentialScheduler().run(graph, frames=frames, collect=collect,
                                        context=context)
@@ -32,7 +32,13 @@ def _run(path, overrides, collect, tmp, live=False, frames=None):
     return result
 
 
-def _exchange(send, subs, waits=(60, 5, 5, 5)):
+def _stop(context, run):
+    """Ask the live run to stop, as Ctrl-C does, and wait for it."""
+    context.request_stop()
+    run.join(60)
+
+
+def _exchange(send, subs, waits=(15, 10, 10)):
     """Send a frame (``send()`` returns its stamp) and collect each subscription's message
     of that stamp. Right after matching, Zenoh may not route the very first sample, so a
     frame without results is sent again (a new stamp); results of other stamps are
@@ -79,10 +85,12 @@ def test_ros2_tabletop_publishes_what_the_offline_run_computes(
     dets_sub = Subscription(robot, "/graphkit/detections", messages.DETECTIONS,
                             wire.RESULT_QOS, 10)
     overrides = _connect(["tabletop/kinect", "labels", "detections", "markers"],
-                         ros2_params) + ["tabletop/kinect.timeout=2"]
+                         ros2_params)
     box: dict = {}
+    context = RunContext(tmp_path / "live", "ros2_tabletop")
     run = threading.Thread(target=lambda: box.update(result=_run(
-        REPO / "graphs/ros2_tabletop.yaml", overrides, [], tmp_path / "live", live=True)))
+        REPO / "graphs/ros2_tabletop.yaml", overrides, [], None, live=True,
+        context=context)))
     run.start()
     got_labels, got_dets = [], []
     try:
@@ -93,7 +101,7 @@ def test_ros2_tabletop_publishes_what_the_offline_run_computes(
             got = _exchange(lambda c=cloud: cam.publish(c), [labels_sub, dets_sub])
             got_labels.append(got[labels_sub])
             got_dets.append(got[dets_sub])
-        run.join(60)
+        _stop(context, run)
     finally:
         labels_sub.close()
         dets_sub.close()
@@ -101,7 +109,7 @@ def test_ros2_tabletop_publishes_what_the_offline_run_computes(
         cam.close()
     assert not run.is_alive()
     live = box["result"]
-    assert live.iterations >= len(files) and live.stopped_by == "end-of-stream"
+    assert live.iterations >= len(files) and live.stopped_by == "interrupt"
     for i, msg in enumerate(got_labels):
         expected = offline.collected["restore.labels"][i]
         labels = messages.cloud_from_msg(msg).labels
@@ -145,16 +153,16 @@ def test_office_objects_live_with_poses_from_tf(tmp_path, camera_settings, ros2_
     sim.start()
     cam = CameraPlayer(camera_settings, world_frame="map", block=True)
     overrides = _connect(["kinect", "markers"], ros2_params) + [
-        "kinect.backend=ros2", "kinect.world_frame=map", "kinect.timeout=2",
-        "write_objects.every=0"]
+        "kinect.backend=ros2", "kinect.world_frame=map", "write_objects.every=0"]
     graph = REPO / "graphs/office_objects.yaml"
     robot = acquire(camera_settings)
     markers = Subscription(robot, "/graphkit/markers", messages.MARKERS, wire.RESULT_QOS,
                            10)
     box: dict = {}
+    context = RunContext(tmp_path / "live", "office_objects")
     run = threading.Thread(target=lambda: box.update(result=_run(
         _with_markers(graph, tmp_path), overrides, ["recognize.objects", "kinect.frame"],
-        tmp_path / "live", live=True)))
+        None, live=True, context=context)))
     run.start()
     try:
         assert cam.pubs["cloud"].wait_for_subscribers(10)
@@ -164,7 +172,7 @@ def test_office_objects_live_with_poses_from_tf(tmp_path, camera_settings, ros2_
             out = sim.process()
             got = _exchange(lambda o=out: cam.publish(o["cloud"], o["frame"]), [markers])
             published.append(got[markers])
-        run.join(60)
+        _stop(context, run)
     finally:
         markers.close()
         release(robot)

@@ -323,3 +323,55 @@ def test_random_dag_outputs_equal_direct_evaluation(nodes):
     expected = _direct(nodes)
     for name, value in zip(names, expected):
         assert result.collected[name] == [value, value]
+
+
+class _WaitingSource(Cell):
+    """Emits a value when the test hands one over; otherwise waits, as a live source
+    does, and stops waiting when the run is asked to stop."""
+
+    outputs = (Output("value", int, "a value"),)
+
+    def __init__(self, params=None, **kwargs):
+        super().__init__(params, **kwargs)
+        self.handed: list[int] = []
+
+    def process(self):
+        import time as _time
+        from graphkit import Interrupted
+        while not self.handed:
+            if self.context.stop_requested:
+                raise Interrupted
+            _time.sleep(0.01)
+        self.context.frame_origin_ns = _time.time_ns() - 5_000_000  # made 5 ms ago
+        self.context.live_stats.count(self.context.live_stats.received + 1, 0)
+        return {"value": self.handed.pop(0)}
+
+
+def test_a_waiting_source_stops_when_asked_and_live_stats_are_kept():
+    import threading
+
+    from graphkit import RunContext
+    from graphkit.builtins import Passthrough
+    graph = (GraphBuilder("live").add("src", _WaitingSource).add("out", Passthrough)
+             .connect("src.value", "out.value").build())
+    from graphkit.schedulers.plan import compile_plan
+    cells = {s.node_id: s.cell for s in compile_plan(graph).steps}
+    context = RunContext(".", "live")
+    box = {}
+    run = threading.Thread(target=lambda: box.update(result=SequentialScheduler().run(
+        graph, context=context, cells=cells, collect=["out.value"])))
+    run.start()
+    cells["src"].handed += [7, 8]
+    import time
+    deadline = time.monotonic() + 10
+    while cells["src"].handed and time.monotonic() < deadline:
+        time.sleep(0.01)
+    time.sleep(0.1)
+    context.request_stop()
+    run.join(10)
+    result = box["result"]
+    assert result.stopped_by == "interrupt" and result.collected["out.value"] == [7, 8]
+    live = result.stats.live.as_dict()
+    assert live["received"] == 2 and live["dropped"] == 0
+    assert 5.0 <= live["latency_median_ms"] < 1000
+    assert "live" in result.stats.as_dict()
