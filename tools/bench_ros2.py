@@ -9,6 +9,9 @@ Zenoh on localhost (rmw_zenoh's wire format, no router).
   subscription and the scheduling add. Frames go one at a time, so none waits in a
   queue. Default: the ten mOSD scenes, 3 rounds, the
   first a warm-up.
+* ``floor_ms`` — the same trips with a bare participant in the graph's place (it reads
+  the cloud's payload and answers at once): what Zenoh and Python cost on this machine,
+  measured in the same run; ``overhead_over_floor`` is the ratio.
 * the soak: the camera publishes at ``--rate`` Hz for ``--duration`` s (default 30 Hz, 300
   s) to the graph in a child process (``graphkit run --live``); ``drop_rate`` is the share
   of frames the graph dropped oldest-first, ``rss_growth`` its resident memory growth from
@@ -109,13 +112,61 @@ def peer(endpoint: str, files: list[Path], n: int) -> None:
     print(json.dumps({"e2e_ns": e2e}))
 
 
+def _peer(endpoint: str, files: list[Path], n: int) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, __file__, "--peer", endpoint, "--frames",
+                             str(n), *map(str, files)], stdout=subprocess.PIPE, text=True)
+
+
+def _latencies(child: subprocess.Popen) -> list[int]:
+    stdout, _ = child.communicate(timeout=180)
+    if child.returncode != 0:
+        raise SystemExit(f"the peer failed ({child.returncode})")
+    return json.loads(stdout.strip().splitlines()[-1])["e2e_ns"]
+
+
+def echo(endpoint: str, n: int) -> dict[int, int]:
+    """The floor: a bare participant (no graph) that reads each cloud's payload and
+    answers with an empty Detection3DArray; per frame, its own work (got → put), ns."""
+    node = acquire(NodeSettings("graphkit", "/", 0, (endpoint,), ()))
+    sub = Subscription(node, "/camera/depth/points", messages.CLOUD, wire.SENSOR_QOS, 1)
+    from cells.ros.node import Publisher
+    pub = Publisher(node, "/graphkit/detections", messages.DETECTIONS, wire.RESULT_QOS)
+    answer = messages.serialize(messages.new(messages.DETECTIONS, header=messages.header(
+        0, "camera"), detections=[]), messages.DETECTIONS)
+    work = {}
+    try:
+        for i in range(n):
+            item = None
+            while item is None:
+                item = sub.buffer.get(1.0)
+            got = time.time_ns()
+            _ = item.payload  # read, as the source reads it
+            pub.publish_cdr(answer)
+            work[i] = pub.last_sent_ns - got
+    finally:
+        pub.close()
+        sub.close()
+        release(node)
+    return work
+
+
+def _summary(e2e: list[int], work: dict[int, int], warm: int) -> dict:
+    over = [(e2e[i] - work[i]) * 1e-6 for i in range(warm, len(e2e))]
+    return {"median": statistics.median(over),
+            "p95": statistics.quantiles(over, n=20)[18] if len(over) > 1 else over[0],
+            "e2e": statistics.median(e2e[warm:]) * 1e-6,
+            "work": statistics.median(work[i] for i in range(warm, len(e2e))) * 1e-6,
+            "frames": len(over)}
+
+
 def overhead(files: list[Path], rounds: int) -> dict:
     """The graph in this process; the camera and the robot in a child (``--peer``), so
-    neither shares the graph's interpreter."""
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    neither shares the graph's interpreter. Then the same trips with a bare participant
+    in the graph's place: the floor that Zenoh and Python set on this machine."""
     n = len(files) * rounds
-    child = subprocess.Popen([sys.executable, __file__, "--peer", endpoint, "--frames",
-                              str(n), *map(str, files)], stdout=subprocess.PIPE, text=True)
+    warm = len(files) if rounds > 1 else 0
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    child = _peer(endpoint, files, n)
     graph = load_graph(GRAPH, overrides=connect_overrides(endpoint) + [
         "tabletop/kinect.timeout=60"])
     work = FrameWork()
@@ -123,18 +174,15 @@ def overhead(files: list[Path], rounds: int) -> dict:
         context = RunContext(out, graph.name)
         context.live = True
         SequentialScheduler(observers=[work]).run(graph, frames=n, context=context)
-    stdout, _ = child.communicate(timeout=120)
-    if child.returncode != 0:
-        raise SystemExit(f"the peer failed ({child.returncode})")
-    e2e = json.loads(stdout.strip().splitlines()[-1])["e2e_ns"]
-    warm = len(files) if rounds > 1 else 0
-    over = [(e2e[i] - work.frames[i]) * 1e-6 for i in range(warm, n)]
-    proc = [work.frames[i] * 1e-6 for i in range(warm, n)]
-    return {"overhead_ms": statistics.median(over),
-            "overhead_p95_ms": statistics.quantiles(over, n=20)[18] if len(over) > 1
-            else over[0],
-            "e2e_median_ms": statistics.median(e2e[warm:]) * 1e-6,
-            "graph_median_ms": statistics.median(proc), "frames": len(over)}
+    g = _summary(_latencies(child), work.frames, warm)
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    child = _peer(endpoint, files, n)
+    echo_work = echo(endpoint, n)
+    f = _summary(_latencies(child), echo_work, warm)
+    return {"overhead_ms": g["median"], "overhead_p95_ms": g["p95"],
+            "e2e_median_ms": g["e2e"], "graph_median_ms": g["work"], "frames": g["frames"],
+            "floor_ms": f["median"], "floor_p95_ms": f["p95"],
+            "overhead_over_floor": g["median"] / f["median"] if f["median"] else None}
 
 
 def rss_kb(pid: int) -> int:
@@ -148,8 +196,11 @@ def soak(files: list[Path], rate: float, duration: float, warmup: float) -> dict
     """The graph in a child process, fed at ``rate`` Hz for ``duration`` s."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     camera = NodeSettings("kinect", "/", 0, (), (endpoint,))
-    clouds = [read_pcd(f) for f in files]
     cam = CameraPlayer(camera)
+    # serialized once; each send patches the header stamp (bytes 4..12), so the camera
+    # keeps up with the rate
+    frames = [bytearray(messages.serialize(messages.cloud_message(
+        read_pcd(f), 0, "camera_depth_optical_frame"), messages.CLOUD)) for f in files]
     robot = acquire(camera)
     results = Subscription(robot, "/graphkit/detections", messages.DETECTIONS,
                            wire.RESULT_QOS, 10)
@@ -170,7 +221,11 @@ def soak(files: list[Path], rate: float, duration: float, warmup: float) -> dict
                 due = t0 + sent * period
                 if due > time.monotonic():
                     time.sleep(due - time.monotonic())
-                cam.publish(clouds[sent % len(clouds)])
+                data = frames[sent % len(frames)]
+                now = time.time_ns()
+                data[4:8] = (now // 10**9).to_bytes(4, "little", signed=True)
+                data[8:12] = (now % 10**9).to_bytes(4, "little")
+                cam.pubs["cloud"].publish_cdr(bytes(data))
                 sent += 1
                 if sent % int(rate) == 0:
                     rss = rss_kb(child.pid)
@@ -225,7 +280,8 @@ def main(argv: list[str] | None = None) -> int:
     report = {"scenes": len(files), **overhead(files, args.rounds)}
     print(f"overhead: median {report['overhead_ms']:.2f} ms (p95 "
           f"{report['overhead_p95_ms']:.2f}) = end to end {report['e2e_median_ms']:.1f} ms "
-          f"- graph {report['graph_median_ms']:.1f} ms, over {report['frames']} frames",
+          f"- graph {report['graph_median_ms']:.1f} ms, over {report['frames']} frames; "
+          f"floor (a bare participant in the graph's place) {report['floor_ms']:.2f} ms",
           file=sys.stderr)
     if args.duration > 0:
         s = soak(files, args.rate, args.duration, min(args.warmup, args.duration / 2))

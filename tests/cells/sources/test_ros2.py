@@ -97,7 +97,7 @@ def test_depth_image_with_camera_info_colour_and_tf(camera_settings, ros2_params
     """A simulated office tour as depth + CameraInfo + colour, its poses on /tf: the
     frames come back with the simulator's depth, colour, intrinsics and pose."""
     sim = KinectSource(family="office_tour", scenes=1, frames_per_scene=3,
-                       noise=KinectNoise(), truth=False)
+                       noise=KinectNoise(), truth=False, width=320, height=240)
     sim.start()
     src = _source(ros2_params, info_topic="/camera/depth/camera_info",
                   topic="/camera/depth/image_raw", color_topic="/camera/rgb/image_raw",

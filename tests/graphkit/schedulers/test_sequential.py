@@ -337,6 +337,7 @@ class _WaitingSource(Cell):
 
     def process(self):
         import time as _time
+
         from graphkit import Interrupted
         while not self.handed:
             if self.context.stop_requested:
