@@ -4,8 +4,9 @@ Backends: ``sim`` (default: simulated Kinect v1 with ground truth), ``pcd``, ``p
 ``rgbd`` (depth PNG folders), ``rosbag`` (ROS 1/2 bags), ``dataset`` (folders written by
 ``tools/make_dataset.py``), ``freenect`` (a live Kinect v1), ``ros2`` (live ROS 2 topics
 over Zenoh). Under ``graphkit run --live`` a recorded or simulated backend is fed as a
-sensor: at its pace, the oldest frames dropped when the graph falls behind. Every shipped graph names this
-cell ``kinect``, so ``--set kinect.backend=pcd --set kinect.path=FILE`` works on all of them.
+sensor: at its pace, the oldest frames dropped when the graph falls behind. Every shipped
+graph names this cell ``kinect``, so ``--set kinect.backend=pcd --set kinect.path=FILE``
+works on all of them.
 """
 
 from __future__ import annotations
