@@ -11,7 +11,10 @@ Zenoh on localhost (rmw_zenoh's wire format, no router).
   first a warm-up.
 * ``floor_ms`` — the same trips with a bare participant in the graph's place (it reads
   the cloud's payload and answers at once): what Zenoh and Python cost on this machine,
-  measured in the same run; ``overhead_over_floor`` is the ratio.
+  measured in the same run; ``overhead_over_floor`` is the ratio. ``camera_put_ms`` is
+  how long the camera's own put of the cloud takes (inside the end-to-end latency, as in
+  rmw_zenoh the source timestamp is taken before the put); ``overhead_after_put_ms`` the
+  overhead counted from the put's return.
 * the soak: the camera publishes at ``--rate`` Hz for ``--duration`` s (default 30 Hz, 300
   s) to the graph in a child process (``graphkit run --live``); ``drop_rate`` is the share
   of frames the graph dropped oldest-first, ``rss_growth`` its resident memory growth from
@@ -93,23 +96,25 @@ def peer(endpoint: str, files: list[Path], n: int) -> None:
     robot = acquire(camera)
     results = Subscription(robot, "/graphkit/detections", messages.DETECTIONS,
                            wire.RESULT_QOS, 10)
-    e2e = []
+    e2e, puts = [], []
     try:
         if not cam.pubs["cloud"].wait_for_subscribers(60):
             raise SystemExit("the graph did not subscribe within 60 s")
         time.sleep(0.5)  # the detections subscription matches too
         for i in range(n):
             cam.publish(clouds[i % len(clouds)])
+            put_done = time.time_ns()
             t0 = cam.pubs["cloud"].last_sent_ns  # the attachment's source timestamp
             got = results.buffer.get(60)
             if got is None:
                 raise SystemExit(f"no detections for frame {i} within 60 s")
             e2e.append(got.arrived_ns - t0)
+            puts.append(put_done - t0)
     finally:
         results.close()
         release(robot)
         cam.close()
-    print(json.dumps({"e2e_ns": e2e}))
+    print(json.dumps({"e2e_ns": e2e, "put_ns": puts}))
 
 
 def _peer(endpoint: str, files: list[Path], n: int) -> subprocess.Popen:
@@ -117,11 +122,13 @@ def _peer(endpoint: str, files: list[Path], n: int) -> subprocess.Popen:
                              str(n), *map(str, files)], stdout=subprocess.PIPE, text=True)
 
 
-def _latencies(child: subprocess.Popen) -> list[int]:
+def _latencies(child: subprocess.Popen) -> tuple[list[int], list[int]]:
+    """The peer's end-to-end latencies and its own put times (ns), per frame."""
     stdout, _ = child.communicate(timeout=180)
     if child.returncode != 0:
         raise SystemExit(f"the peer failed ({child.returncode})")
-    return json.loads(stdout.strip().splitlines()[-1])["e2e_ns"]
+    data = json.loads(stdout.strip().splitlines()[-1])
+    return data["e2e_ns"], data["put_ns"]
 
 
 def echo(endpoint: str, n: int) -> dict[int, int]:
@@ -150,9 +157,13 @@ def echo(endpoint: str, n: int) -> dict[int, int]:
     return work
 
 
-def _summary(e2e: list[int], work: dict[int, int], warm: int) -> dict:
+def _summary(trips: tuple[list[int], list[int]], work: dict[int, int], warm: int) -> dict:
+    e2e, puts = trips
     over = [(e2e[i] - work[i]) * 1e-6 for i in range(warm, len(e2e))]
     return {"median": statistics.median(over),
+            "after_put": statistics.median(o - puts[i] * 1e-6
+                                           for o, i in zip(over, range(warm, len(e2e)))),
+            "put": statistics.median(puts[warm:]) * 1e-6,
             "p95": statistics.quantiles(over, n=20)[18] if len(over) > 1 else over[0],
             "e2e": statistics.median(e2e[warm:]) * 1e-6,
             "work": statistics.median(work[i] for i in range(warm, len(e2e))) * 1e-6,
@@ -181,6 +192,7 @@ def overhead(files: list[Path], rounds: int) -> dict:
     f = _summary(_latencies(child), echo_work, warm)
     return {"overhead_ms": g["median"], "overhead_p95_ms": g["p95"],
             "e2e_median_ms": g["e2e"], "graph_median_ms": g["work"], "frames": g["frames"],
+            "camera_put_ms": g["put"], "overhead_after_put_ms": g["after_put"],
             "floor_ms": f["median"], "floor_p95_ms": f["p95"],
             "overhead_over_floor": g["median"] / f["median"] if f["median"] else None}
 
@@ -281,7 +293,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"overhead: median {report['overhead_ms']:.2f} ms (p95 "
           f"{report['overhead_p95_ms']:.2f}) = end to end {report['e2e_median_ms']:.1f} ms "
           f"- graph {report['graph_median_ms']:.1f} ms, over {report['frames']} frames; "
-          f"floor (a bare participant in the graph's place) {report['floor_ms']:.2f} ms",
+          f"floor (a bare participant in the graph's place) {report['floor_ms']:.2f} ms; "
+          f"the camera's put {report['camera_put_ms']:.2f} ms",
           file=sys.stderr)
     if args.duration > 0:
         s = soak(files, args.rate, args.duration, min(args.warmup, args.duration / 2))

@@ -109,7 +109,8 @@ def test_ros2_tabletop_publishes_what_the_offline_run_computes(
         cam.close()
     assert not run.is_alive()
     live = box["result"]
-    assert live.iterations >= len(files) and live.stopped_by == "interrupt"
+    # stopped as Ctrl-C stops it (maybe inside the last frame, after its results went)
+    assert live.stopped_by == "interrupt" and live.stats.live.received >= len(files)
     for i, msg in enumerate(got_labels):
         expected = offline.collected["restore.labels"][i]
         labels = messages.cloud_from_msg(msg).labels
