@@ -11,10 +11,9 @@ Zenoh on localhost (rmw_zenoh's wire format, no router).
   first a warm-up.
 * ``floor_ms`` — the same trips with a bare participant in the graph's place (it reads
   the cloud's payload and answers at once): what Zenoh and Python cost on this machine,
-  measured in the same run; ``overhead_over_floor`` is the ratio. ``camera_put_ms`` is
-  how long the camera's own put of the cloud takes (inside the end-to-end latency, as in
-  rmw_zenoh the source timestamp is taken before the put); ``overhead_after_put_ms`` the
-  overhead counted from the put's return.
+  measured in the same run; ``overhead_over_floor`` is the ratio. ``camera_put_ms``: how
+  long the camera's put of the cloud blocks (the source timestamp is taken before it, as
+  rmw_zenoh takes it; the graph may start on the frame before the put returns).
 * the soak: the camera publishes at ``--rate`` Hz for ``--duration`` s (default 30 Hz, 300
   s) to the graph in a child process (``graphkit run --live``); ``drop_rate`` is the share
   of frames the graph dropped oldest-first, ``rss_growth`` its resident memory growth from
@@ -161,8 +160,6 @@ def _summary(trips: tuple[list[int], list[int]], work: dict[int, int], warm: int
     e2e, puts = trips
     over = [(e2e[i] - work[i]) * 1e-6 for i in range(warm, len(e2e))]
     return {"median": statistics.median(over),
-            "after_put": statistics.median(o - puts[i] * 1e-6
-                                           for o, i in zip(over, range(warm, len(e2e)))),
             "put": statistics.median(puts[warm:]) * 1e-6,
             "p95": statistics.quantiles(over, n=20)[18] if len(over) > 1 else over[0],
             "e2e": statistics.median(e2e[warm:]) * 1e-6,
@@ -192,7 +189,7 @@ def overhead(files: list[Path], rounds: int) -> dict:
     f = _summary(_latencies(child), echo_work, warm)
     return {"overhead_ms": g["median"], "overhead_p95_ms": g["p95"],
             "e2e_median_ms": g["e2e"], "graph_median_ms": g["work"], "frames": g["frames"],
-            "camera_put_ms": g["put"], "overhead_after_put_ms": g["after_put"],
+            "camera_put_ms": g["put"],
             "floor_ms": f["median"], "floor_p95_ms": f["p95"],
             "overhead_over_floor": g["median"] / f["median"] if f["median"] else None}
 
