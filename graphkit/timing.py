@@ -69,37 +69,40 @@ class CellTiming:
 
 
 class LiveStats:
-    """What a live run's sources saw: messages received and dropped oldest-first (the
-    graph fell behind), and each frame's end-to-end latency, from when its data was
+    """What a live run's sources saw: messages received, dropped oldest-first (the graph
+    fell behind) and lost on the way before they arrived, and each frame's end-to-end
+    latency, from when its data was
     produced (the publisher's timestamp) to the end of its iteration. Thread-safe
     counters; latencies in a bounded ring like the cell timings."""
 
     def __init__(self) -> None:
         self.received = 0
         self.dropped = 0
+        self.lost = 0
         self.latency = CellTiming("latency", "live")
 
     @property
     def active(self) -> bool:
         return self.received > 0 or self.latency.calls > 0
 
-    def count(self, received: int, dropped: int) -> None:
+    def count(self, received: int, dropped: int, lost: int = 0) -> None:
         """Set the totals a source counted so far."""
-        self.received, self.dropped = received, dropped
+        self.received, self.dropped, self.lost = received, dropped, lost
 
     def as_dict(self) -> dict[str, Any]:
         recent = self.latency.samples
         p95 = (statistics.quantiles(recent, n=20, method="inclusive")[18]
                if len(recent) >= 2 else (recent[0] if recent else 0))
-        return {"received": self.received, "dropped": self.dropped,
+        return {"received": self.received, "dropped": self.dropped, "lost": self.lost,
                 "drop_rate": self.dropped / self.received if self.received else 0.0,
                 "latency_median_ms": statistics.median(recent) * 1e-6 if recent else 0.0,
                 "latency_p95_ms": p95 * 1e-6}
 
     def line(self) -> str:
         d = self.as_dict()
+        lost = f", {d['lost']} lost on the way" if d["lost"] else ""
         return (f"live: {d['received']} frame(s) received, {d['dropped']} dropped "
-                f"({100 * d['drop_rate']:.1f} %), end-to-end latency median "
+                f"({100 * d['drop_rate']:.1f} %){lost}, end-to-end latency median "
                 f"{d['latency_median_ms']:.1f} ms, p95 {d['latency_p95_ms']:.1f} ms")
 
 

@@ -205,6 +205,8 @@ class Subscription:
         self.token = node.token("MS", topic, msgtype, qos)
         self.buffer = DropOldest(depth)
         self._on_sample = on_sample or self.buffer.put
+        self.lost = 0  # samples missing from publishers' sequences (lost in transport)
+        self._last_sequence: dict[bytes, int] = {}
         key = wire.bridge_key(topic) if self.bridge else self.prefix + "**"
         if history:  # transient local: ask late-joining publishers' caches too
             from zenoh.ext import HistoryConfig, declare_advanced_subscriber
@@ -251,11 +253,21 @@ class Subscription:
                 self.node.problems.add(f"attachment:{self.topic}",
                                        f"{self.topic}: {err}; sample skipped")
                 return
+            self._count_lost(att)
             self._on_sample(Received(key, sample.payload, att, time.time_ns()))
         except Exception as err:  # never let a bad sample kill zenoh's thread
             self.node.problems.add(f"receive:{self.topic}",
                                    f"{self.topic}: sample skipped ({type(err).__name__}: "
                                    f"{err})")
+
+    def _count_lost(self, att: wire.Attachment) -> None:
+        """Gaps in a publisher's sequence numbers are samples lost on the way (best
+        effort over a busy link), as rmw_zenoh counts them for MESSAGE_LOST; a sequence
+        that goes back is a publisher that restarted."""
+        last = self._last_sequence.get(att.gid)
+        if last is not None and att.sequence > last + 1:
+            self.lost += att.sequence - last - 1
+        self._last_sequence[att.gid] = att.sequence
 
     def close(self) -> None:
         for handle in (self._live, self._sub):

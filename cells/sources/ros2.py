@@ -101,10 +101,11 @@ class Ros2Source(FrameSource):
     def count(self) -> int | None:
         return None
 
-    def counts(self) -> tuple[int, int]:
-        """Messages received and dropped oldest-first on the main topic."""
+    def counts(self) -> tuple[int, int, int]:
+        """Messages on the main topic: received, dropped oldest-first (the graph fell
+        behind), and lost on the way (gaps in the publishers' sequence numbers)."""
         buf = self._main.buffer
-        return buf.received, buf.dropped
+        return buf.received, buf.dropped, self._main.lost
 
     def problems(self) -> list[tuple[str, int]]:
         return self.node.problems.new_since_last() if self.node else []

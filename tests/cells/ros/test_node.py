@@ -112,3 +112,32 @@ def test_through_zenoh_bridge_ros2dds_keys_are_topic_names(camera_settings, endp
         release(bridge)
     assert messages.deserialize(got.payload, "std_msgs/msg/String").data == "from dds"
     assert len(seen) == 1
+
+
+def test_gaps_in_a_publisher_s_sequence_are_counted_as_lost(camera_settings, endpoint):
+    node = acquire(camera_settings)
+    listener = acquire(NodeSettings("listener", "/", 0, (endpoint,), ()))
+    try:
+        sub = Subscription(listener, "/chatter", "std_msgs/msg/String", wire.RESULT_QOS, 10)
+        pub = Publisher(node, "/chatter", "std_msgs/msg/String", wire.RESULT_QOS)
+        assert pub.wait_for_subscribers()
+        payload = messages.serialize(messages.new("std_msgs/msg/String", data="x"),
+                                     "std_msgs/msg/String")
+        warm = bytes(16)  # another publisher's GID: the route is up once one arrives
+        for _ in range(50):
+            if sub.buffer.received:
+                break
+            node.session.put(pub.key, payload, attachment=wire.Attachment(
+                sub.buffer.received + 1, 1, warm).encode())
+            time.sleep(0.2)
+        before = sub.buffer.received
+        for seq in (1, 2, 5, 6, 1):  # 3 and 4 lost; then the publisher restarted
+            node.session.put(pub.key, payload,
+                             attachment=wire.Attachment(seq, 1, pub.gid).encode())
+        deadline = time.monotonic() + 5
+        while sub.buffer.received < before + 5 and time.monotonic() < deadline:
+            time.sleep(0.01)
+    finally:
+        release(listener)
+        release(node)
+    assert sub.buffer.received == before + 5 and sub.lost == 2

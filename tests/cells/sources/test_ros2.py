@@ -134,11 +134,11 @@ def test_the_oldest_frames_are_dropped_when_the_graph_falls_behind(
         assert cam.pubs["cloud"].wait_for_subscribers()
         _deliver(cam, src, mosd_cloud, period=1.0)  # the route is up
         time.sleep(0.3)
-        received, dropped = src._backend.counts()
+        received, dropped, lost = src._backend.counts()
         stamps = [cam.publish(mosd_cloud, stamp_ns=10**18 + i) for i in range(8)]
         time.sleep(0.5)
         got = [src.process()["frame"].timestamp for _ in range(2)]
-        assert src._backend.counts() == (received + 8, dropped + 6)
+        assert src._backend.counts() == (received + 8, dropped + 6, lost)
     finally:
         cam.close()
         src.stop()
