@@ -13,6 +13,7 @@ from __future__ import annotations
 import time
 from typing import Any, ClassVar
 
+import numpy as np
 from pydantic import Field, field_validator
 
 from cells.ros import messages, results, wire
@@ -91,14 +92,15 @@ class PublishCloud(Ros2Publisher):
     field when labels are given (organized as the input: height H, or 1)."""
 
     inputs = (Input("cloud", PointCloud, "organized (H, W, 3) or (N, 3), metres"),
-              Input("labels", object, "uint32 labels of the cloud's leading shape",
+              Input("labels", np.ndarray, "uint32 labels of the cloud's leading shape",
                     default=None),
               Input("frame", RGBDFrame | None, "the frame the cloud came from (its stamp)",
                     default=None))
     Params = publisher_params("~/labels")
     msgtype = messages.CLOUD
 
-    def process(self, cloud: PointCloud, labels: Any, frame: RGBDFrame | None) -> None:
+    def process(self, cloud: PointCloud, labels: np.ndarray | None,
+                frame: RGBDFrame | None) -> None:
         self.publisher.publish(messages.cloud_message(
             cloud, self.stamp_ns(frame), self.params.frame_id, labels))
 
