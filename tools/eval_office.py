@@ -1,7 +1,12 @@
 """Table and chair recognition of graphs/office_objects.yaml on simulated office scenes.
 
-Protocol (the original study's 27 scenes, now with ground truth): scenes of the ``office``
-family are taken in seed order from ``--seed``; the first 12 in which a table shows at
+Two ranges side by side: ``narrow``, the ``office`` family from seed 7000 (a TurtleBot-height
+camera; the patterns and params were chosen on it), and ``wide``, the ``office_wide`` family
+from seed 9000 (other camera heights, pitches and rolls, dark and shiny surfaces, clutter;
+no choice was made on it). Both hold every furniture kind of :mod:`cells.sim.office`.
+
+Protocol (the original study's 27 scenes, now with ground truth), per range: scenes are
+taken in seed order; the first 12 in which a table shows at
 least ``--min-pixels`` pixels are "table" scenes, the first 15 in which no table shows at
 all are "no table" scenes (scenes in between are ambiguous and skipped). A scene is
 classified "table" when a table is reported. Chairs: the first 30 scenes showing a chair
@@ -9,8 +14,12 @@ at least half in the image (mesh vertices), 30 % of that unoccluded and of at le
 ``--min-pixels`` pixels; such chairs must be found (recall);
 a reported chair is correct when its box centre lies within ``--reach`` of a true chair's
 footprint (any chair: barely seen ones are neither required nor counted against).
-``--json`` ends with one JSON object: ``tables_correct``, ``scenes``, ``chair_precision``,
-``chair_recall``, ``ms_per_frame`` and the confusion table.
+Per kind: a table scene's kind is its largest table's (``table_legs``, ``table_pedestal``,
+``table_round``, ``desk``); chairs (``chair``, ``swivel_chair``, ``armchair``) are found or
+not by their own kind. ``--json`` ends with one JSON object: per range (``narrow``,
+``wide``) ``tables_correct``, ``scenes``, ``chair_precision``, ``chair_recall``,
+``swivel_share`` (of the required chairs), ``ms_per_frame``, the confusion table and
+``by_kind``.
 """
 
 from __future__ import annotations
@@ -38,14 +47,17 @@ STAGES = ["half", "smooth", "planes", "structure", "parts", "recognize"]
 
 
 
-def select(seed: int, min_pixels: int, tables: int, empty: int, chairs: int
+RANGES = {"narrow": ("office", 7000), "wide": ("office_wide", 9000)}
+
+
+def select(family: str, seed: int, min_pixels: int, tables: int, empty: int, chairs: int
            ) -> dict[str, list[int]]:
     """Seeds of the table, no-table and chair scenes of the protocol."""
     out: dict[str, list[int]] = {"table": [], "empty": [], "chair": []}
     s = seed
     while (len(out["table"]) < tables or len(out["empty"]) < empty
            or len(out["chair"]) < chairs):
-        scene = make_scene("office", s)
+        scene = make_scene(family, s)
         truths = SceneRenderer(scene).objects()  # noise-free: pixels, visible fraction
         table_px = [o.pixels for o in truths if o.category == "table"]
         if max(table_px, default=0) >= min_pixels and len(out["table"]) < tables:
@@ -92,10 +104,17 @@ def footprint_distance(point_xy: np.ndarray, obj: dict[str, Any]) -> float:
     return float(np.linalg.norm(np.maximum(0, np.maximum(lo - local[:2], local[:2] - hi))))
 
 
-def run(seeds: list[int], sets: list[str]) -> tuple[list[list[Any]], list[Any], dict]:
+def table_kind(family: str, seed: int) -> str:
+    """The kind (model) of the table with the most pixels in a scene."""
+    truths = SceneRenderer(make_scene(family, seed)).objects()
+    return max((o for o in truths if o.category == "table"), key=lambda o: o.pixels).model
+
+
+def run(family: str, seeds: list[int], sets: list[str]
+        ) -> tuple[list[list[Any]], list[Any], dict]:
     """Run the graph on the scenes; (objects per scene, truths, per-cell ms per frame)."""
     with tempfile.TemporaryDirectory() as tmp:
-        files = [make_scene("office", s).save(Path(tmp) / f"scene_{s}.json") for s in seeds]
+        files = [make_scene(family, s).save(Path(tmp) / f"scene_{s}.json") for s in seeds]
         overrides = [Override("kinect", ("scene_file",), [str(f) for f in files],
                               "kinect.scene_file=…"), *sets]
         graph = load_graph(ROOT / "graphs" / "office_objects.yaml", overrides=overrides)
@@ -109,9 +128,11 @@ def run(seeds: list[int], sets: list[str]) -> tuple[list[list[Any]], list[Any], 
     return objects, result.collected["kinect.truth"], ms
 
 
-def chair_counts(objects: list[Any], truth: Any, min_pixels: int, reach: float
+def chair_counts(objects: list[Any], truth: Any, min_pixels: int, reach: float,
+                 kinds: dict[str, dict[str, int]] | None = None
                  ) -> tuple[int, int, int, int]:
-    """(required chairs, found, reported chairs counted, correct) of one scene."""
+    """(required chairs, found, reported chairs counted, correct) of one scene; per chair
+    kind, ``kinds`` counts the required and found ones."""
     scene_objs = [o for o in truth.scene["objects"] if o["role"] == "object"]
     chairs = [(so, ot) for so, ot in zip(scene_objs, truth.objects)
               if ot.category == "chair"]
@@ -130,12 +151,81 @@ def chair_counts(objects: list[Any], truth: Any, min_pixels: int, reach: float
                 correct += 1
         else:
             reported += 1
+    for i in required if kinds is not None else ():
+        tally = kinds.setdefault(chairs[i][1].model, {"required": 0, "found": 0})
+        tally["required"] += 1
+        tally["found"] += i in taken
     return len(required), len(required & taken), reported, correct
+
+
+def evaluate(family: str, seed: int, opts: argparse.Namespace) -> dict[str, Any]:
+    """The protocol on one family from ``seed``: the figures of one range."""
+    chosen = select(family, seed, opts.min_pixels, opts.tables, opts.empty, opts.chairs)
+    table_seeds = chosen["table"] + chosen["empty"]
+    objects, _, ms = run(family, table_seeds, opts.sets)
+    confusion = {"table": {"table": 0, "no table": 0}, "no table": {"table": 0,
+                                                                     "no table": 0}}
+    wrong = []
+    tables_by_kind: dict[str, dict[str, int]] = {}
+    for seed_, objs in zip(table_seeds, objects):
+        true = "table" if seed_ in chosen["table"] else "no table"
+        said = "table" if any(o.cls == "table" for o in objs) else "no table"
+        confusion[true][said] += 1
+        if true != said:
+            wrong.append(seed_)
+        if true == "table":
+            tally = tables_by_kind.setdefault(table_kind(family, seed_),
+                                              {"scenes": 0, "found": 0})
+            tally["scenes"] += 1
+            tally["found"] += said == "table"
+    tables_correct = confusion["table"]["table"] + confusion["no table"]["no table"]
+    c_objects, c_truth, c_ms = run(family, chosen["chair"], opts.sets)
+    req = found = rep = good = 0
+    chairs_by_kind: dict[str, dict[str, int]] = {}
+    for objs, truth in zip(c_objects, c_truth):
+        a, b, c, d = chair_counts(objs, truth, opts.min_pixels, opts.reach, chairs_by_kind)
+        req, found, rep, good = req + a, found + b, rep + c, good + d
+    for tally in chairs_by_kind.values():
+        tally["recall"] = tally["found"] / tally["required"]
+    frame_ms = statistics.mean([sum(ms.values()), sum(c_ms.values())])
+    return {"family": family, "first_seed": seed, "tables_correct": tables_correct,
+            "scenes": len(table_seeds), "confusion": confusion, "misclassified_seeds": wrong,
+            "chair_precision": good / rep if rep else 0.0,
+            "chair_recall": found / req if req else 0.0, "chairs_required": req,
+            "chairs_reported": rep, "chair_scenes": len(chosen["chair"]),
+            "swivel_share": chairs_by_kind.get("swivel_chair", {}).get("required", 0)
+            / req if req else 0.0,
+            "by_kind": {"tables": dict(sorted(tables_by_kind.items())),
+                        "chairs": dict(sorted(chairs_by_kind.items()))},
+            "ms_per_frame": frame_ms, "stages_ms": {k: (ms[k] + c_ms[k]) / 2 for k in ms},
+            "seeds": chosen}
+
+
+def report(name: str, out: dict[str, Any]) -> None:
+    c = out["confusion"]
+    print(f"{name} ({out['family']} from seed {out['first_seed']}):")
+    print(f"  tables: {out['tables_correct']}/{out['scenes']} scenes classified correctly "
+          f"(true table → said table {c['table']['table']}, no table "
+          f"{c['table']['no table']}; true no table → said table "
+          f"{c['no table']['table']}, no table {c['no table']['no table']})")
+    print("  tables by kind: " + ", ".join(f"{k} {v['found']}/{v['scenes']}" for k, v in
+                                          out["by_kind"]["tables"].items()))
+    print(f"  chairs on {out['chair_scenes']} scenes: precision "
+          f"{out['chair_precision']:.3f} ({round(out['chair_precision'] * out['chairs_reported'])}"
+          f"/{out['chairs_reported']}), recall {out['chair_recall']:.3f} "
+          f"(of {out['chairs_required']}; {out['swivel_share']:.0%} swivel chairs)")
+    print("  chairs by kind: " + ", ".join(f"{k} {v['found']}/{v['required']}" for k, v in
+                                          out["by_kind"]["chairs"].items()))
+    print(f"  {out['ms_per_frame']:.1f} ms per frame (source excluded): " + ", ".join(
+        f"{k} {v:.1f}" for k, v in out["stages_ms"].items()))
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seed", type=int, default=7000)
+    parser.add_argument("--range", dest="ranges", choices=sorted(RANGES), action="append",
+                        help="narrow or wide (default: both)")
+    parser.add_argument("--seed", type=int, help="first seed (default: 7000 narrow, "
+                        "9000 wide)")
     parser.add_argument("--tables", type=int, default=12)
     parser.add_argument("--empty", type=int, default=15)
     parser.add_argument("--chairs", type=int, default=30)
@@ -146,40 +236,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--results", action="store_true", help="also write the JSON "
                         "result, stamped, to docs/results/ (the figures the docs cite)")
     opts = parser.parse_args(argv)
-    chosen = select(opts.seed, opts.min_pixels, opts.tables, opts.empty, opts.chairs)
-    table_seeds = chosen["table"] + chosen["empty"]
-    objects, _, ms = run(table_seeds, opts.sets)
-    confusion = {"table": {"table": 0, "no table": 0}, "no table": {"table": 0,
-                                                                     "no table": 0}}
-    wrong = []
-    for seed, objs in zip(table_seeds, objects):
-        true = "table" if seed in chosen["table"] else "no table"
-        said = "table" if any(o.cls == "table" for o in objs) else "no table"
-        confusion[true][said] += 1
-        if true != said:
-            wrong.append(seed)
-    tables_correct = confusion["table"]["table"] + confusion["no table"]["no table"]
-    c_objects, c_truth, c_ms = run(chosen["chair"], opts.sets)
-    req = found = rep = good = 0
-    for objs, truth in zip(c_objects, c_truth):
-        a, b, c, d = chair_counts(objs, truth, opts.min_pixels, opts.reach)
-        req, found, rep, good = req + a, found + b, rep + c, good + d
-    frame_ms = statistics.mean([sum(ms.values()), sum(c_ms.values())])
-    out = {"tables_correct": tables_correct, "scenes": len(table_seeds),
-           "confusion": confusion, "misclassified_seeds": wrong,
-           "chair_precision": good / rep if rep else 0.0,
-           "chair_recall": found / req if req else 0.0, "chairs_required": req,
-           "chairs_reported": rep, "chair_scenes": len(chosen["chair"]),
-           "ms_per_frame": frame_ms, "stages_ms": {k: (ms[k] + c_ms[k]) / 2 for k in ms},
-           "seeds": chosen}
-    print(f"tables: {tables_correct}/{len(table_seeds)} scenes classified correctly "
-          f"(true table → said table {confusion['table']['table']}, no table "
-          f"{confusion['table']['no table']}; true no table → said table "
-          f"{confusion['no table']['table']}, no table {confusion['no table']['no table']})")
-    print(f"chairs on {len(chosen['chair'])} scenes: precision {out['chair_precision']:.3f} "
-          f"({good}/{rep}), recall {out['chair_recall']:.3f} ({found}/{req})")
-    print(f"{frame_ms:.1f} ms per frame (source excluded): " + ", ".join(
-        f"{k} {v:.1f}" for k, v in out["stages_ms"].items()))
+    out: dict[str, Any] = {}
+    for name in opts.ranges or list(RANGES):
+        family, first = RANGES[name]
+        out[name] = evaluate(family, first if opts.seed is None else opts.seed, opts)
+        report(name, out[name])
     if opts.json:
         print(json.dumps(out))
     if opts.results:

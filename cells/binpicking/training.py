@@ -39,7 +39,7 @@ SOURCES = ("recognition/acceptance.py", "binpicking/training.py", "binpicking/sc
            "models/model.py", "models/modelset.py", "models/sets.py",
            "segmentation/cells.py", "geometry/plane.py", "geometry/image.py",
            "evaluation/pose_score.py", "sim/kinect_model.py", "sim/render.py",
-           "sim/families.py", "sim/scene.py", "sim/meshes.py", "sim/parts.py",
+           "sim/families.py", "sim/build.py", "sim/scene.py", "sim/meshes.py", "sim/parts.py",
            "sim/model_parts.py", GRAPH, "graphs/ppf_poses.yaml")
 HYPOTHESES = "poses/cues.hypotheses"  # what the acceptance weighs: refined, with cues
 

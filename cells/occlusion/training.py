@@ -22,8 +22,8 @@ HELD_OUT_SEED = 20_000
 RETRAIN = f"python tools/train_models.py {NAME}"
 SOURCES = ("occlusion/codes.py", "occlusion/rules.py", "occlusion/learned.py",
            "occlusion/training.py", "occlusion/truth.py", "geometry/image.py",
-           "sim/kinect_model.py", "sim/render.py", "sim/families.py", "sim/scene.py",
-           "sim/meshes.py")
+           "sim/kinect_model.py", "sim/render.py", "sim/families.py", "sim/build.py",
+           "sim/scene.py", "sim/meshes.py")
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,5 @@
-"""Seeded procedural scene families: tabletop, bin, occlusion, occlusion_wide, office.
+"""Seeded procedural scene families: tabletop, bin, occlusion, occlusion_wide, and the
+office ones of :mod:`cells.sim.office` (office, office_wide, office_tour).
 
 Each generator takes a seed and returns a :class:`~cells.sim.scene.Scene`; the same seed
 always gives the same scene. Camera placements follow the use cases: a robot head at 1.30 m
@@ -15,6 +16,8 @@ from collections.abc import Callable
 
 import numpy as np
 
+from cells.sim.build import _color, _obj, _room, _table_parts  # noqa: F401 (re-exported)
+from cells.sim.office import office, office_tour, office_wide
 from cells.sim.scene import (
     Camera,
     Part,
@@ -27,51 +30,6 @@ from cells.sim.scene import (
     sphere_part,
     translation,
 )
-
-PALETTE = [(0.85, 0.2, 0.2), (0.2, 0.6, 0.85), (0.95, 0.75, 0.2), (0.3, 0.75, 0.35),
-           (0.7, 0.35, 0.8), (0.95, 0.5, 0.15), (0.2, 0.8, 0.75), (0.9, 0.9, 0.85),
-           (0.45, 0.3, 0.2), (0.6, 0.6, 0.65)]
-
-
-def _color(rng: np.random.Generator) -> list[float]:
-    base = np.asarray(PALETTE[rng.integers(len(PALETTE))])
-    return np.clip(base + rng.normal(0, 0.05, 3), 0, 1).tolist()
-
-
-def _obj(name: str, parts: list[Part], pose: np.ndarray, color: list[float],
-         role: str = "object", model: str = "", category: str = "") -> SceneObject:
-    return SceneObject(name=name, role=role, model=model or name, category=category,
-                       parts=parts, pose=pose.tolist(), color=color)
-
-
-def _room(width: float = 8.0, depth: float = 8.0, walls: bool = True,
-          floor_role: str = "background") -> list[SceneObject]:
-    objs = [_obj("floor", [box_part(width, depth, 0.02)], translation(0, 0, -0.01),
-                 [0.55, 0.5, 0.45], floor_role, "floor", "floor")]
-    if walls:
-        objs.append(_obj("wall_back", [box_part(width, 0.1, 2.5)],
-                         translation(0, depth / 2, 1.25), [0.85, 0.85, 0.8], "background",
-                         "wall", "wall"))
-        objs.append(_obj("wall_left", [box_part(0.1, depth, 2.5)],
-                         translation(-width / 2, 0, 1.25), [0.8, 0.82, 0.85], "background",
-                         "wall", "wall"))
-    return objs
-
-
-def _table_parts(length: float, width: float, height: float, pedestal: bool,
-                 top: float = 0.03) -> tuple[Part, list[Part]]:
-    top_part = box_part(length, width, top, (0, 0, height - top / 2))
-    if pedestal:
-        legs = [cylinder_part(0.05, height - top, (0, 0, (height - top) / 2)),
-                cylinder_part(0.25, 0.03, (0, 0, 0.015))]
-    else:
-        leg, inset = 0.04, 0.05
-        legs = [box_part(leg, leg, height - top,
-                         (sx * (length / 2 - inset), sy * (width / 2 - inset),
-                          (height - top) / 2))
-                for sx in (-1, 1) for sy in (-1, 1)]
-    return top_part, legs
-
 
 # -- table-top objects ----------------------------------------------------------------------
 
@@ -422,111 +380,9 @@ def _surface_samples(mesh: object, rot: np.ndarray, n: int,
     return allp @ rot[:3, :3].T + rot[:3, 3]
 
 
-# -- office ----------------------------------------------------------------------------------
-
-def _chair(rng: np.random.Generator) -> list[Part]:
-    seat_h, seat = rng.uniform(0.42, 0.48), rng.uniform(0.40, 0.48)
-    leg = 0.03
-    parts = [box_part(seat, seat, 0.04, (0, 0, seat_h))]
-    parts += [box_part(leg, leg, seat_h - 0.02, (sx * (seat / 2 - leg), sy * (seat / 2 - leg),
-                                                 (seat_h - 0.02) / 2))
-              for sx in (-1, 1) for sy in (-1, 1)]
-    back_h = rng.uniform(0.35, 0.5)
-    parts.append(box_part(seat, 0.03, back_h, (0, seat / 2 - 0.015, seat_h + back_h / 2)))
-    return parts
-
-
-def office(seed: int) -> Scene:
-    """Floor, walls, tables on legs or a pedestal, chairs and boxes (some scenes no table),
-    seen by a TurtleBot-height Kinect (≈0.45 m)."""
-    rng = np.random.default_rng([seed, 4])
-    objs = _room(floor_role="support")
-    n_tables = int(rng.choice([0, 1, 1, 2]))
-    spots: list[np.ndarray] = []
-
-    def free_spot(radius: float) -> np.ndarray | None:
-        for _ in range(50):
-            p = np.array([rng.uniform(-1.2, 1.2), rng.uniform(1.2, 3.2)])
-            if all(np.linalg.norm(p - q) > radius + 0.6 for q in spots):
-                spots.append(p)
-                return p
-        return None
-
-    for i in range(n_tables):
-        p = free_spot(0.8)
-        if p is None:
-            continue
-        pedestal = bool(rng.random() < 0.3)
-        length, width = (rng.uniform(0.7, 1.0),) * 2 if pedestal else (
-            rng.uniform(0.9, 1.6), rng.uniform(0.6, 0.9))
-        top, legs = _table_parts(length, width, rng.uniform(0.70, 0.76), pedestal)
-        objs.append(_obj(f"table{i}", [top, *legs], translation(*p, 0) @ rot_z(
-            rng.uniform(-0.3, 0.3)), [0.62, 0.45, 0.3], model="table_pedestal" if pedestal
-            else "table_legs", category="table"))
-    for i in range(int(rng.integers(1, 4))):
-        p = free_spot(0.35)
-        if p is not None:
-            objs.append(_obj(f"chair{i}", _chair(rng), translation(*p, 0) @ rot_z(
-                rng.uniform(0, 2 * np.pi)), _color(rng), model="chair", category="chair"))
-    for i in range(int(rng.integers(0, 4))):
-        p = free_spot(0.3)
-        if p is not None:
-            s = rng.uniform(0.25, 0.5, 3)
-            objs.append(_obj(f"box{i}", [box_part(*s, (0, 0, s[2] / 2))],
-                             translation(*p, 0) @ rot_z(rng.uniform(0, np.pi)), _color(rng),
-                             model="box", category="box"))
-    cam_h = rng.uniform(0.40, 0.50)
-    eye = np.array([rng.uniform(-0.3, 0.3), -0.6, cam_h])
-    target = np.array([rng.uniform(-0.4, 0.4), 2.2, rng.uniform(0.2, 0.45)])
-    return Scene(family="office", seed=seed, camera=Camera(pose=look_at(eye, target).tolist()),
-                 objects=objs)
-
-
-def office_tour(seed: int, frames: int = 50) -> Scene:
-    """A closed 6 × 5 m office (four walls) with tables, chairs and boxes along the walls,
-    and a TurtleBot-height Kinect driving once round a circle in the middle, looking
-    outwards: ``frames`` true camera poses in ``trajectory``."""
-    rng = np.random.default_rng([seed, 5])
-    width, depth = 6.0, 5.0
-    objs = [_obj("floor", [box_part(width, depth, 0.02)], translation(0, 0, -0.01),
-                 [0.55, 0.5, 0.45], "support", "floor", "floor")]
-    for name, size, at in (("wall_n", (width, 0.1, 2.5), (0, depth / 2, 1.25)),
-                           ("wall_s", (width, 0.1, 2.5), (0, -depth / 2, 1.25)),
-                           ("wall_e", (0.1, depth, 2.5), (width / 2, 0, 1.25)),
-                           ("wall_w", (0.1, depth, 2.5), (-width / 2, 0, 1.25))):
-        objs.append(_obj(name, [box_part(*size)], translation(*at), [0.85, 0.85, 0.8],
-                         "background", "wall", "wall"))
-    for i in range(8):  # furniture along the walls
-        ang = 2 * np.pi * (i + rng.uniform(-0.2, 0.2)) / 8
-        r = np.array([np.cos(ang) * (width / 2 - 0.7), np.sin(ang) * (depth / 2 - 0.7)])
-        yaw = ang + np.pi / 2
-        kind = rng.choice(["table", "chair", "box"])
-        if kind == "table":
-            top, legs = _table_parts(rng.uniform(0.9, 1.3), rng.uniform(0.6, 0.8),
-                                     rng.uniform(0.70, 0.76), False)
-            parts, cat = [top, *legs], "table"
-        elif kind == "chair":
-            parts, cat = _chair(rng), "chair"
-        else:
-            s3 = rng.uniform(0.3, 0.5, 3)
-            parts, cat = [box_part(*s3, (0, 0, s3[2] / 2))], "box"
-        objs.append(_obj(f"{cat}{i}", parts, translation(*r, 0) @ rot_z(yaw), _color(rng),
-                         model=cat, category=cat))
-    radius, cam_h = rng.uniform(0.5, 0.8), 0.45
-    phase = rng.uniform(0, 2 * np.pi)
-    poses = []
-    for j in range(frames):
-        a = phase + 2 * np.pi * j / frames
-        eye = np.array([radius * np.cos(a), radius * np.sin(a), cam_h])
-        out = np.array([np.cos(a + 0.5), np.sin(a + 0.5), 0.0])  # outwards, a bit ahead
-        poses.append(look_at(eye, eye + out + np.array([0, 0, -0.1])).tolist())
-    return Scene(family="office_tour", seed=seed, camera=Camera(pose=poses[0]),
-                 objects=objs, trajectory=poses)
-
-
 FAMILIES: dict[str, Callable[[int], Scene]] = {
     "tabletop": tabletop, "bin": bin_scene, "occlusion": occlusion,
-    "occlusion_wide": occlusion_wide, "office": office,
+    "occlusion_wide": occlusion_wide, "office": office, "office_wide": office_wide,
     "office_tour": office_tour}
 
 

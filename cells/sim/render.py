@@ -21,6 +21,7 @@ from cells.sim.kinect_model import (
     apply_depth_noise,
     discontinuities,
     epipolar_shadows,
+    infrared_dropout,
     lateral_sigma,
     register_to_colour,
     resample_lateral,
@@ -51,7 +52,7 @@ class SceneRenderer:
         labels = scene.labels()
         self._rc = o3d.t.geometry.RaycastingScene()
         self.meshes: list[Mesh] = []
-        geom_label, geom_color = [], []
+        geom_label, geom_color, geom_ir = [], [], []
         for obj in scene.objects:
             mesh = object_mesh(obj)
             self.meshes.append(mesh)
@@ -59,7 +60,10 @@ class SceneRenderer:
             assert gid == len(geom_label), "geometry ids must follow insertion order"
             geom_label.append(labels[obj.name])
             geom_color.append(np.clip(np.asarray(obj.color) * 255, 0, 255))
+            geom_ir.append((obj.reflectance, obj.shiny))
         self._geom_label = np.array(geom_label + [0], np.uint32)  # last: no hit
+        self._geom_reflectance = np.array([r for r, _ in geom_ir] + [1.0], np.float32)
+        self._geom_shiny = np.array([sh for _, sh in geom_ir] + [False], bool)
         shade = 0.35 + 0.65 * np.linspace(0.0, 1.0, SHADE_LEVELS, dtype=np.float32)
         lut = np.array(geom_color, np.float32)[:, None, :] * shade[None, :, None]
         lut = np.concatenate([lut, np.broadcast_to(BACKGROUND_RGB, (1, SHADE_LEVELS, 3))])
@@ -110,6 +114,7 @@ class SceneRenderer:
             self._ideal = {
                 "depth": np.where(hit, t, np.nan).astype(np.float32).reshape(h, w),
                 "t": t, "labels": self._geom_label[gid].reshape(h, w),
+                "geometry": gid.reshape(h, w),
                 "theta": theta,
                 "lateral_sigma": lateral_sigma(theta),
                 "color": color.reshape(h, w, 3),
@@ -246,6 +251,10 @@ class SceneRenderer:
             noisy.reshape(-1)[near] = moved
             labels = labels.copy()
             labels.reshape(-1)[near] = labels.reshape(-1)[src]
+        if self._geom_reflectance.min() < 1 or self._geom_shiny.any():
+            gid = ideal["geometry"]
+            noisy[infrared_dropout(noisy, ideal["theta"], self._geom_reflectance[gid],
+                                   self._geom_shiny[gid], rng)] = np.nan
         view = self
         if noise.registered:
             noisy, labels = register_to_colour(noisy, labels, self.intrinsics.fx,

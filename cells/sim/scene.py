@@ -66,6 +66,12 @@ class SceneObject(_Model):
     pose: list[list[float]] = Field(description="object-to-world 4×4")
     color: list[float] = Field(default_factory=lambda: [0.7, 0.7, 0.7],
                                description="RGB in 0..1")
+    reflectance: float = Field(1.0, gt=0, le=1, description="Diffuse infrared "
+                               "reflectance (1: matte and light, returns wherever the "
+                               "error model does; dark fabric ≈ 0.15: far or oblique "
+                               "pixels return nothing)")
+    shiny: bool = Field(False, description="Specular (polished metal, glossy plastic): "
+                        "returns only near normal incidence")
 
     @property
     def matrix(self) -> np.ndarray:

@@ -13,6 +13,7 @@ from cells.office.cells import (
 from cells.office.parts import FurniturePart
 from cells.office.patterns import load_patterns, match_all
 from cells.sim import families
+from cells.sim.office import four_leg_chair
 from cells.sim.render import render_scene
 from cells.sim.scene import Camera, Scene, box_part, look_at, rot_z, translation
 from cells.types import PointCloud
@@ -26,7 +27,7 @@ def _office() -> Scene:
                           [0.5, 0.5, 0.5], "support", "floor", "floor"),
             families._obj("table", [top, *legs], translation(-0.4, 2.0, 0), [0.6, 0.4, 0.3],
                           model="table_legs", category="table"),
-            families._obj("chair", families._chair(rng), translation(0.8, 1.6, 0)
+            families._obj("chair", four_leg_chair(rng, tilt=False), translation(0.8, 1.6, 0)
                           @ rot_z(np.pi), [0.2, 0.6, 0.8], model="chair", category="chair"),
             families._obj("box", [box_part(0.4, 0.4, 0.35, (0, 0, 0.175))],
                           translation(-1.2, 1.3, 0), [0.8, 0.7, 0.2], model="box",

@@ -1,0 +1,55 @@
+"""Pieces every scene family is built from: colours, objects, a room, a table's parts.
+
+Shared by the table-top, bin and occlusion families (:mod:`cells.sim.families`) and the
+office ones (:mod:`cells.sim.office`); metres, z up, floor at z = 0.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cells.sim.scene import Part, SceneObject, box_part, cylinder_part, translation
+
+PALETTE = [(0.85, 0.2, 0.2), (0.2, 0.6, 0.85), (0.95, 0.75, 0.2), (0.3, 0.75, 0.35),
+           (0.7, 0.35, 0.8), (0.95, 0.5, 0.15), (0.2, 0.8, 0.75), (0.9, 0.9, 0.85),
+           (0.45, 0.3, 0.2), (0.6, 0.6, 0.65)]
+
+
+def _color(rng: np.random.Generator) -> list[float]:
+    base = np.asarray(PALETTE[rng.integers(len(PALETTE))])
+    return np.clip(base + rng.normal(0, 0.05, 3), 0, 1).tolist()
+
+
+def _obj(name: str, parts: list[Part], pose: np.ndarray, color: list[float],
+         role: str = "object", model: str = "", category: str = "") -> SceneObject:
+    return SceneObject(name=name, role=role, model=model or name, category=category,
+                       parts=parts, pose=pose.tolist(), color=color)
+
+
+def _room(width: float = 8.0, depth: float = 8.0, walls: bool = True,
+          floor_role: str = "background") -> list[SceneObject]:
+    objs = [_obj("floor", [box_part(width, depth, 0.02)], translation(0, 0, -0.01),
+                 [0.55, 0.5, 0.45], floor_role, "floor", "floor")]
+    if walls:
+        objs.append(_obj("wall_back", [box_part(width, 0.1, 2.5)],
+                         translation(0, depth / 2, 1.25), [0.85, 0.85, 0.8], "background",
+                         "wall", "wall"))
+        objs.append(_obj("wall_left", [box_part(0.1, depth, 2.5)],
+                         translation(-width / 2, 0, 1.25), [0.8, 0.82, 0.85], "background",
+                         "wall", "wall"))
+    return objs
+
+
+def _table_parts(length: float, width: float, height: float, pedestal: bool,
+                 top: float = 0.03) -> tuple[Part, list[Part]]:
+    top_part = box_part(length, width, top, (0, 0, height - top / 2))
+    if pedestal:
+        legs = [cylinder_part(0.05, height - top, (0, 0, (height - top) / 2)),
+                cylinder_part(0.25, 0.03, (0, 0, 0.015))]
+    else:
+        leg, inset = 0.04, 0.05
+        legs = [box_part(leg, leg, height - top,
+                         (sx * (length / 2 - inset), sy * (width / 2 - inset),
+                          (height - top) / 2))
+                for sx in (-1, 1) for sy in (-1, 1)]
+    return top_part, legs
