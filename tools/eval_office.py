@@ -182,9 +182,12 @@ def evaluate(family: str, seed: int, opts: argparse.Namespace) -> dict[str, Any]
     c_objects, c_truth, c_ms = run(family, chosen["chair"], opts.sets)
     req = found = rep = good = 0
     chairs_by_kind: dict[str, dict[str, int]] = {}
-    for objs, truth in zip(c_objects, c_truth):
+    missed, false = [], []
+    for seed_, objs, truth in zip(chosen["chair"], c_objects, c_truth):
         a, b, c, d = chair_counts(objs, truth, opts.min_pixels, opts.reach, chairs_by_kind)
         req, found, rep, good = req + a, found + b, rep + c, good + d
+        missed += [seed_] * (a - b)
+        false += [seed_] * (c - d)
     for tally in chairs_by_kind.values():
         tally["recall"] = tally["found"] / tally["required"]
     frame_ms = statistics.mean([sum(ms.values()), sum(c_ms.values())])
@@ -193,6 +196,7 @@ def evaluate(family: str, seed: int, opts: argparse.Namespace) -> dict[str, Any]
             "chair_precision": good / rep if rep else 0.0,
             "chair_recall": found / req if req else 0.0, "chairs_required": req,
             "chairs_reported": rep, "chair_scenes": len(chosen["chair"]),
+            "missed_chair_seeds": missed, "false_chair_seeds": false,
             "swivel_share": chairs_by_kind.get("swivel_chair", {}).get("required", 0)
             / req if req else 0.0,
             "by_kind": {"tables": dict(sorted(tables_by_kind.items())),
@@ -214,6 +218,8 @@ def report(name: str, out: dict[str, Any]) -> None:
           f"{out['chair_precision']:.3f} ({round(out['chair_precision'] * out['chairs_reported'])}"
           f"/{out['chairs_reported']}), recall {out['chair_recall']:.3f} "
           f"(of {out['chairs_required']}; {out['swivel_share']:.0%} swivel chairs)")
+    print(f"  missed chairs in seeds {out['missed_chair_seeds']}, false ones in "
+          f"{out['false_chair_seeds']}")
     print("  chairs by kind: " + ", ".join(f"{k} {v['found']}/{v['required']}" for k, v in
                                           out["by_kind"]["chairs"].items()))
     print(f"  {out['ms_per_frame']:.1f} ms per frame (source excluded): " + ", ".join(

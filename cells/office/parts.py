@@ -134,6 +134,25 @@ def shape_kind(part: FurniturePart, narrow: float) -> str:
     return "blob"
 
 
+def _linked_groups(members: list[int], linked: Any) -> list[list[int]]:
+    """Connected groups of ``members`` under the pair test ``linked(a, b)``."""
+    group = {i: i for i in members}
+
+    def root(i: int) -> int:
+        while group[i] != i:
+            i = group[i]
+        return i
+
+    for a_i, a in enumerate(members):
+        for b in members[a_i + 1:]:
+            if root(a) != root(b) and linked(a, b):
+                group[root(a)] = root(b)
+    out: dict[int, list[int]] = {}
+    for i in members:
+        out.setdefault(root(i), []).append(i)
+    return list(out.values())
+
+
 def merge_sticks(parts: list[FurniturePart], gap: float, reach: float, narrow: float
                  ) -> list[list[int]]:
     """Groups of narrow non-planar part indices that are pieces of one stick: centres
@@ -141,24 +160,35 @@ def merge_sticks(parts: list[FurniturePart], gap: float, reach: float, narrow: f
     occlusion or noise)."""
     sticks = [i for i, p in enumerate(parts) if p.kind in ("vertical_stick", "blob")
               and p.length <= narrow]
-    group = {i: i for i in sticks}
 
-    def root(i: int) -> int:
-        while group[i] != i:
-            i = group[i]
-        return i
+    def linked(a: int, b: int) -> bool:
+        pa, pb = parts[a], parts[b]
+        near = np.linalg.norm(pa.centroid[:2] - pb.centroid[:2]) < reach
+        return bool(near and max(pa.bottom, pb.bottom) - min(pa.top, pb.top) < gap)
 
-    for a_i, a in enumerate(sticks):
-        for b in sticks[a_i + 1:]:
-            pa, pb = parts[a], parts[b]
-            near = np.linalg.norm(pa.centroid[:2] - pb.centroid[:2]) < reach
-            between = max(pa.bottom, pb.bottom) - min(pa.top, pb.top)
-            if near and between < gap:
-                group[root(a)] = root(b)
-    out: dict[int, list[int]] = {}
-    for i in sticks:
-        out.setdefault(root(i), []).append(i)
-    return list(out.values())
+    return _linked_groups(sticks, linked)
+
+
+def merge_levels(parts: list[FurniturePart], height_tolerance: float, gap: float,
+                 flat: float) -> list[list[int]]:
+    """Groups of part indices that are pieces of one horizontal board: flat parts
+    (horizontal planes and strips, and blobs at most ``flat`` tall) whose mid-heights
+    agree within ``height_tolerance`` and whose footprints (bounding boxes) are within
+    ``gap`` of each other, metres — a table top cut up by what stands before it, or seen
+    edge-on in pieces, is one top."""
+    level = [i for i, p in enumerate(parts) if p.kind in ("horizontal_plane",
+             "horizontal_strip") or (p.kind == "blob" and p.height <= flat)]
+    lo = {i: parts[i].points[:, :2].min(axis=0) for i in level}
+    hi = {i: parts[i].points[:, :2].max(axis=0) for i in level}
+
+    def linked(a: int, b: int) -> bool:
+        pa, pb = parts[a], parts[b]
+        if abs((pa.bottom + pa.top) - (pb.bottom + pb.top)) / 2 > height_tolerance:
+            return False
+        apart = np.maximum(0, np.maximum(lo[a] - hi[b], lo[b] - hi[a]))
+        return bool(np.linalg.norm(apart) <= gap)
+
+    return _linked_groups(level, linked)
 
 
 def describe_part(pid: int, kind: str, pixels: np.ndarray, world: np.ndarray,
@@ -228,6 +258,11 @@ class PartParams(Params):
                         "given to it when near its plane (0: none).")
     fringe_distance: float = Field(0.025, gt=0, description="How near its plane a fringe "
                                    "pixel must be, metres.")
+    level_tolerance: float = Field(0.03, gt=0, description="Flat parts whose heights "
+                                   "agree within this are one board when near, metres.")
+    level_gap: float = Field(0.15, ge=0, description="Flat parts at one height closer "
+                             "than this are one board (a top seen in pieces), metres; "
+                             "0: never merged.")
     min_size: int = Field(15, ge=1, description="Smallest part, points.")
     max_points: int = Field(1000, ge=10, description="Points of a part kept to describe "
                             "it (a seeded sample).")
@@ -292,20 +327,24 @@ def extract_parts(points: np.ndarray, planes: PlaneSegments, structure: Structur
                 pix = idx[keep[cell_of]]
                 if len(pix) >= min_size:
                     add(kind, pix)
-    merged: list[FurniturePart] = []
-    groups = [g for g in merge_sticks(parts, gap=0.025, reach=0.06, narrow=0.15)
-              if len(g) > 1]
-    in_group = {i for g in groups for i in g}
-    for i, part in enumerate(parts):
-        if i not in in_group:
-            merged.append(part)
-    for g in groups:
-        pix = np.concatenate([parts[i].pixels for i in g])
-        w = world[pix]
-        if len(w) > max_points:
-            w = w[rng.choice(len(w), max_points, replace=False)]
-        merged.append(describe_part(0, "blob", pix, w))
-    parts = merged
+    def merge(groups: list[list[int]], kind: str) -> None:
+        nonlocal parts
+        groups = [g for g in groups if len(g) > 1]
+        in_group = {i for g in groups for i in g}
+        merged = [part for i, part in enumerate(parts) if i not in in_group]
+        for g in groups:
+            pix = np.concatenate([parts[i].pixels for i in g])
+            w = world[pix]
+            if len(w) > max_points:
+                w = w[rng.choice(len(w), max_points, replace=False)]
+            plane = any(parts[i].kind == "horizontal_plane" for i in g)
+            merged.append(describe_part(0, "horizontal_plane" if plane and kind ==
+                                        "level" else "blob", pix, w))
+        parts = merged
+
+    merge(merge_sticks(parts, gap=0.025, reach=0.06, narrow=0.15), "stick")
+    if p.level_gap > 0:
+        merge(merge_levels(parts, p.level_tolerance, p.level_gap, flat=0.06), "level")
     for i, part in enumerate(parts):
         part.id = i
         if not part.kind.endswith("plane"):

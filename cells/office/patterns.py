@@ -65,6 +65,9 @@ class PatternSpec(pydantic.BaseModel):
 
     model_config = ConfigDict(extra="forbid")
     doc: str = ""
+    reports: str | None = Field(None, description="The class a match is reported as "
+                                "(default: the pattern's name): several patterns, one "
+                                "class — a swivel chair and a four-legged one are chairs.")
     threshold: float = Field(0.5, gt=0, le=1, description="Least score reported.")
     parts: dict[str, RoleSpec]
     anchor: list[str] = Field(default_factory=list, description="A match must contain one "
@@ -150,11 +153,13 @@ def part_graph(parts: list[FurniturePart], touch_distance: float,
 
 @dataclass(eq=False)
 class Match:
-    """Pattern ``name`` matched with ``score``; ``roles``: part id → role name."""
+    """Pattern ``pattern`` matched with ``score``, reported as class ``name``;
+    ``roles``: part id → role name."""
 
     name: str
     score: float
     roles: dict[int, str]
+    pattern: str = ""
 
 
 def relation_distance(rel: Relation, default: float) -> float:
@@ -234,7 +239,8 @@ def best_match(graph: nx.Graph, patterns: dict[str, PatternSpec], touch_distance
             found = next((m for m in matcher.subgraph_monomorphisms_iter()
                           if _aligned(graph, pattern, m)), None)
             if found is not None:
-                best = Match(name, score, {part: role[0] for part, role in found.items()})
+                best = Match(spec.reports or name, score,
+                             {part: role[0] for part, role in found.items()}, name)
                 break
     return best
 

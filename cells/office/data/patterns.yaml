@@ -41,6 +41,100 @@ patterns:
       - [seat, back, 0.5]
       - [seat, leg, 0.5]
       - [back, leg, 0.5]
+  swivel_chair:
+    doc: an office chair - a seat and a back on one central column over a star base
+      near the floor (the seat seen edge-on may be missed; the column and base carry it)
+    reports: chair
+    threshold: 0.5
+    parts:
+      seat:
+        weight: 0.3
+        where: {top: [0.36, 0.62], height: [0.0, 0.15], length: [0.2, 0.7]}
+      back:
+        weight: 0.25
+        where: {bottom: [0.38, 0.8], top: [0.7, 1.25], height: [0.15, 0.75],
+                length: [0.0, 0.7]}
+      column:
+        weight: 0.2
+        where: {kind: [vertical_stick, blob], bottom: [-0.02, 0.2], top: [0.25, 0.58],
+                length: [0.0, 0.16]}
+      base:
+        weight: 0.25
+        where: {bottom: [-0.03, 0.1], top: [0.0, 0.16], height: [0.0, 0.13],
+                length: [0.08, 0.8]}
+    anchor: [seat, back, column]
+    touch:
+      - [seat, back, 0.5]
+      - [seat, column, 0.25]
+      - [back, column, 0.6]
+      - [column, base, 0.15]
+      - [seat, base, 0.6]
+  armchair:
+    doc: an upholstered armchair - a block raised on short feet (its front face starts
+      0.07-0.2 m above the floor), arms at 0.52-0.75 m and a thick back to 0.68-1.0 m
+    reports: chair
+    threshold: 0.45
+    parts:
+      seat:
+        weight: 0.2
+        where: {top: [0.36, 0.52], height: [0.0, 0.12], length: [0.25, 0.8]}
+      front:
+        weight: 0.2
+        where: {kind: [vertical_plane], bottom: [0.065, 0.2], top: [0.35, 0.55],
+                length: [0.2, 0.9]}
+      arm:
+        weight: 0.15
+        count: 2
+        where: {bottom: [0.065, 0.6], top: [0.52, 0.76], length: [0.0, 0.9]}
+      back:
+        weight: 0.3
+        where: {bottom: [0.065, 0.65], top: [0.68, 1.0], height: [0.15, 0.95],
+                length: [0.25, 0.9]}
+    anchor: [back, front, seat]
+    touch:
+      - [back, front, 0.6]
+      - [seat, front, 0.3]
+      - [back, arm, 0.6]
+      - [front, arm, 0.5]
+      - [seat, arm, 0.4]
+      - [back, seat, 0.6]
+  stool:
+    doc: a small round seat at 0.42-0.8 m on three or four legs, with no back
+    reports: stool
+    threshold: 0.5
+    parts:
+      seat:
+        weight: 0.4
+        required: true
+        where: {top: [0.42, 0.8], height: [0.0, 0.1], length: [0.15, 0.42]}
+      leg:
+        weight: 0.15
+        count: 4
+        where: {kind: [vertical_stick], bottom: [-0.05, 0.15], top: [0.3, 0.8],
+                length: [0.0, 0.1]}
+    touch:
+      - [seat, leg, 0.3]
+  column_stool:
+    doc: a small round seat at 0.42-0.8 m on a column over a disc on the floor
+    reports: stool
+    threshold: 0.5
+    parts:
+      seat:
+        weight: 0.4
+        required: true
+        where: {top: [0.42, 0.8], height: [0.0, 0.1], length: [0.15, 0.42]}
+      column:
+        weight: 0.3
+        where: {kind: [vertical_stick, blob], bottom: [-0.02, 0.12], top: [0.3, 0.8],
+                length: [0.0, 0.12]}
+      base:
+        weight: 0.3
+        where: {bottom: [-0.03, 0.05], top: [0.0, 0.08], height: [0.0, 0.08],
+                length: [0.2, 0.55]}
+    touch:
+      - [seat, column, 0.2]
+      - [column, base, 0.15]
+      - [seat, base, 0.8]
   shelf:
     doc: two or more horizontal boards one above the other, joined by vertical sides
     threshold: 0.6
