@@ -45,7 +45,7 @@ patterns:
     doc: an office chair - a seat and a back on one central column over a star base
       near the floor (the seat seen edge-on may be missed; the column and base carry it)
     reports: chair
-    threshold: 0.5
+    threshold: 0.55
     parts:
       seat:
         weight: 0.3
@@ -71,7 +71,8 @@ patterns:
       - [seat, base, 0.6]
   armchair:
     doc: an upholstered armchair - a block raised on short feet (its front face starts
-      0.07-0.2 m above the floor), arms at 0.52-0.75 m and a thick back to 0.68-1.0 m
+      0.07-0.2 m above the floor, flush with the arms' on some), arms at 0.52-0.75 m and
+      a thick back to 0.68-1.0 m
     reports: chair
     threshold: 0.45
     parts:
@@ -80,7 +81,7 @@ patterns:
         where: {top: [0.36, 0.52], height: [0.0, 0.12], length: [0.25, 0.8]}
       front:
         weight: 0.2
-        where: {kind: [vertical_plane], bottom: [0.065, 0.2], top: [0.35, 0.55],
+        where: {kind: [vertical_plane], bottom: [0.065, 0.2], top: [0.35, 0.76],
                 length: [0.2, 0.9]}
       arm:
         weight: 0.15
@@ -88,8 +89,8 @@ patterns:
         where: {bottom: [0.065, 0.6], top: [0.52, 0.76], length: [0.0, 0.9]}
       back:
         weight: 0.3
-        where: {bottom: [0.065, 0.65], top: [0.68, 1.0], height: [0.15, 0.95],
-                length: [0.25, 0.9]}
+        where: {bottom: [0.065, 0.7], top: [0.68, 1.0], height: [0.1, 0.95],
+                length: [0.1, 0.9]}
     anchor: [back, front, seat]
     touch:
       - [back, front, 0.6]
