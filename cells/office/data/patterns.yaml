@@ -86,11 +86,12 @@ patterns:
       arm:
         weight: 0.15
         count: 2
-        where: {bottom: [0.065, 0.6], top: [0.52, 0.76], length: [0.0, 0.9]}
+        where: {kind: [vertical_plane, horizontal_plane, horizontal_strip, blob],
+                bottom: [0.065, 0.6], top: [0.52, 0.7], length: [0.1, 0.9]}
       back:
         weight: 0.3
-        where: {bottom: [0.065, 0.7], top: [0.68, 1.0], height: [0.1, 0.95],
-                length: [0.1, 0.9]}
+        where: {kind: [vertical_plane, blob], bottom: [0.065, 0.7], top: [0.68, 1.0],
+                height: [0.15, 0.95], length: [0.1, 0.9]}
     anchor: [back, front, seat]
     touch:
       - [back, front, 0.6]
@@ -100,21 +101,23 @@ patterns:
       - [seat, arm, 0.4]
       - [back, seat, 0.6]
   stool:
-    doc: a small round seat at 0.42-0.8 m on three or four legs, with no back
+    doc: a small round seat (at most 0.38 m across) at 0.42-0.8 m on three or four
+      legs, with no back
     reports: stool
     threshold: 0.5
     parts:
       seat:
         weight: 0.4
         required: true
-        where: {top: [0.42, 0.8], height: [0.0, 0.1], length: [0.15, 0.42]}
+        where: {top: [0.42, 0.8], height: [0.0, 0.1], length: [0.15, 0.38]}
       leg:
         weight: 0.15
         count: 4
         where: {kind: [vertical_stick], bottom: [-0.05, 0.15], top: [0.3, 0.8],
                 length: [0.0, 0.1]}
     touch:
-      - [seat, leg, 0.3]
+      # every leg ends at the seat's underside (a chair's rear leg runs on into its back)
+      - {between: [seat, leg], distance: 0.3, align: [top, bottom, 0.08]}
   column_stool:
     doc: a small round seat at 0.42-0.8 m on a column over a disc on the floor
     reports: stool
@@ -123,7 +126,7 @@ patterns:
       seat:
         weight: 0.4
         required: true
-        where: {top: [0.42, 0.8], height: [0.0, 0.1], length: [0.15, 0.42]}
+        where: {top: [0.42, 0.8], height: [0.0, 0.1], length: [0.15, 0.38]}
       column:
         weight: 0.3
         where: {kind: [vertical_stick, blob], bottom: [-0.02, 0.12], top: [0.3, 0.8],
