@@ -19,7 +19,7 @@ Per kind: a table scene's kind is its largest table's (``table_legs``, ``table_p
 not by their own kind. ``--json`` ends with one JSON object: per range (``narrow``,
 ``wide``) ``tables_correct``, ``scenes``, ``chair_precision``, ``chair_recall``,
 ``swivel_share`` (of the required chairs), ``ms_per_frame``, the confusion table and
-``by_kind``.
+``by_kind`` (tables, chairs, and chairs by surface: matte, dark or shiny).
 """
 
 from __future__ import annotations
@@ -152,9 +152,13 @@ def chair_counts(objects: list[Any], truth: Any, min_pixels: int, reach: float,
         else:
             reported += 1
     for i in required if kinds is not None else ():
-        tally = kinds.setdefault(chairs[i][1].model, {"required": 0, "found": 0})
-        tally["required"] += 1
-        tally["found"] += i in taken
+        so = chairs[i][0]
+        surface = ("shiny" if so.get("shiny") else "dark" if so.get("reflectance", 1.0) < 1
+                   else "matte")
+        for key in (chairs[i][1].model, f"surface:{surface}"):
+            tally = kinds.setdefault(key, {"required": 0, "found": 0})
+            tally["required"] += 1
+            tally["found"] += i in taken
     return len(required), len(required & taken), reported, correct
 
 
@@ -190,6 +194,8 @@ def evaluate(family: str, seed: int, opts: argparse.Namespace) -> dict[str, Any]
         false += [seed_] * (c - d)
     for tally in chairs_by_kind.values():
         tally["recall"] = tally["found"] / tally["required"]
+    chairs_by_surface = {k.removeprefix("surface:"): chairs_by_kind.pop(k)
+                         for k in sorted(chairs_by_kind) if k.startswith("surface:")}
     frame_ms = statistics.mean([sum(ms.values()), sum(c_ms.values())])
     return {"family": family, "first_seed": seed, "tables_correct": tables_correct,
             "scenes": len(table_seeds), "confusion": confusion, "misclassified_seeds": wrong,
@@ -200,7 +206,8 @@ def evaluate(family: str, seed: int, opts: argparse.Namespace) -> dict[str, Any]
             "swivel_share": chairs_by_kind.get("swivel_chair", {}).get("required", 0)
             / req if req else 0.0,
             "by_kind": {"tables": dict(sorted(tables_by_kind.items())),
-                        "chairs": dict(sorted(chairs_by_kind.items()))},
+                        "chairs": dict(sorted(chairs_by_kind.items())),
+                        "chair_surfaces": chairs_by_surface},
             "ms_per_frame": frame_ms, "stages_ms": {k: (ms[k] + c_ms[k]) / 2 for k in ms},
             "seeds": chosen}
 
@@ -222,6 +229,8 @@ def report(name: str, out: dict[str, Any]) -> None:
           f"{out['false_chair_seeds']}")
     print("  chairs by kind: " + ", ".join(f"{k} {v['found']}/{v['required']}" for k, v in
                                           out["by_kind"]["chairs"].items()))
+    print("  chairs by surface: " + ", ".join(f"{k} {v['found']}/{v['required']}" for k, v
+                                             in out["by_kind"]["chair_surfaces"].items()))
     print(f"  {out['ms_per_frame']:.1f} ms per frame (source excluded): " + ", ".join(
         f"{k} {v:.1f}" for k, v in out["stages_ms"].items()))
 
