@@ -133,9 +133,10 @@ def armchair(rng: np.random.Generator) -> list[Part]:
 
 
 def stool(rng: np.random.Generator) -> list[Part]:
-    """A round seat (radius 0.15–0.2 m, top 0.45–0.75 m) on three or four legs or on a
-    column over a disc base; no back."""
-    r, top, thick = rng.uniform(0.15, 0.2), rng.uniform(0.45, 0.75), rng.uniform(0.04, 0.06)
+    """A round seat (radius 0.15–0.2 m, top 0.45–0.66 m: not a bar stool, which stands
+    as high as a table) on three or four legs or on a column over a disc base; no
+    back."""
+    r, top, thick = rng.uniform(0.15, 0.2), rng.uniform(0.45, 0.66), rng.uniform(0.04, 0.06)
     parts = [cylinder_part(r, thick, (0, 0, top - thick / 2))]
     below = top - thick
     if rng.random() < 0.5:

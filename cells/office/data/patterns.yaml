@@ -101,7 +101,7 @@ patterns:
       - [seat, arm, 0.4]
       - [back, seat, 0.6]
   stool:
-    doc: a small round seat (at most 0.38 m across) at 0.42-0.8 m on three or four
+    doc: a small round seat (at most 0.38 m across) at 0.42-0.68 m on three or four
       legs, with no back
     reports: stool
     threshold: 0.5
@@ -109,7 +109,7 @@ patterns:
       seat:
         weight: 0.4
         required: true
-        where: {top: [0.42, 0.8], height: [0.0, 0.1], length: [0.15, 0.38]}
+        where: {top: [0.42, 0.68], height: [0.0, 0.1], length: [0.15, 0.38]}
       leg:
         weight: 0.15
         count: 4
@@ -119,14 +119,14 @@ patterns:
       # every leg ends at the seat's underside (a chair's rear leg runs on into its back)
       - {between: [seat, leg], distance: 0.3, align: [top, bottom, 0.08]}
   column_stool:
-    doc: a small round seat at 0.42-0.8 m on a column over a disc on the floor
+    doc: a small round seat at 0.42-0.68 m on a column over a disc on the floor
     reports: stool
     threshold: 0.5
     parts:
       seat:
         weight: 0.4
         required: true
-        where: {top: [0.42, 0.8], height: [0.0, 0.1], length: [0.15, 0.38]}
+        where: {top: [0.42, 0.68], height: [0.0, 0.1], length: [0.15, 0.38]}
       column:
         weight: 0.3
         where: {kind: [vertical_stick, blob], bottom: [-0.02, 0.12], top: [0.3, 0.8],

@@ -13,6 +13,7 @@ from cells.office.cells import (
 from cells.office.parts import FurniturePart
 from cells.office.patterns import load_patterns, match_all
 from cells.sim import families
+from cells.sim import office
 from cells.sim.office import four_leg_chair
 from cells.sim.render import render_scene
 from cells.sim.scene import Camera, Scene, box_part, look_at, rot_z, translation
@@ -187,3 +188,55 @@ def test_a_shelf_is_boards_between_sides():
     assert [(m.name, m.score) for m in matches] == [("shelf", 1.0)]
     one_side = match_all([*boards[:2], sides[0]], load_patterns(), 0.06)
     assert "shelf" not in [m.name for m in one_side]  # 0.5 < the shelf's threshold 0.6
+
+
+FURNITURE = {  # builder, where, yaw, model, category
+    "swivel": (office.swivel_chair, (-0.8, 1.7), 2.6, "swivel_chair", "chair"),
+    "armchair": (office.armchair, (0.0, 1.9), 3.3, "armchair", "chair"),
+    "stool": (office.stool, (0.75, 1.3), 0.0, "stool", "stool"),
+    "round": (office.round_table, (-0.7, 2.4), 0.0, "table_round", "table"),
+    "desk": (office.desk, (0.8, 2.6), 0.1, "desk", "table")}
+
+
+def _furniture_scene(names: list[str]) -> Scene:
+    """Furniture of ``FURNITURE`` as the office family builds it, seen from a
+    TurtleBot-height camera."""
+    objs = [families._obj("floor", [box_part(8, 8, 0.02)], translation(0, 0, -0.01),
+                          [0.5, 0.5, 0.5], "support", "floor", "floor")]
+    for i, name in enumerate(names):
+        make, xy, yaw, model, category = FURNITURE[name]
+        objs.append(families._obj(name, make(np.random.default_rng(i)),
+                                  translation(*xy, 0) @ rot_z(yaw), [0.6, 0.5, 0.4],
+                                  model=model, category=category))
+    cam = Camera(pose=look_at((0, -0.6, 0.45), (0, 2.2, 0.35)).tolist())
+    return Scene(camera=cam, objects=objs)
+
+
+@pytest.mark.parametrize("names", [["swivel", "armchair", "stool"], ["round", "desk"]])
+def test_swivel_chairs_armchairs_stools_round_tables_and_desks_are_recognized(names):
+    scene = _furniture_scene(names)
+    frame, _ = render_scene(scene, seed=4)
+    _, _, _, parts = _pipeline(frame)
+    objects = RecognizeFurniture().process(parts)["objects"]
+    found = {}
+    for obj in scene.objects[1:]:
+        at = np.asarray(obj.pose)[:2, 3]
+        reach = 0.8 if obj.name == "desk" else 0.45  # a desk is 1.2-1.6 m long
+        found[obj.name] = [o.cls for o in objects
+                           if np.linalg.norm(o.center[:2] - at) < reach]
+    assert found == {name: [FURNITURE[name][4]] for name in names}, found
+    assert len(objects) == len(names)
+
+
+def test_pieces_of_one_board_are_merged_and_boards_at_other_heights_are_not():
+    from cells.office.parts import merge_levels
+
+    def strip(pid, x0, height):
+        pts = np.column_stack([np.linspace(x0, x0 + 0.3, 20), np.full(20, 2.0),
+                               np.full(20, height)])
+        return FurniturePart(pid, "horizontal_strip", np.arange(20), pts.mean(axis=0), 0.3,
+                             0.01, height - 0.01, height + 0.01, "plane", 1.0, pts)
+    parts = [strip(0, 0.0, 0.72), strip(1, 0.4, 0.73), strip(2, 0.8, 0.45),
+             strip(3, 1.5, 0.72)]
+    groups = sorted(sorted(g) for g in merge_levels(parts, 0.03, 0.15, flat=0.06))
+    assert groups == [[0, 1], [2], [3]]  # 10 cm apart: one top; a seat; 40 cm away
