@@ -8,7 +8,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from cells.sim.scene import Part, SceneObject, box_part, cylinder_part, translation
+from cells.sim.scene import (
+    Camera,
+    Part,
+    SceneObject,
+    box_part,
+    cylinder_part,
+    sphere_part,
+    translation,
+)
 
 PALETTE = [(0.85, 0.2, 0.2), (0.2, 0.6, 0.85), (0.95, 0.75, 0.2), (0.3, 0.75, 0.35),
            (0.7, 0.35, 0.8), (0.95, 0.5, 0.15), (0.2, 0.8, 0.75), (0.9, 0.9, 0.85),
@@ -53,3 +61,43 @@ def _table_parts(length: float, width: float, height: float, pedestal: bool,
                           (height - top) / 2))
                 for sx in (-1, 1) for sy in (-1, 1)]
     return top_part, legs
+
+
+def _table_room(length: float, width: float, height: float) -> list[SceneObject]:
+    """The room and a four-legged table in it (its top the support), metres."""
+    top, legs = _table_parts(length, width, height, pedestal=False)
+    return [*_room(),
+            _obj("table", [top], np.eye(4), [0.62, 0.45, 0.3], "support", "table_top",
+                 "table"),
+            _obj("table_legs", legs, np.eye(4), [0.4, 0.3, 0.2], "background",
+                 "table_legs", "table")]
+
+
+def _tabletop_object(rng: np.random.Generator) -> tuple[list[Part], float, str, str]:
+    """Parts (bottom at z = 0), footprint radius, model id, category."""
+    kind = rng.choice(["box", "box", "cylinder", "cylinder", "sphere", "stacked", "bottle"])
+    if kind == "box":
+        sx, sy, sz = rng.uniform(0.05, 0.16), rng.uniform(0.05, 0.14), rng.uniform(0.04, 0.2)
+        return [box_part(sx, sy, sz, (0, 0, sz / 2))], np.hypot(sx, sy) / 2, "box", "box"
+    if kind == "cylinder":
+        r, h = rng.uniform(0.03, 0.06), rng.uniform(0.06, 0.22)
+        return [cylinder_part(r, h, (0, 0, h / 2))], r, "cylinder", "cylinder"
+    if kind == "sphere":
+        r = rng.uniform(0.03, 0.06)
+        return [sphere_part(r, (0, 0, r))], r, "sphere", "sphere"
+    if kind == "stacked":  # a box with a smaller box on it: two objects (see below)
+        a = rng.uniform(0.08, 0.14, 3) * (1, 1, 0.6)
+        return [box_part(*a, (0, 0, a[2] / 2))], np.hypot(a[0], a[1]) / 2, "box", "stacked"
+    r, h = rng.uniform(0.03, 0.045), rng.uniform(0.10, 0.18)  # a capsule-topped bottle
+    return ([cylinder_part(r, h, (0, 0, h / 2)), sphere_part(r, (0, 0, h))], r, "bottle",
+            "composite")
+
+
+def _in_view(camera: Camera, point: np.ndarray, margin: int = 24) -> bool:
+    """Whether a world point projects inside the image, ``margin`` px from its border."""
+    k = camera.intrinsics
+    cam = np.linalg.inv(camera.matrix) @ np.append(point, 1.0)
+    if cam[2] <= 0.1:
+        return False
+    u, v = k.fx * cam[0] / cam[2] + k.cx, k.fy * cam[1] / cam[2] + k.cy
+    return margin <= u < k.width - margin and margin <= v < k.height - margin

@@ -1,5 +1,6 @@
-"""Seeded procedural scene families: tabletop, bin, occlusion, occlusion_wide, and the
-office ones of :mod:`cells.sim.office` (office, office_wide, office_tour).
+"""Seeded procedural scene families: tabletop, bin, occlusion, occlusion_wide, and those
+of :mod:`cells.sim.tabletop_wide` and :mod:`cells.sim.office` (office, office_wide,
+office_tour).
 
 Each generator takes a seed and returns a :class:`~cells.sim.scene.Scene`; the same seed
 always gives the same scene. Camera placements follow the use cases: a robot head at 1.30 m
@@ -16,7 +17,15 @@ from collections.abc import Callable
 
 import numpy as np
 
-from cells.sim.build import _color, _obj, _room, _table_parts  # noqa: F401 (re-exported)
+from cells.sim.build import (  # noqa: F401 (re-exported)
+    _color,
+    _in_view,
+    _obj,
+    _room,
+    _table_parts,
+    _table_room,
+    _tabletop_object,
+)
 from cells.sim.office import office, office_tour, office_wide
 from cells.sim.scene import (
     Camera,
@@ -30,18 +39,9 @@ from cells.sim.scene import (
     sphere_part,
     translation,
 )
+from cells.sim.tabletop_wide import tabletop_wide
 
 # -- table-top objects ----------------------------------------------------------------------
-
-def _table_room(length: float, width: float, height: float) -> list[SceneObject]:
-    """The room and a four-legged table in it (its top the support), metres."""
-    top, legs = _table_parts(length, width, height, pedestal=False)
-    return [*_room(),
-            _obj("table", [top], np.eye(4), [0.62, 0.45, 0.3], "support", "table_top",
-                 "table"),
-            _obj("table_legs", legs, np.eye(4), [0.4, 0.3, 0.2], "background",
-                 "table_legs", "table")]
-
 
 def _occluder(rng: np.random.Generator, name: str, to_cam: np.ndarray,
               side_dir: np.ndarray, radius: float, height: float,
@@ -59,36 +59,6 @@ def _occluder(rng: np.random.Generator, name: str, to_cam: np.ndarray,
         xy = xy / np.linalg.norm(xy) * (radius + r)
     pose = translation(xy[0], xy[1], height) @ rot_z(rng.uniform(0, 3))
     return _obj(name, occ_parts, pose, _color(rng), model=occ_model, category=occ_cat)
-
-
-def _tabletop_object(rng: np.random.Generator) -> tuple[list[Part], float, str, str]:
-    """Parts (bottom at z = 0), footprint radius, model id, category."""
-    kind = rng.choice(["box", "box", "cylinder", "cylinder", "sphere", "stacked", "bottle"])
-    if kind == "box":
-        sx, sy, sz = rng.uniform(0.05, 0.16), rng.uniform(0.05, 0.14), rng.uniform(0.04, 0.2)
-        return [box_part(sx, sy, sz, (0, 0, sz / 2))], np.hypot(sx, sy) / 2, "box", "box"
-    if kind == "cylinder":
-        r, h = rng.uniform(0.03, 0.06), rng.uniform(0.06, 0.22)
-        return [cylinder_part(r, h, (0, 0, h / 2))], r, "cylinder", "cylinder"
-    if kind == "sphere":
-        r = rng.uniform(0.03, 0.06)
-        return [sphere_part(r, (0, 0, r))], r, "sphere", "sphere"
-    if kind == "stacked":  # a box with a smaller box on it: two objects (see below)
-        a = rng.uniform(0.08, 0.14, 3) * (1, 1, 0.6)
-        return [box_part(*a, (0, 0, a[2] / 2))], np.hypot(a[0], a[1]) / 2, "box", "stacked"
-    r, h = rng.uniform(0.03, 0.045), rng.uniform(0.10, 0.18)  # a capsule-topped bottle
-    return ([cylinder_part(r, h, (0, 0, h / 2)), sphere_part(r, (0, 0, h))], r, "bottle",
-            "composite")
-
-
-def _in_view(camera: Camera, point: np.ndarray, margin: int = 24) -> bool:
-    """Whether a world point projects inside the image, ``margin`` px from its border."""
-    k = camera.intrinsics
-    cam = np.linalg.inv(camera.matrix) @ np.append(point, 1.0)
-    if cam[2] <= 0.1:
-        return False
-    u, v = k.fx * cam[0] / cam[2] + k.cx, k.fy * cam[1] / cam[2] + k.cy
-    return margin <= u < k.width - margin and margin <= v < k.height - margin
 
 
 def _place_on_table(rng: np.random.Generator, n: int, half: tuple[float, float],
@@ -381,9 +351,9 @@ def _surface_samples(mesh: object, rot: np.ndarray, n: int,
 
 
 FAMILIES: dict[str, Callable[[int], Scene]] = {
-    "tabletop": tabletop, "bin": bin_scene, "occlusion": occlusion,
-    "occlusion_wide": occlusion_wide, "office": office, "office_wide": office_wide,
-    "office_tour": office_tour}
+    "tabletop": tabletop, "tabletop_wide": tabletop_wide, "bin": bin_scene,
+    "occlusion": occlusion, "occlusion_wide": occlusion_wide, "office": office,
+    "office_wide": office_wide, "office_tour": office_tour}
 
 
 def make_scene(family: str, seed: int, parts: dict[str, list[Part]] | None = None

@@ -49,8 +49,8 @@ class KinectParams(Params):
                            "'rate' when unknown) instead of as fast as possible.")
     rate: float = Field(30.0, gt=0, description="Frames per second for realtime playback "
                         "when the data has no timestamps, and for sim timestamps.")
-    family: Literal["tabletop", "bin", "occlusion", "occlusion_wide", "office",
-                    "office_tour"] = Field(
+    family: Literal["tabletop", "tabletop_wide", "bin", "occlusion", "occlusion_wide",
+                    "office", "office_wide", "office_tour"] = Field(
         "tabletop", description="sim: scene family.")
     seed: int = Field(0, ge=0, description="sim: seed of the first scene.")
     scenes: int | None = Field(10, ge=1, description="sim: number of scenes (null: endless).")
