@@ -3,7 +3,10 @@ F ≥ 0.75, per scene and per category, on the mOSD scenes and on simulated tabl
 
 mOSD (../shared/data/mosd, labels: 1–9 table, 20.. object parts, label // 10 = object) is
 scored twice: per part (every label ≥ 20 its own object) and per object. The simulated
-scenes are ``--sim N`` table tops (seeds ``--seed`` …) scored against their ground truth.
+scenes are ``--sim N`` table tops of two ranges side by side, scored against their ground
+truth: narrow, the ``tabletop`` family from ``--seed`` (the params were chosen on it), and
+wide, ``tabletop_wide`` from ``--wide-seed`` (other cameras, materials and dense clutter;
+no choice is made on seeds from 5000), with F per clutter kind.
 The graph runs through graphkit with ``kinect`` switched to the pcd / sim backend. Object
 labels are read from ``--labels CELL.PORT`` (default ``restore.labels``: per input point) and scored
 against per-object and simulated truth; part labels from ``--part-labels`` (default
@@ -14,7 +17,8 @@ per-part truth. The same port may be given for both.
 HEIGHT 1) through the same graph and scores them per input point.
 
 ``--json`` ends with one JSON object: ``F``, ``P``, ``R``, ``f75`` (mOSD per part), and
-``mosd_object``, ``sim`` (same keys), ``per_scene``, ``per_category``; with
+``mosd_object``, ``sim``, ``sim_wide`` (same keys, and ``per_kind``), ``per_scene``,
+``per_category``; with
 ``--unorganized`` also ``unorganized`` (per part and per object) and ``unorganized_gap``
 (the largest drop of a scene's per-part F).
 """
@@ -134,19 +138,32 @@ def _eval_mosd(graph_file: Path, labels_port: str, part_port: str, files: list[P
             "per_category": {c: summarize(v) for c, v in by_cat.items()}}
 
 
-def eval_sim(graph_file: Path, labels_port: str, n: int, seed: int, sets: list[str]
-             ) -> dict[str, Any]:
+def eval_sim(graph_file: Path, labels_port: str, n: int, seed: int, sets: list[str],
+             family: str = "tabletop") -> dict[str, Any]:
+    """Scores on ``n`` simulated scenes of ``family`` from ``seed``; with them, per object
+    category (a ``tabletop_wide`` object's clutter kind) the mean per-object F and f75."""
     collected = run_graph(graph_file, [*sets, "kinect.backend=sim", f"kinect.scenes={n}",
-                                       f"kinect.seed={seed}", "kinect.family=tabletop"],
+                                       f"kinect.seed={seed}", f"kinect.family={family}"],
                           labels_port, ("kinect.truth",))
     scores = []
+    by_kind: dict[str, list[float]] = defaultdict(list)
     for labels, truth in zip(collected[labels_port], collected["kinect.truth"]):
         if labels is ABSENT:
             continue
         valid = truth.labels > 0
         gt = np.where(truth.labels >= 2, truth.labels, 0)
-        scores.append(overlap_score(np.where(labels >= 2, labels, 0), gt, valid))
-    return summarize(scores)
+        score = overlap_score(np.where(labels >= 2, labels, 0), gt, valid)
+        scores.append(score)
+        kind_of = {o.label: o.category for o in truth.objects}
+        seen = np.unique(gt[valid & (gt > 0)])  # the ids overlap_score scored, in order
+        for label, f in zip(seen, score.per_object_f):
+            by_kind[kind_of.get(int(label), "other")].append(f)
+    out = summarize(scores)
+    out.update({"family": family, "first_seed": seed,
+                "per_kind": {k: {"F": float(np.mean(v)), "f75": float(np.mean(
+                    np.asarray(v) >= 0.75)), "objects": len(v)}
+                    for k, v in sorted(by_kind.items())}})
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -157,8 +174,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--part-labels", default="segment.labels",
                         help="the output holding the part labels (cell.port)")
     parser.add_argument("--mosd", type=Path, default=MOSD)
-    parser.add_argument("--sim", type=int, default=50, help="simulated scenes (0: none)")
-    parser.add_argument("--seed", type=int, default=1000)
+    parser.add_argument("--sim", type=int, default=50, help="simulated scenes per range "
+                        "(0: none)")
+    parser.add_argument("--seed", type=int, default=1000, help="first seed of the narrow "
+                        "range (the tabletop family; the params were chosen on it)")
+    parser.add_argument("--wide-seed", type=int, default=5000, help="first seed of the "
+                        "wide range (the tabletop_wide family; no choice is made on seeds "
+                        "from 5000: tune on 4000-4999)")
+    parser.add_argument("--no-wide", action="store_true", help="the narrow range only")
     parser.add_argument("--set", dest="sets", action="append", default=[],
                         metavar="CELL.PARAM=V", help="override a param of the graph "
                         "(as graphkit run --set); repeatable")
@@ -175,6 +198,8 @@ def main(argv: list[str] | None = None) -> int:
             else {"part": None, "object": None, "per_scene": {}, "per_category": {}})
     sim = (eval_sim(opts.graph, opts.labels, opts.sim, opts.seed, opts.sets) if opts.sim
            else None)
+    wide = (eval_sim(opts.graph, opts.labels, opts.sim, opts.wide_seed, opts.sets,
+                     "tabletop_wide") if opts.sim and not opts.no_wide else None)
     print(f"{'scene':<10}{'category':<22}{'F part':>8}{'F obj':>8}{'f75':>7}")
     for name, s in mosd["per_scene"].items():
         print(f"{name:<10}{s['category']:<22}{s['part']['F']:>8.3f}{s['object']['F']:>8.3f}"
@@ -182,12 +207,16 @@ def main(argv: list[str] | None = None) -> int:
     for c, s in mosd["per_category"].items():
         print(f"category {c:<23} F {s['F']:.3f}  f75 {s['f75']:.2f}  ({s['objects']} parts)")
     for name, s in (("mOSD per part", mosd["part"]), ("mOSD per object", mosd["object"]),
-                    ("simulated", sim)):
+                    ("sim narrow", sim), ("sim wide", wide)):
         if s:
             print(f"{name:<16} F {s['F']:.3f}  P {s['P']:.3f}  R {s['R']:.3f}  "
                   f"f75 {s['f75']:.3f}  ({s['scenes']} scenes, {s['objects']} objects)")
+    if wide:
+        print("sim wide per clutter kind: " + ", ".join(
+            f"{k} F {v['F']:.3f} f75 {v['f75']:.2f} ({v['objects']})"
+            for k, v in wide["per_kind"].items()))
     out = dict(mosd["part"] or {})
-    out.update({"mosd_object": mosd["object"], "sim": sim,
+    out.update({"mosd_object": mosd["object"], "sim": sim, "sim_wide": wide,
                 "per_scene": mosd["per_scene"], "per_category": mosd["per_category"]})
     if opts.unorganized and not opts.no_mosd:
         flat = eval_mosd(opts.graph, opts.labels, opts.part_labels, opts.mosd, opts.sets,
