@@ -51,7 +51,7 @@ patterns:
         weight: 0.3
         where: {top: [0.36, 0.62], height: [0.0, 0.15], length: [0.2, 0.7]}
       back:
-        weight: 0.25
+        weight: 0.3
         where: {bottom: [0.38, 0.8], top: [0.7, 1.25], height: [0.15, 0.75],
                 length: [0.0, 0.7]}
       column:
@@ -59,7 +59,7 @@ patterns:
         where: {kind: [vertical_stick, blob], bottom: [-0.02, 0.2], top: [0.25, 0.58],
                 length: [0.0, 0.16]}
       base:
-        weight: 0.25
+        weight: 0.2
         where: {bottom: [-0.03, 0.1], top: [0.0, 0.16], height: [0.0, 0.13],
                 length: [0.08, 0.8]}
     anchor: [seat, back, column]
@@ -74,7 +74,7 @@ patterns:
       0.07-0.2 m above the floor, flush with the arms' on some), arms at 0.52-0.75 m and
       a thick back to 0.68-1.0 m
     reports: chair
-    threshold: 0.45
+    threshold: 0.5
     parts:
       seat:
         weight: 0.2
