@@ -31,6 +31,9 @@ from cells.types import PointCloud
 from graphkit import Cell, Input, Output, Params
 
 
+RANGE_QUANTILES = (0.02, 0.98)  # a part's height range: of its points' heights
+
+
 def _adjacent_pairs(objects: np.ndarray, gap: int) -> set[tuple[int, int]]:
     """Pairs (a < b) of object ids within ``gap`` pixels of each other in the image."""
     rows, cols = np.flatnonzero(objects.any(axis=1)), np.flatnonzero(objects.any(axis=0))
@@ -58,7 +61,7 @@ def _inside_footprint(a: np.ndarray, b: np.ndarray, plane: Plane, tol: float) ->
         centre, r = circle
         on_circle = np.abs(np.linalg.norm(ua - centre, axis=1) - r) < max(tol, 0.1 * r)
         if on_circle.mean() > 0.7 and r < 0.3:
-            return float((np.linalg.norm(ub - centre, axis=1) < r + tol).mean())
+            return float((np.linalg.norm(ub - centre, axis=1) < r - tol).mean())
     hull = plane_hull(a, plane.normal, plane.offset)
     return float(inside_hull(b, plane.normal, hull).mean()) if len(hull) >= 3 else 0.0
 
@@ -173,7 +176,8 @@ class MergeParts(Cell):
             if len(idx) < 3:
                 continue
             h = heights[part][finite]
-            info[k] = {"size": len(idx), "lo": float(h.min()), "hi": float(h.max()),
+            lo, hi = np.quantile(h, RANGE_QUANTILES)  # a few stray pixels stretch no range
+            info[k] = {"size": len(idx), "lo": float(lo), "hi": float(hi),
                        "pts": pts[idx][:: max(1, len(idx) // 400)], "all": pts[idx],
                        "pixels": idx}
             if colours is not None:
