@@ -17,8 +17,9 @@ per-part truth. The same port may be given for both.
 HEIGHT 1) through the same graph and scores them per input point.
 
 ``--json`` ends with one JSON object: ``F``, ``P``, ``R``, ``f75`` (mOSD per part), and
-``mosd_object``, ``sim``, ``sim_wide`` (same keys, and ``per_kind``), ``per_scene``,
-``per_category``; with
+``mosd_object``, ``sim``, ``sim_wide`` (same keys, and ``per_kind``, ``per_surface``:
+mean per-object F and f75 per clutter kind and per surface, matte, dark or shiny),
+``per_scene``, ``per_category``; with
 ``--unorganized`` also ``unorganized`` (per part and per object) and ``unorganized_gap``
 (the largest drop of a scene's per-part F).
 """
@@ -147,6 +148,7 @@ def eval_sim(graph_file: Path, labels_port: str, n: int, seed: int, sets: list[s
                           labels_port, ("kinect.truth",))
     scores = []
     by_kind: dict[str, list[float]] = defaultdict(list)
+    by_surface: dict[str, list[float]] = defaultdict(list)
     for labels, truth in zip(collected[labels_port], collected["kinect.truth"]):
         if labels is ABSENT:
             continue
@@ -155,14 +157,20 @@ def eval_sim(graph_file: Path, labels_port: str, n: int, seed: int, sets: list[s
         score = overlap_score(np.where(labels >= 2, labels, 0), gt, valid)
         scores.append(score)
         kind_of = {o.label: o.category for o in truth.objects}
+        scene_objects = [o for o in truth.scene["objects"] if o["role"] == "object"]
+        surface_of = {2 + i: "shiny" if o.get("shiny") else "dark"
+                      if o.get("reflectance", 1.0) < 1 else "matte"
+                      for i, o in enumerate(scene_objects)}
         seen = np.unique(gt[valid & (gt > 0)])  # the ids overlap_score scored, in order
         for label, f in zip(seen, score.per_object_f):
             by_kind[kind_of.get(int(label), "other")].append(f)
+            by_surface[surface_of.get(int(label), "matte")].append(f)
     out = summarize(scores)
-    out.update({"family": family, "first_seed": seed,
-                "per_kind": {k: {"F": float(np.mean(v)), "f75": float(np.mean(
-                    np.asarray(v) >= 0.75)), "objects": len(v)}
-                    for k, v in sorted(by_kind.items())}})
+    def per(groups: dict[str, list[float]]) -> dict[str, dict[str, float]]:
+        return {k: {"F": float(np.mean(v)), "f75": float(np.mean(np.asarray(v) >= 0.75)),
+                    "objects": len(v)} for k, v in sorted(groups.items())}
+    out.update({"family": family, "first_seed": seed, "per_kind": per(by_kind),
+                "per_surface": per(by_surface)})
     return out
 
 
@@ -215,6 +223,9 @@ def main(argv: list[str] | None = None) -> int:
         print("sim wide per clutter kind: " + ", ".join(
             f"{k} F {v['F']:.3f} f75 {v['f75']:.2f} ({v['objects']})"
             for k, v in wide["per_kind"].items()))
+        print("sim wide per surface: " + ", ".join(
+            f"{k} F {v['F']:.3f} f75 {v['f75']:.2f} ({v['objects']})"
+            for k, v in wide["per_surface"].items()))
     out = dict(mosd["part"] or {})
     out.update({"mosd_object": mosd["object"], "sim": sim, "sim_wide": wide,
                 "per_scene": mosd["per_scene"], "per_category": mosd["per_category"]})

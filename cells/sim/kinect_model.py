@@ -214,28 +214,30 @@ def discontinuities(depth: np.ndarray, jump: float) -> tuple[np.ndarray, np.ndar
 
 
 IR_RETURN = (0.01, 0.05)  # return strength r·cos θ / z² (z in m) from none to always
-SHINY_CONE = np.float32(np.deg2rad(25.0))  # a specular surface returns only within this
+HIGHLIGHT_CONE = np.float32(np.deg2rad(10.0))  # a glossy surface saturates within this
 IR_PATCH = 4  # pixels: dropouts come in patches of this size, as speckle does
 
 
 def infrared_dropout(depth: np.ndarray, theta: np.ndarray, reflectance: np.ndarray,
                      shiny: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Pixels (H, W) bool that return no depth because too little of the projector's
-    infrared comes back: the return strength s = r·cos θ / z² (Lambert's law and the
-    inverse square; r the surface's diffuse reflectance, θ the incidence angle, z metres)
-    below ``IR_RETURN[0]`` never returns, above ``IR_RETURN[1]`` always, in between with
-    a probability linear in s, drawn per ``IR_PATCH`` × ``IR_PATCH`` patch; a ``shiny``
-    surface mirrors the pattern away outside ``SHINY_CONE`` of its normal. Dark and
-    specular materials are the structured-light sensor's main dropouts (Sarbolandi,
-    Lefloch & Kolb, "Kinect range sensing: structured-light versus time-of-flight
-    Kinect", CVIU 2015, §5.6); reflectance 1 and not shiny never drops.
+    """Pixels (H, W) bool that return no depth because the projector's infrared pattern
+    comes back too weak or too strong: the return strength s = r·cos θ / z² (Lambert's
+    law and the inverse square; r the surface's diffuse reflectance, θ the incidence
+    angle, z metres) below ``IR_RETURN[0]`` never returns, above ``IR_RETURN[1]`` always,
+    in between with a probability linear in s, drawn per ``IR_PATCH`` × ``IR_PATCH``
+    patch; a ``shiny`` (glossy) surface mirrors the projector straight back, saturating
+    the sensor, within ``HIGHLIGHT_CONE`` of normal incidence. Dark and specular
+    materials are the structured-light sensor's main dropouts (Sarbolandi, Lefloch &
+    Kolb, "Kinect range sensing: structured-light versus time-of-flight Kinect", CVIU
+    2015); reflectance 1 and not shiny never drops. A mirror-like metal is dark: its
+    diffuse reflectance is low.
     """
     h, w = depth.shape
     with np.errstate(invalid="ignore", divide="ignore"):
         strength = reflectance * np.cos(theta) / (depth * depth)
         p_return = np.clip((strength - IR_RETURN[0]) / (IR_RETURN[1] - IR_RETURN[0]), 0, 1)
     p_return = np.where(reflectance < 1, p_return, np.float32(1))
-    p_return = np.where(shiny & (theta > SHINY_CONE), np.float32(0), p_return)
+    p_return = np.where(shiny & (theta < HIGHLIGHT_CONE), np.float32(0), p_return)
     patches = rng.random((h // IR_PATCH + 1, w // IR_PATCH + 1), dtype=np.float32)
     draw = np.repeat(np.repeat(patches, IR_PATCH, 0), IR_PATCH, 1)[:h, :w]
     return np.isfinite(depth) & (draw >= p_return)

@@ -12,9 +12,10 @@ Furniture kinds (``model`` of each object; ``category`` table, chair or stool):
 
 ``office``: a TurtleBot-height Kinect (0.40–0.50 m) looking ahead — the family choices are
 made on. ``office_wide``, for evaluation only: the same furniture seen from 0.3–1.4 m, aimed
-at it give or take 8° (pitched −5–35°) and rolled ±10°, dark and shiny surfaces that return little infrared, 0.8–1.3×
-the error model's noise, and distractor clutter (waste bins, plants, bags, lamps, boxes).
-``office_tour``: a closed office the camera drives round. Metres, radians, z up.
+at it give or take 8° (pitched −5–35°) and rolled ±10°, dark surfaces that return little
+infrared and glossy ones that glare, 0.8–1.3× the error model's noise, and distractor
+clutter (waste bins, plants, bags, lamps, boxes). ``office_tour``: a closed office the
+camera drives round. Metres, radians, z up.
 """
 
 from __future__ import annotations
@@ -320,9 +321,9 @@ def office(seed: int) -> Scene:
 
 
 def office_wide(seed: int) -> Scene:
-    """The office's furniture with clutter, dark and shiny surfaces, seen from 0.3–1.4 m,
-    pitched −5–35° (aimed at it ± 8°) and rolled ±10°, with 0.8–1.3× the sensor noise: for evaluation
-    only (no choice is made on it)."""
+    """The office's furniture with clutter, dark and glossy surfaces, seen from 0.3–1.4 m,
+    pitched −5–35° (aimed at it ± 8°) and rolled ±10°, with 0.8–1.3× the sensor noise:
+    for evaluation only (no choice is made on it)."""
     rng = np.random.default_rng([seed, 9])
     objs = _room(floor_role="support") + furnish(rng, wide=True)
     cam_h, ahead = rng.uniform(0.3, 1.4), 2.8

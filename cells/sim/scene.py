@@ -70,8 +70,9 @@ class SceneObject(_Model):
                                "reflectance (1: matte and light, returns wherever the "
                                "error model does; dark fabric ≈ 0.15: far or oblique "
                                "pixels return nothing)")
-    shiny: bool = Field(False, description="Specular (polished metal, glossy plastic): "
-                        "returns only near normal incidence")
+    shiny: bool = Field(False, description="Glossy (varnish, glossy plastic): where it "
+                        "mirrors the projector straight back (near normal incidence) the "
+                        "sensor saturates and returns nothing")
 
     @property
     def matrix(self) -> np.ndarray:

@@ -7,8 +7,9 @@ IROS 2017: vary what the model should not depend on):
 
 - the camera 0.3–1.0 m above a table 0.4–0.9 m high, 0.5–1.2 m away from any side,
   aimed at the objects give or take 0.1 m, rolled ±10°;
-- dark and shiny surfaces that return little infrared (``SceneObject.reflectance``,
-  ``shiny``), 0.8–1.3× the error model's noise;
+- dark surfaces that return little infrared and glossy ones that glare where they
+  mirror the projector (``SceneObject.reflectance``, ``shiny``), 0.8–1.3× the error
+  model's noise;
 - clutter kinds, each object's ``category``: ``standing`` (the table-top family's
   objects), ``stacked`` (a box on a box), ``lying`` (books, flat boxes on their large face,
   cans on their side: 2–5 cm tall), ``nested`` (a bottle or a fruit standing in a bowl:

@@ -1,5 +1,6 @@
 """Office scenes: every furniture kind stands on the floor at its documented heights; the
-wide range varies the camera and the materials; dark and shiny surfaces drop out."""
+wide range varies the camera and the materials; dark surfaces drop out far away, glossy
+ones at the highlight."""
 
 import numpy as np
 import pytest
@@ -57,7 +58,7 @@ def test_the_office_family_holds_every_kind_and_the_wide_range_varies_the_view()
     assert all(o.reflectance == 1 and not o.shiny for o in narrow)
 
 
-def test_dark_surfaces_drop_out_far_and_oblique_matte_ones_never():
+def test_dark_surfaces_drop_out_far_glossy_ones_at_the_highlight_matte_ones_never():
     rng = np.random.default_rng(0)
     depth = np.full((40, 40), 1.0, np.float32)
     depth[:, 20:] = 4.0
@@ -71,9 +72,7 @@ def test_dark_surfaces_drop_out_far_and_oblique_matte_ones_never():
     middle = infrared_dropout(np.full_like(depth, 2.5), theta, np.full_like(depth, 0.15),
                               np.zeros(depth.shape, bool), rng)
     assert 0.3 < middle.mean() < 0.95  # in between: in patches, by chance
-    oblique = np.full_like(depth, np.radians(60))
-    shiny = infrared_dropout(depth, oblique, np.ones_like(depth), np.ones(depth.shape, bool),
-                             rng)
-    assert shiny.all()
-    assert not infrared_dropout(depth, theta, np.ones_like(depth),
-                                np.ones(depth.shape, bool), rng).any()
+    glossy = np.ones(depth.shape, bool)
+    assert infrared_dropout(depth, theta, np.ones_like(depth), glossy, rng).all()  # glare
+    oblique = np.full_like(depth, np.radians(40))
+    assert not infrared_dropout(depth, oblique, np.ones_like(depth), glossy, rng).any()
