@@ -8,7 +8,9 @@ share of them that are correct (the model keypoint, moved by the true pose of an
 of that model, lies within 1 cm of the scene keypoint). ``--json`` prints one JSON object
 last with ``recall``, ``precision``, ``seconds_per_scene`` and
 ``median_seconds_per_scene`` of the chosen variant
-(``--set`` overrides), ``stages_ms`` and, with ``--table``, ``table``.
+(``--set`` overrides), ``stages_ms``, with ``--table`` ``table``, and with ``--wide``
+``wide``: the same figures on ``bin_wide`` bins (from seed 9000; no choice was made on
+them), side by side with the ``bin`` family's (seeds 5000…, the ones tuned on).
 
 ``seconds_per_scene`` is the pipeline's processing per scene: every cell's time on the
 frames but the sources (the simulator, the model library), the evaluation's
@@ -63,9 +65,10 @@ def correct_share(features: Any, model_features: dict, corr: dict, truth: Any
 
 
 def evaluate(sets: list[str], scenes: int, seed: int,
-             graph_file: Path = ROOT / "graphs" / "bin_picking.yaml") -> dict[str, Any]:
+             graph_file: Path = ROOT / "graphs" / "bin_picking.yaml",
+             family: str = "bin") -> dict[str, Any]:
     graph = load_graph(graph_file, overrides=[f"kinect.scenes={scenes}",
-                                              f"kinect.seed={seed}", "kinect.family=bin",
+                                              f"kinect.seed={seed}", f"kinect.family={family}",
                                               *sets])
     collect = [c for c in COLLECT if c.split(".")[0] in graph.nodes]
     with tempfile.TemporaryDirectory() as out:
@@ -166,6 +169,11 @@ def main(argv: list[str] | None = None) -> int:
                         "(tests/data/parts/NAME, e.g. machined) instead of the "
                         "simulator's parts: its database is built and its acceptance "
                         "trained first (on bin seeds disjoint from the scored ones)")
+    parser.add_argument("--wide", action="store_true", help="also score the wide range "
+                        "side by side: bin_wide bins (other camera heights, tilts and "
+                        "turns, dark and glossy parts, dark bins, 0.8-1.3x noise) from "
+                        "--wide-seed, which no choice was made on (key wide)")
+    parser.add_argument("--wide-seed", type=int, default=9000)
     parser.add_argument("--table", action="store_true",
                         help="also every keypoint × descriptor × grouping combination")
     parser.add_argument("--table-scenes", type=int, default=3)
@@ -192,6 +200,15 @@ def main(argv: list[str] | None = None) -> int:
     print("  ms per scene by stage: " + ", ".join(f"{k} {v:.0f}"
                                                   for k, v in best["stages_ms"].items()))
     out = dict(best)
+    if opts.wide:
+        wide = evaluate(sets, opts.scenes, opts.wide_seed, opts.graph, "bin_wide")
+        print(f"{wide['scenes']} bin_wide bins from seed {opts.wide_seed}: recall "
+              f"{wide['recall']:.3f}, precision {wide['precision']:.3f} "
+              f"({wide['detections']} detections, {wide['objects']} objects), "
+              f"{wide['seconds_per_scene']:.2f} s per scene")
+        out["wide"] = {k: wide[k] for k in ("scenes", "recall", "precision", "objects",
+                                            "detections", "seconds_per_scene",
+                                            "median_seconds_per_scene", "failures")}
     if opts.table:
         rows = []
         print("\n| keypoints | descriptor | grouping | s/scene | corr/scene | correct | "

@@ -1,6 +1,6 @@
 """Seeded procedural scene families: tabletop, bin, occlusion, occlusion_wide, and those
-of :mod:`cells.sim.tabletop_wide` and :mod:`cells.sim.office` (office, office_wide,
-office_tour).
+of :mod:`cells.sim.tabletop_wide`, :mod:`cells.sim.bin_wide` and :mod:`cells.sim.office`
+(office, office_wide, office_tour).
 
 Each generator takes a seed and returns a :class:`~cells.sim.scene.Scene`; the same seed
 always gives the same scene. Camera placements follow the use cases: a robot head at 1.30 m
@@ -17,6 +17,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from cells.sim.bin_wide import widen_bin
 from cells.sim.build import (  # noqa: F401 (re-exported)
     _color,
     _in_view,
@@ -352,6 +353,7 @@ def _surface_samples(mesh: object, rot: np.ndarray, n: int,
 
 FAMILIES: dict[str, Callable[[int], Scene]] = {
     "tabletop": tabletop, "tabletop_wide": tabletop_wide, "bin": bin_scene,
+    "bin_wide": lambda seed: widen_bin(bin_scene(seed), seed),
     "occlusion": occlusion, "occlusion_wide": occlusion_wide, "office": office,
     "office_wide": office_wide, "office_tour": office_tour}
 
@@ -367,6 +369,7 @@ def make_scene(family: str, seed: int, parts: dict[str, list[Part]] | None = Non
                          f"{', '.join(FAMILIES)}") from None
     if parts is None:
         return gen(seed)
-    if family != "bin":
-        raise ValueError(f"only the bin family takes parts; family '{family}' does not")
-    return bin_scene(seed, parts)
+    if family not in ("bin", "bin_wide"):
+        raise ValueError(f"only the bin families take parts; family '{family}' does not")
+    scene = bin_scene(seed, parts)
+    return scene if family == "bin" else widen_bin(scene, seed)

@@ -49,8 +49,8 @@ class KinectParams(Params):
                            "'rate' when unknown) instead of as fast as possible.")
     rate: float = Field(30.0, gt=0, description="Frames per second for realtime playback "
                         "when the data has no timestamps, and for sim timestamps.")
-    family: Literal["tabletop", "tabletop_wide", "bin", "occlusion", "occlusion_wide",
-                    "office", "office_wide", "office_tour"] = Field(
+    family: Literal["tabletop", "tabletop_wide", "bin", "bin_wide", "occlusion",
+                    "occlusion_wide", "office", "office_wide", "office_tour"] = Field(
         "tabletop", description="sim: scene family.")
     seed: int = Field(0, ge=0, description="sim: seed of the first scene.")
     scenes: int | None = Field(10, ge=1, description="sim: number of scenes (null: endless).")
@@ -65,9 +65,10 @@ class KinectParams(Params):
     width: int = Field(640, ge=16, le=4096, description="sim: image width (px).")
     height: int = Field(480, ge=16, le=4096, description="sim: image height (px).")
     truth: bool = Field(True, description="sim: compute ground truth.")
-    bin_models: str | None = Field(None, description="sim, family bin: fill the bins with "
-                                   "the models of this model database (graphkit models "
-                                   "add …) instead of the simulator's parts.")
+    bin_models: str | None = Field(None, description="sim, family bin or bin_wide: fill "
+                                   "the bins with the models of this model database "
+                                   "(graphkit models add …) instead of the simulator's "
+                                   "parts.")
     depth_scale: float | Literal["mm", "tum"] = Field(
         "mm", description="rgbd: depth PNG units: 'mm' (1/1000 m), 'tum' (1/5000 m) or "
         "units per metre.")
@@ -106,9 +107,9 @@ class KinectParams(Params):
             for name in (self.topic, self.info_topic, self.color_topic):
                 if name is not None:
                     check_name(name)
-        if self.bin_models is not None and self.family != "bin":
-            raise ValueError(f"'bin_models' fills simulated bins: it needs family 'bin', "
-                             f"not '{self.family}'")
+        if self.bin_models is not None and self.family not in ("bin", "bin_wide"):
+            raise ValueError(f"'bin_models' fills simulated bins: it needs family 'bin' or "
+                             f"'bin_wide', not '{self.family}'")
         return self
 
     @classmethod

@@ -164,3 +164,29 @@ def test_a_mesh_part_naming_missing_vertices_is_refused():
     from cells.sim.scene import Part
     with pytest.raises(pydantic.ValidationError, match="triangles name vertices"):
         Part(kind="mesh", vertices=[[0, 0, 0], [1, 0, 0]], triangles=[[0, 1, 2]])
+
+
+def test_bin_wide_keeps_the_pile_and_varies_the_view_and_the_finish():
+    from cells.sim.families import bin_scene
+    tilts, finishes = [], set()
+    for seed in range(6):
+        narrow, wide = bin_scene(seed), make_scene("bin_wide", seed)
+        assert [o.pose for o in wide.objects] == [o.pose for o in narrow.objects]
+        cam = wide.camera.matrix
+        assert 0.8 <= cam[2, 3] <= 1.5
+        tilts.append(np.degrees(np.arccos(-cam[2, 2])))
+        view = SceneRenderer(wide).ideal()
+        bin_floor = wide.labels()["bin_floor"]
+        assert (view["labels"] == bin_floor).sum() > 5000  # the bin stays in view
+        finishes |= {("dark" if o.reflectance < 1 else "glossy" if o.shiny else "matte")
+                     for o in _objects(wide)}
+    assert max(tilts) > 10 and all(t <= 25.5 for t in tilts)
+    assert {"matte", "glossy"} <= finishes
+
+
+def test_only_the_bin_families_take_parts():
+    from cells.sim.families import _part_models
+    parts = {"tee": _part_models()["tee"]}
+    assert {o.model for o in _objects(make_scene("bin_wide", 3, parts))} == {"tee"}
+    with pytest.raises(ValueError, match="only the bin families take parts"):
+        make_scene("office", 3, parts)
