@@ -327,6 +327,7 @@ def extract_parts(points: np.ndarray, planes: PlaneSegments, structure: Structur
                 pix = idx[keep[cell_of]]
                 if len(pix) >= min_size:
                     add(kind, pix)
+
     def merge(groups: list[list[int]], kind: str) -> None:
         nonlocal parts
         groups = [g for g in groups if len(g) > 1]
