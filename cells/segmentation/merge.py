@@ -61,7 +61,7 @@ def _inside_footprint(a: np.ndarray, b: np.ndarray, plane: Plane, tol: float) ->
         centre, r = circle
         on_circle = np.abs(np.linalg.norm(ua - centre, axis=1) - r) < max(tol, 0.1 * r)
         if on_circle.mean() > 0.7 and r < 0.3:
-            return float((np.linalg.norm(ub - centre, axis=1) < r - tol).mean())
+            return float((np.linalg.norm(ub - centre, axis=1) < r + tol).mean())
     hull = plane_hull(a, plane.normal, plane.offset)
     return float(inside_hull(b, plane.normal, hull).mean()) if len(hull) >= 3 else 0.0
 
