@@ -4,9 +4,11 @@ doc: >
   by the range-image method (swap in RansacPlanes with --set planes.cell=RansacPlanes),
   the floor removed by gravity from the sensor pose and walls as large vertical planes;
   the rest split into parts (planar regions, vertical sticks, horizontal strips, blobs),
-  each described against gravity; the part graph matched against the table, chair and
-  shelf patterns (--set recognize.patterns=FILE for your own). Works on a half-resolution
-  image (an unorganized cloud is scattered back into its camera's image first). Writes per frame a JSON list of objects with class, score, parts and box.
+  each described against gravity; the part graph matched against the table, chair
+  (four-legged, swivel, arm), stool and shelf patterns (--set recognize.patterns=FILE for
+  your own). Works on a half-resolution image (an unorganized cloud is scattered back into
+  its camera's image first). Writes per frame a JSON list of objects with class, score,
+  parts and box.
 outputs:
   objects: recognize.objects
   parts: parts.parts

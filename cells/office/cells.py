@@ -212,8 +212,8 @@ def footprint_box(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
 
 
 class RecognizeFurniture(Cell):
-    """Tables, chairs and shelves from their parts: the part graph matched against the
-    YAML patterns (networkx subgraph matching); partly seen objects get partial scores."""
+    """Tables, chairs, stools and shelves from their parts: the part graph matched
+    against the YAML patterns (networkx subgraph matching); partly seen objects get partial scores."""
 
     inputs = (Input("parts", PartSet, "parts of the frame"),)
     outputs = (Output("objects", list, "FurnitureObject per recognized object, best "
@@ -222,7 +222,7 @@ class RecognizeFurniture(Cell):
     class Params(Params):
         patterns: str | None = Field(None, description="Pattern YAML file, relative to "
                                      "the working directory (default: the shipped "
-                                     "table, chair and shelf).")
+                                     "table, chairs, stools and shelf).")
         touch_distance: float = Field(0.06, gt=0, description="Parts closer than this "
                                       "touch, metres.")
         merge_distance: float = Field(0.35, ge=0, description="Two objects of one class "

@@ -11,6 +11,7 @@ plane, cylinder or box fit with its fit quality.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -134,7 +135,8 @@ def shape_kind(part: FurniturePart, narrow: float) -> str:
     return "blob"
 
 
-def _linked_groups(members: list[int], linked: Any) -> list[list[int]]:
+def _linked_groups(members: list[int], linked: Callable[[int, int], bool]
+                   ) -> list[list[int]]:
     """Connected groups of ``members`` under the pair test ``linked(a, b)``."""
     group = {i: i for i in members}
 
@@ -328,24 +330,25 @@ def extract_parts(points: np.ndarray, planes: PlaneSegments, structure: Structur
                 if len(pix) >= min_size:
                     add(kind, pix)
 
-    def merge(groups: list[list[int]], kind: str) -> None:
-        nonlocal parts
+    def merged(groups: list[list[int]], boards: bool) -> list[FurniturePart]:
+        """``parts`` with each group of several made one part: a horizontal plane when
+        ``boards`` joins a plane in, else a blob (its kind is found again below)."""
         groups = [g for g in groups if len(g) > 1]
         in_group = {i for g in groups for i in g}
-        merged = [part for i, part in enumerate(parts) if i not in in_group]
+        out = [part for i, part in enumerate(parts) if i not in in_group]
         for g in groups:
             pix = np.concatenate([parts[i].pixels for i in g])
             w = world[pix]
             if len(w) > max_points:
                 w = w[rng.choice(len(w), max_points, replace=False)]
-            plane = any(parts[i].kind == "horizontal_plane" for i in g)
-            merged.append(describe_part(0, "horizontal_plane" if plane and kind ==
-                                        "level" else "blob", pix, w))
-        parts = merged
+            plane = boards and any(parts[i].kind == "horizontal_plane" for i in g)
+            out.append(describe_part(0, "horizontal_plane" if plane else "blob", pix, w))
+        return out
 
-    merge(merge_sticks(parts, gap=0.025, reach=0.06, narrow=0.15), "stick")
+    parts = merged(merge_sticks(parts, gap=0.025, reach=0.06, narrow=0.15), boards=False)
     if p.level_gap > 0:
-        merge(merge_levels(parts, p.level_tolerance, p.level_gap, flat=0.06), "level")
+        parts = merged(merge_levels(parts, p.level_tolerance, p.level_gap, flat=0.06),
+                       boards=True)
     for i, part in enumerate(parts):
         part.id = i
         if not part.kind.endswith("plane"):

@@ -97,7 +97,8 @@ class PatternFile(pydantic.BaseModel):
 
 
 def load_patterns(path: str | Path | None = None) -> dict[str, PatternSpec]:
-    """The patterns of a YAML file (default: the shipped table, chair and shelf)."""
+    """The patterns of a YAML file (default: the shipped table, chairs, stools and
+    shelf)."""
     path = Path(path) if path else DEFAULT_PATTERNS
     try:
         data = yaml.safe_load(path.read_text())
