@@ -53,7 +53,8 @@ def _adjacent_pairs(objects: np.ndarray, gap: int) -> set[tuple[int, int]]:
 def _inside_footprint(a: np.ndarray, b: np.ndarray, plane: Plane, tol: float) -> float:
     """Share of b's points whose foot on the plane lies inside a's footprint: the circle
     fitted to a's foot points (Kåsa 1976) when a is round — the visible front of a mug
-    gives its whole circle — else the convex hull of a's feet."""
+    gives its whole circle — else the convex hull of a's feet. A b whose feet centre
+    outside a round a's circle stands beside it (a box against a can): none is inside."""
     basis = plane_basis(plane.normal.astype(np.float64))
     ua, ub = a @ basis.T, b @ basis.T
     circle = fit_circle(ua)
@@ -61,6 +62,8 @@ def _inside_footprint(a: np.ndarray, b: np.ndarray, plane: Plane, tol: float) ->
         centre, r = circle
         on_circle = np.abs(np.linalg.norm(ua - centre, axis=1) - r) < max(tol, 0.1 * r)
         if on_circle.mean() > 0.7 and r < 0.3:
+            if np.linalg.norm(ub.mean(axis=0) - centre) >= r:  # beside it, not within
+                return 0.0
             return float((np.linalg.norm(ub - centre, axis=1) < r + tol).mean())
     hull = plane_hull(a, plane.normal, plane.offset)
     return float(inside_hull(b, plane.normal, hull).mean()) if len(hull) >= 3 else 0.0
