@@ -54,3 +54,18 @@ def test_an_object_split_by_one_in_front_of_it_is_joined_across_it():
     apart = _objects([(*left, RED), (*right, (40, 200, 40)), (*front, BLUE)],
                      same_colour=0.04)
     assert len(set(apart)) == 3
+
+
+def test_a_mugs_inside_is_within_its_circle_a_box_against_it_is_not():
+    from cells.segmentation.merge import _inside_footprint
+    plane = Plane(np.array([0.0, 0.0, 1.0]), 0.0, np.zeros((1, 1), bool), np.zeros((0, 3)))
+    ang, z = np.meshgrid(np.linspace(-2.4, -0.7, 30), np.linspace(0, 0.1, 10))
+    front = np.column_stack([0.04 * np.cos(ang.ravel()), 0.04 * np.sin(ang.ravel()),
+                             z.ravel()])  # the seen front of a can, radius 4 cm
+    inside = front * [-0.85, -0.85, 1]  # its inner back wall, across the axis
+    # the side of a box touching the can, seen nearly edge-on: all its feet within the
+    # can's radius plus the tolerance, but centred outside the can
+    x, z2 = np.meshgrid(np.linspace(0.039, 0.048, 20), np.linspace(0, 0.08, 10))
+    box = np.column_stack([x.ravel(), np.full(x.size, -0.01), z2.ravel()])
+    assert _inside_footprint(front, inside, plane, 0.01) > 0.9
+    assert _inside_footprint(front, box, plane, 0.01) == 0.0
