@@ -42,6 +42,16 @@ def test_sim_is_default_and_reproducible():
     assert (truth.labels[~cloud.valid_mask()] == 0).all()
 
 
+def test_every_scene_family_is_a_family_the_source_takes():
+    from typing import get_args
+
+    from cells.sim.families import FAMILIES
+    assert set(get_args(KinectSource.Params.model_fields["family"].annotation)) == \
+        set(FAMILIES)
+    out = _drain(KinectSource(family="bin_wide", scenes=1, width=160, height=120))
+    assert out[0]["truth"].scene["family"] == "bin_wide"
+
+
 def test_sim_renders_a_scene_file(tmp_path):
     from cells.sim.families import make_scene
     path = make_scene("bin", 2).save(tmp_path / "bin.yaml")
