@@ -49,7 +49,7 @@ patterns:
     parts:
       seat:
         weight: 0.3
-        where: {top: [0.36, 0.62], height: [0.0, 0.15], length: [0.2, 0.7]}
+        where: {top: [0.36, 0.62], height: [0.0, 0.15], length: [0.1, 0.7]}
       back:
         weight: 0.3
         where: {bottom: [0.38, 0.8], top: [0.7, 1.25], height: [0.15, 0.75],
