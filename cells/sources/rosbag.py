@@ -9,92 +9,18 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from cells.errors import DataError
-from cells.io.pcd import unpack_rgb
+from cells.ros.messages import (
+    CLOUD,
+    IMAGE,
+    INFO,
+    cloud_from_msg,
+    depth_from_msg,
+    intrinsics_from_msg,
+    stamp_of,
+)
 from cells.sources.base import FrameSource, Sample, frame_from_cloud
-from cells.types import GroundTruth, Intrinsics, PointCloud, RGBDFrame
-
-CLOUD = "sensor_msgs/msg/PointCloud2"
-IMAGE = "sensor_msgs/msg/Image"
-INFO = "sensor_msgs/msg/CameraInfo"
-# sensor_msgs/PointField datatypes
-_FIELD_TYPES = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}
-
-
-def cloud_from_msg(msg: Any) -> PointCloud:
-    """Decode a PointCloud2 message: x/y/z, rgb or rgba, normals, label; organized when
-    ``height > 1``."""
-    endian = ">" if msg.is_bigendian else "<"
-    names, formats, offsets = [], [], []
-    for f in msg.fields:
-        if f.datatype not in _FIELD_TYPES:
-            raise DataError(f"PointCloud2 field '{f.name}' has unknown datatype {f.datatype}")
-        names.append(f.name)
-        formats.append((endian + _FIELD_TYPES[f.datatype], (f.count,)) if f.count > 1
-                       else endian + _FIELD_TYPES[f.datatype])
-        offsets.append(f.offset)
-    dtype = np.dtype({"names": names, "formats": formats, "offsets": offsets,
-                      "itemsize": msg.point_step})
-    h, w = int(msg.height), int(msg.width)
-    data = np.asarray(msg.data, dtype=np.uint8)
-    if msg.row_step * h > data.size or msg.point_step * w > msg.row_step:
-        raise DataError(f"PointCloud2 of {w}x{h} points needs {msg.row_step * h} bytes; "
-                        f"the message has {data.size}")
-    rows = np.lib.stride_tricks.as_strided(data, (h, msg.row_step), (msg.row_step, 1))
-    pts = np.stack([rows[r, : w * msg.point_step].view(dtype) for r in range(h)])
-    missing = {"x", "y", "z"} - set(names)
-    if missing:
-        raise DataError(f"PointCloud2 has no {'/'.join(sorted(missing))} field")
-    xyz = np.stack([pts["x"], pts["y"], pts["z"]], -1).astype(np.float32)
-    colors = next((unpack_rgb(pts[k].astype(pts[k].dtype.newbyteorder("=")).reshape(-1))
-                   .reshape(h, w, 3) for k in ("rgb", "rgba") if k in names), None)
-    normals = (np.stack([pts["normal_x"], pts["normal_y"], pts["normal_z"]], -1)
-               if {"normal_x", "normal_y", "normal_z"} <= set(names) else None)
-    labels = pts["label"].astype(np.uint32) if "label" in names else None
-    if h == 1:
-        return PointCloud(xyz[0], None if colors is None else colors[0],
-                          None if normals is None else normals[0],
-                          None if labels is None else labels[0])
-    return PointCloud(xyz, colors, normals, labels)
-
-
-def depth_from_msg(msg: Any) -> np.ndarray:
-    """Decode a depth Image (16UC1 mm, 32FC1 m) to (H, W) float32 metres, NaN for none."""
-    h, w, enc = int(msg.height), int(msg.width), msg.encoding.upper()
-    kinds = {"16UC1": np.uint16, "MONO16": np.uint16, "32FC1": np.float32}
-    if enc not in kinds:
-        raise DataError(f"depth Image encoding '{msg.encoding}' is not 16UC1 or 32FC1")
-    dt = np.dtype(kinds[enc]).newbyteorder(">" if msg.is_bigendian else "<")
-    data = np.asarray(msg.data, dtype=np.uint8)
-    if msg.step * h > data.size or msg.step < w * dt.itemsize:
-        raise DataError(f"depth Image {w}x{h} ({msg.encoding}) needs {msg.step * h} bytes; "
-                        f"the message has {data.size}")
-    rows = data[: msg.step * h].reshape(h, msg.step)[:, : w * dt.itemsize]
-    raw = np.ascontiguousarray(rows).view(dt).reshape(h, w)
-    if dt.kind == "u":
-        return np.where(raw > 0, raw.astype(np.float32) / 1000.0, np.nan).astype(np.float32)
-    out = raw.astype(np.float32)
-    out[~np.isfinite(out) | (out <= 0)] = np.nan
-    return out
-
-
-def intrinsics_from_msg(msg: Any) -> Intrinsics:
-    k = np.asarray(getattr(msg, "k", None) if hasattr(msg, "k") else msg.K, dtype=np.float64)
-    return Intrinsics(int(msg.width), int(msg.height), float(k[0]), float(k[4]), float(k[2]),
-                      float(k[5]))
-
-
-def _stamp(msg: Any, fallback_ns: int) -> float:
-    header = getattr(msg, "header", None)
-    if header is not None and hasattr(header, "stamp"):
-        s = header.stamp
-        sec = getattr(s, "sec", None)
-        nsec = getattr(s, "nanosec", None)
-        if sec is not None and nsec is not None:
-            return sec + nsec * 1e-9
-    return fallback_ns * 1e-9
+from cells.types import GroundTruth, Intrinsics, RGBDFrame
 
 
 class RosbagSource(FrameSource):
@@ -154,8 +80,11 @@ class RosbagSource(FrameSource):
                 raise DataError(f"{self.path}: depth images on '{chosen.topic}' need a "
                                 "CameraInfo topic for the intrinsics; none found")
             for conn, _t, raw in self._reader.messages(connections=[infos[0]]):
-                self._intrinsics = intrinsics_from_msg(self._reader.deserialize(
-                    raw, conn.msgtype))
+                try:
+                    self._intrinsics = intrinsics_from_msg(self._reader.deserialize(
+                        raw, conn.msgtype))
+                except DataError as err:
+                    raise DataError(f"{self.path}: {conn.topic}: {err}") from err
                 break
         self._restart()
 
@@ -186,20 +115,22 @@ class RosbagSource(FrameSource):
         except Exception as err:
             raise DataError(f"{self.path}: message {index} on {conn.topic} does not decode "
                             f"as {conn.msgtype} ({type(err).__name__}: {err})") from err
-        stamp = _stamp(msg, t_ns)
+        stamp = stamp_of(msg, t_ns) * 1e-9
         try:
-            return self._sample(msg, index, stamp)
-        except (ValueError, TypeError, IndexError, AttributeError) as err:
+            decoded = cloud_from_msg(msg) if self._kind == CLOUD else depth_from_msg(msg)
+        except (DataError, ValueError, TypeError, IndexError, AttributeError) as err:
             raise DataError(f"{self.path}: message {index} on {conn.topic} is not a "
                             f"consistent {conn.msgtype} ({type(err).__name__}: {err})"
                             ) from err
+        return self._sample(decoded, index, stamp)
 
-    def _sample(self, msg: Any, index: int, stamp: float) -> Sample:
+    def _sample(self, decoded: Any, index: int, stamp: float) -> Sample:
+        """The sample of a decoded message: a PointCloud, or depth (H, W) metres."""
         if self._kind == CLOUD:
-            cloud = cloud_from_msg(msg)
+            cloud = decoded
             truth = GroundTruth(cloud.labels) if cloud.labels is not None else None
             return Sample(frame_from_cloud(cloud, index, stamp), cloud, truth, stamp)
-        depth = depth_from_msg(msg)
+        depth = decoded
         k = self._intrinsics
         if (k.width, k.height) != depth.shape[::-1]:
             raise DataError(f"{self.path}: CameraInfo is {k.width}x{k.height}, depth "
