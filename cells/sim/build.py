@@ -101,3 +101,17 @@ def _in_view(camera: Camera, point: np.ndarray, margin: int = 24) -> bool:
         return False
     u, v = k.fx * cam[0] / cam[2] + k.cx, k.fy * cam[1] / cam[2] + k.cy
     return margin <= u < k.width - margin and margin <= v < k.height - margin
+
+
+def fits_on_table(xy: np.ndarray, radius: float, half: np.ndarray,
+                  placed: list[tuple[np.ndarray, float]], camera: Camera, height: float
+                  ) -> bool:
+    """Whether a footprint (centre ``xy``, ``radius``, metres) lies on a table top of
+    half-extents ``half`` at ``height``, 1 cm in from its edge, overlaps none of the
+    ``placed`` (centre, radius) footprints, and is wholly in the camera's view."""
+    if np.any(np.abs(xy) > np.asarray(half) - radius - 0.01):
+        return False
+    if any(np.linalg.norm(xy - c) < r + radius - 1e-6 for c, r in placed):
+        return False
+    return all(_in_view(camera, np.array([xy[0] + dx, xy[1] + dy, height]))
+               for dx in (-radius, radius) for dy in (-radius, radius))

@@ -26,6 +26,7 @@ from cells.sim.build import (  # noqa: F401 (re-exported)
     _table_parts,
     _table_room,
     _tabletop_object,
+    fits_on_table,
 )
 from cells.sim.office import office, office_tour, office_wide
 from cells.sim.scene import (
@@ -86,12 +87,7 @@ def _place_on_table(rng: np.random.Generator, n: int, half: tuple[float, float],
             xy = c + to_cam * (r + radius + rng.uniform(0.02, 0.08)) + side
         else:
             xy = rng.uniform(-1, 1, 2) * (np.asarray(half) - 0.1)
-        if np.any(np.abs(xy) > np.asarray(half) - radius - 0.01):
-            continue
-        if any(np.linalg.norm(xy - c) < r + radius - 1e-6 for c, r in placed):
-            continue
-        if not all(_in_view(camera, np.array([xy[0] + dx, xy[1] + dy, height]))
-                   for dx in (-radius, radius) for dy in (-radius, radius)):
+        if not fits_on_table(xy, radius, half, placed, camera, height):
             continue
         placed.append((xy, radius))
         pose = translation(xy[0], xy[1], height) @ rot_z(rng.uniform(0, np.pi))

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from cells.sim.build import _color, _in_view, _obj, _table_room, _tabletop_object
+from cells.sim.build import _color, _obj, _table_room, _tabletop_object, fits_on_table
 from cells.sim.scene import (
     Camera,
     Part,
@@ -162,12 +162,7 @@ def tabletop_wide(seed: int) -> Scene:
             xy = c + (r + radius) * np.array([np.cos(ang), np.sin(ang)])
         else:
             xy = aim[:2] + rng.uniform(-1, 1, 2) * np.minimum(half - 0.1, 0.35)
-        if np.any(np.abs(xy) > half - radius - 0.01):
-            continue
-        if any(np.linalg.norm(xy - c) < r + radius - 1e-6 for c, r in placed):
-            continue
-        if not all(_in_view(camera, np.array([xy[0] + dx, xy[1] + dy, height]))
-                   for dx in (-radius, radius) for dy in (-radius, radius)):
+        if not fits_on_table(xy, radius, half, placed, camera, height):
             continue
         placed.append((xy, radius))
         unit = translation(xy[0], xy[1], height) @ rot_z(rng.uniform(0, np.pi))
