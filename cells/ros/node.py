@@ -122,6 +122,17 @@ class Received:
         return self._bytes
 
 
+def _undeclare(topic: str, *handles: Any) -> None:
+    """Undeclare Zenoh entities (tokens, publishers, subscribers) of ``topic``; a closed
+    session's are gone already, which is no error."""
+    for handle in handles:
+        try:
+            if handle is not None:
+                handle.undeclare()
+        except Exception as err:  # the session may be closed already
+            log.debug("undeclare %s: %s", topic, err)
+
+
 class Publisher:
     """Publishes one topic: CDR payload, rmw_zenoh attachment, an ``MP`` token.
 
@@ -175,12 +186,7 @@ class Publisher:
         return payload
 
     def close(self) -> None:
-        for handle in (self._live, self._pub):
-            try:
-                if handle is not None:
-                    handle.undeclare()
-            except Exception as err:  # the session may be closed already
-                log.debug("undeclare %s: %s", self.topic, err)
+        _undeclare(self.topic, self._live, self._pub)
 
 
 class Subscription:
@@ -270,12 +276,7 @@ class Subscription:
         self._last_sequence[att.gid] = att.sequence
 
     def close(self) -> None:
-        for handle in (self._live, self._sub):
-            try:
-                if handle is not None:
-                    handle.undeclare()
-            except Exception as err:  # the session may be closed already
-                log.debug("undeclare %s: %s", self.topic, err)
+        _undeclare(self.topic, self._live, self._sub)
 
 
 class Participant:
