@@ -51,9 +51,11 @@ RANGES = {"narrow": ("office", 7000), "wide": ("office_wide", 9000)}
 
 
 def select(family: str, seed: int, min_pixels: int, tables: int, empty: int, chairs: int
-           ) -> dict[str, list[int]]:
-    """Seeds of the table, no-table and chair scenes of the protocol."""
+           ) -> tuple[dict[str, list[int]], dict[int, str]]:
+    """Seeds of the table, no-table and chair scenes of the protocol, and the kind
+    (model) of each table scene's largest table, by seed."""
     out: dict[str, list[int]] = {"table": [], "empty": [], "chair": []}
+    kinds: dict[int, str] = {}
     s = seed
     while (len(out["table"]) < tables or len(out["empty"]) < empty
            or len(out["chair"]) < chairs):
@@ -62,6 +64,8 @@ def select(family: str, seed: int, min_pixels: int, tables: int, empty: int, cha
         table_px = [o.pixels for o in truths if o.category == "table"]
         if max(table_px, default=0) >= min_pixels and len(out["table"]) < tables:
             out["table"].append(s)
+            kinds[s] = max((o for o in truths if o.category == "table"),
+                           key=lambda o: o.pixels).model
         elif max(table_px, default=0) == 0 and len(out["empty"]) < empty:
             out["empty"].append(s)
         camera = scene.camera.model_dump()
@@ -69,7 +73,7 @@ def select(family: str, seed: int, min_pixels: int, tables: int, empty: int, cha
                 and len(out["chair"]) < chairs):
             out["chair"].append(s)
         s += 1
-    return out
+    return out, kinds
 
 
 def in_view(obj: Any, camera: dict[str, Any]) -> float:
@@ -102,12 +106,6 @@ def footprint_distance(point_xy: np.ndarray, obj: dict[str, Any]) -> float:
         half = np.array(size[:2]) / 2 if part["kind"] == "box" else np.full(2, size[0])
         lo, hi = np.minimum(lo, off - half), np.maximum(hi, off + half)
     return float(np.linalg.norm(np.maximum(0, np.maximum(lo - local[:2], local[:2] - hi))))
-
-
-def table_kind(family: str, seed: int) -> str:
-    """The kind (model) of the table with the most pixels in a scene."""
-    truths = SceneRenderer(make_scene(family, seed)).objects()
-    return max((o for o in truths if o.category == "table"), key=lambda o: o.pixels).model
 
 
 def run(family: str, seeds: list[int], sets: list[str]
@@ -164,7 +162,8 @@ def chair_counts(objects: list[Any], truth: Any, min_pixels: int, reach: float,
 
 def evaluate(family: str, seed: int, opts: argparse.Namespace) -> dict[str, Any]:
     """The protocol on one family from ``seed``: the figures of one range."""
-    chosen = select(family, seed, opts.min_pixels, opts.tables, opts.empty, opts.chairs)
+    chosen, kinds = select(family, seed, opts.min_pixels, opts.tables, opts.empty,
+                           opts.chairs)
     table_seeds = chosen["table"] + chosen["empty"]
     objects, _, ms = run(family, table_seeds, opts.sets)
     confusion = {"table": {"table": 0, "no table": 0}, "no table": {"table": 0,
@@ -178,8 +177,7 @@ def evaluate(family: str, seed: int, opts: argparse.Namespace) -> dict[str, Any]
         if true != said:
             wrong.append(seed_)
         if true == "table":
-            tally = tables_by_kind.setdefault(table_kind(family, seed_),
-                                              {"scenes": 0, "found": 0})
+            tally = tables_by_kind.setdefault(kinds[seed_], {"scenes": 0, "found": 0})
             tally["scenes"] += 1
             tally["found"] += said == "table"
     tables_correct = confusion["table"]["table"] + confusion["no table"]["no table"]
