@@ -25,6 +25,7 @@ from collections.abc import Callable
 import numpy as np
 
 from cells.sim.build import _color, _obj, _room, _table_parts
+from cells.sim.finishes import random_finish
 from cells.sim.scene import (
     Camera,
     Part,
@@ -270,14 +271,7 @@ def furnish(rng: np.random.Generator, wide: bool) -> list[SceneObject]:
               yaw: float) -> None:
         obj = _obj(name, parts, translation(*p, 0) @ rot_z(yaw), _color(rng), model=model,
                    category=category)
-        if wide:
-            draw = rng.random()
-            if draw < 0.25:  # dark: black fabric, dark plastic
-                obj.reflectance = float(rng.uniform(0.12, 0.4))
-                obj.color = [c * 0.25 for c in obj.color]
-            elif draw < 0.35:
-                obj.shiny = True
-        objs.append(obj)
+        objs.append(random_finish(rng, obj, darkest=0.12) if wide else obj)
 
     for i in range(int(rng.choice([0, 1, 1, 2]))):
         kind = _pick(rng, TABLE_ODDS)

@@ -23,11 +23,11 @@ from __future__ import annotations
 import numpy as np
 
 from cells.sim.build import _color, _obj, _table_room, _tabletop_object, fits_on_table
+from cells.sim.finishes import random_finish
 from cells.sim.scene import (
     Camera,
     Part,
     Scene,
-    SceneObject,
     box_part,
     cylinder_part,
     look_at,
@@ -121,17 +121,6 @@ def _group(rng: np.random.Generator, kind: str) -> tuple[Group, float]:
     return [(p, centre @ pose, m, k) for p, pose, m, k in out], x / 2 + 0.05
 
 
-def _surface(rng: np.random.Generator, obj: SceneObject) -> SceneObject:
-    """A quarter of the objects dark (0.15–0.4 reflectance), a tenth shiny."""
-    draw = rng.random()
-    if draw < 0.25:
-        obj.reflectance = float(rng.uniform(0.15, 0.4))
-        obj.color = [c * 0.25 for c in obj.color]
-    elif draw < 0.35:
-        obj.shiny = True
-    return obj
-
-
 def tabletop_wide(seed: int) -> Scene:
     """A table with 2–8 clutter units on it (see the module doc): for evaluation only."""
     rng = np.random.default_rng([seed, 11])
@@ -169,7 +158,7 @@ def tabletop_wide(seed: int) -> Scene:
         for parts, local, model, clutter in group:
             obj = _obj(f"object{count}", parts, unit @ local, _color(rng), model=model,
                        category=clutter)
-            objs.append(_surface(rng, obj))
+            objs.append(random_finish(rng, obj))
             count += 1
     return Scene(family="tabletop_wide", seed=seed, camera=camera, objects=objs,
                  noise_scale=float(rng.uniform(*WIDE_NOISE)))
