@@ -11,7 +11,10 @@ least ``--min-pixels`` pixels are "table" scenes, the first 15 in which no table
 all are "no table" scenes (scenes in between are ambiguous and skipped). A scene is
 classified "table" when a table is reported. Chairs: the first 30 scenes showing a chair
 at least half in the image (mesh vertices), 30 % of that unoccluded and of at least
-``--min-pixels`` pixels; such chairs must be found (recall);
+``--min-pixels`` pixels; such chairs must be found (recall) when the sensor returned depth
+for at least ``--min-pixels`` of their pixels (black fabric at 3 m gives the Kinect next
+to nothing: ``chairs_unseen`` counts those, and ``chair_recall_in_view`` is the recall
+with them required too);
 a reported chair is correct when its box centre lies within ``--reach`` of a true chair's
 footprint (any chair: barely seen ones are neither required nor counted against).
 Per kind: a table scene's kind is its largest table's (``table_legs``, ``table_pedestal``,
@@ -128,15 +131,20 @@ def run(family: str, seeds: list[int], sets: list[str]
 
 def chair_counts(objects: list[Any], truth: Any, min_pixels: int, reach: float,
                  kinds: dict[str, dict[str, int]] | None = None
-                 ) -> tuple[int, int, int, int]:
-    """(required chairs, found, reported chairs counted, correct) of one scene; per chair
+                 ) -> tuple[int, int, int, int, int, int]:
+    """(required chairs, found, reported chairs counted, correct, unseen chairs, found
+    of them) of one scene. A chair in view (``required_chair``) is required when the
+    sensor returned depth for ``min_pixels`` of its pixels, else it is unseen. Per chair
     kind, ``kinds`` counts the required and found ones."""
     scene_objs = [o for o in truth.scene["objects"] if o["role"] == "object"]
     chairs = [(so, ot) for so, ot in zip(scene_objs, truth.objects)
               if ot.category == "chair"]
     camera = truth.scene["camera"]
-    required = {i for i, (_, ot) in enumerate(chairs)
+    in_view_ = {i for i, (_, ot) in enumerate(chairs)
                 if required_chair(ot, camera, min_pixels)}
+    required = {i for i in in_view_
+                if np.count_nonzero(truth.labels == chairs[i][1].label) >= min_pixels}
+    unseen = in_view_ - required
     taken: set[int] = set()
     reported = correct = 0
     for det in sorted((o for o in objects if o.cls == "chair"), key=lambda o: -o.score):
@@ -157,7 +165,8 @@ def chair_counts(objects: list[Any], truth: Any, min_pixels: int, reach: float,
             tally = kinds.setdefault(key, {"required": 0, "found": 0})
             tally["required"] += 1
             tally["found"] += i in taken
-    return len(required), len(required & taken), reported, correct
+    return (len(required), len(required & taken), reported, correct, len(unseen),
+            len(unseen & taken))
 
 
 def evaluate(family: str, seed: int, opts: argparse.Namespace) -> dict[str, Any]:
@@ -182,12 +191,14 @@ def evaluate(family: str, seed: int, opts: argparse.Namespace) -> dict[str, Any]
             tally["found"] += said == "table"
     tables_correct = confusion["table"]["table"] + confusion["no table"]["no table"]
     c_objects, c_truth, c_ms = run(family, chosen["chair"], opts.sets)
-    req = found = rep = good = 0
+    req = found = rep = good = unseen = unseen_found = 0
     chairs_by_kind: dict[str, dict[str, int]] = {}
     missed, false = [], []
     for seed_, objs, truth in zip(chosen["chair"], c_objects, c_truth):
-        a, b, c, d = chair_counts(objs, truth, opts.min_pixels, opts.reach, chairs_by_kind)
+        a, b, c, d, e, f = chair_counts(objs, truth, opts.min_pixels, opts.reach,
+                                        chairs_by_kind)
         req, found, rep, good = req + a, found + b, rep + c, good + d
+        unseen, unseen_found = unseen + e, unseen_found + f
         missed += [seed_] * (a - b)
         false += [seed_] * (c - d)
     for tally in chairs_by_kind.values():
@@ -200,6 +211,8 @@ def evaluate(family: str, seed: int, opts: argparse.Namespace) -> dict[str, Any]
             "chair_precision": good / rep if rep else 0.0,
             "chair_recall": found / req if req else 0.0, "chairs_required": req,
             "chairs_reported": rep, "chair_scenes": len(chosen["chair"]),
+            "chairs_unseen": unseen, "chair_recall_in_view": (found + unseen_found)
+            / (req + unseen) if req + unseen else 0.0,
             "missed_chair_seeds": missed, "false_chair_seeds": false,
             "swivel_share": chairs_by_kind.get("swivel_chair", {}).get("required", 0)
             / req if req else 0.0,
@@ -223,6 +236,9 @@ def report(name: str, out: dict[str, Any]) -> None:
           f"{out['chair_precision']:.3f} ({round(out['chair_precision'] * out['chairs_reported'])}"
           f"/{out['chairs_reported']}), recall {out['chair_recall']:.3f} "
           f"(of {out['chairs_required']}; {out['swivel_share']:.0%} swivel chairs)")
+    print(f"  {out['chairs_unseen']} more chairs in view the sensor barely saw (under "
+          f"--min-pixels of depth); with them required, recall "
+          f"{out['chair_recall_in_view']:.3f}")
     print(f"  missed chairs in seeds {out['missed_chair_seeds']}, false ones in "
           f"{out['false_chair_seeds']}")
     print("  chairs by kind: " + ", ".join(f"{k} {v['found']}/{v['required']}" for k, v in

@@ -12,9 +12,10 @@ from typing import Any
 
 import numpy as np
 from pydantic import Field, field_validator
+from scipy.spatial import cKDTree
 
 from cells.office.parts import PartParams, PartSet, extract_parts
-from cells.office.patterns import load_patterns, match_all
+from cells.office.patterns import Match, load_patterns, match_all
 from cells.office.structure import Structure, remove_structure
 from cells.segmentation.range_planes import (
     PlaneSegment,
@@ -245,12 +246,15 @@ class RecognizeFurniture(Cell):
         by_id = {q.id: q for q in parts.parts}
         cam = np.linalg.inv(parts.to_world)
         out: list[FurnitureObject] = []
+        patterns: dict[int, set[str]] = {}  # per object (id): the patterns it holds
         for m in sorted(matches, key=lambda m: -m.score):
             pts = np.concatenate([by_id[i].points for i in m.roles])
             centre, size, yaw = footprint_box(pts)
-            same = next((o for o in out if o.cls == m.name and np.linalg.norm(
-                o.center[:2] - centre[:2]) < self.params.merge_distance), None)
+            same = next((o for o in out if o.cls == m.name and (np.linalg.norm(
+                o.center[:2] - centre[:2]) < self.params.merge_distance or self._joined(
+                    m, patterns[id(o)], o, pts, by_id))), None)
             if same is not None:
+                patterns[id(same)].add(m.pattern)
                 same.parts.update(m.roles)
                 pts = np.concatenate([by_id[i].points for i in same.parts])
                 same.center, same.size, same.yaw = footprint_box(pts)
@@ -258,4 +262,17 @@ class RecognizeFurniture(Cell):
                 continue
             out.append(FurnitureObject(m.name, m.score, dict(m.roles), centre, size, yaw,
                                        cam[:3, :3] @ centre + cam[:3, 3]))
+            patterns[id(out[-1])] = {m.pattern}
         return {"objects": out}
+
+    def _joined(self, match: Match, held: set[str], obj: FurnitureObject,
+                points: np.ndarray, by_id: dict[int, Any]) -> bool:
+        """Whether ``match`` (its parts' points) is another view of ``obj``: one of the
+        two patterns joins the other's, and their parts touch."""
+        joins = set(self._patterns[match.pattern].joins)
+        if not (joins & held or any(match.pattern in self._patterns[p].joins
+                                    for p in held)):
+            return False
+        theirs = np.concatenate([by_id[i].points for i in obj.parts])
+        d, _ = cKDTree(theirs).query(points, distance_upper_bound=self.params.touch_distance)
+        return bool(np.isfinite(d).any())

@@ -74,6 +74,9 @@ class PatternSpec(pydantic.BaseModel):
                               "of these roles (default: any required role, else any).")
     touch: list[Relation] = Field(default_factory=list, description="[a, b], [a, b, "
                                   "distance] or a Relation mapping.")
+    joins: list[str] = Field(default_factory=list, description="Patterns whose match "
+                             "a match of this one joins when their parts touch: two "
+                             "views of one object (an armchair's rear and its front).")
 
     _touch = pydantic.field_validator("touch", mode="before")(
         classmethod(lambda cls, v: [_relation(t) for t in v] if isinstance(v, list) else v))
@@ -94,6 +97,15 @@ class PatternSpec(pydantic.BaseModel):
 class PatternFile(pydantic.BaseModel):
     model_config = ConfigDict(extra="forbid")
     patterns: dict[str, PatternSpec]
+
+    @pydantic.model_validator(mode="after")
+    def _joins(self) -> PatternFile:
+        for name, spec in self.patterns.items():
+            for other in spec.joins:
+                if other not in self.patterns:
+                    raise ValueError(f"pattern '{name}' joins unknown pattern '{other}'; "
+                                     f"patterns: {', '.join(self.patterns)}")
+        return self
 
 
 def load_patterns(path: str | Path | None = None) -> dict[str, PatternSpec]:

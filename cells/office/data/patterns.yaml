@@ -100,6 +100,31 @@ patterns:
       - [front, arm, 0.5]
       - [seat, arm, 0.4]
       - [back, seat, 0.6]
+  armchair_rear:
+    doc: an upholstered armchair seen from behind - one panel (its back and arms flush)
+      raised 0.065-0.2 m on short feet, up to 0.68-1.0 m, with the feet below it
+    reports: chair
+    joins: [armchair]  # its rear and its front, seen at a corner: one armchair
+    threshold: 0.6
+    parts:
+      rear:
+        weight: 0.4
+        required: true
+        where: {kind: [vertical_plane], bottom: [0.065, 0.2], top: [0.68, 1.0],
+                length: [0.5, 0.95]}
+      foot:
+        weight: 0.15
+        count: 2
+        where: {kind: [vertical_stick, blob], bottom: [-0.03, 0.06], top: [0.05, 0.15],
+                length: [0.0, 0.12]}
+      arm:
+        weight: 0.1
+        count: 2
+        where: {kind: [horizontal_strip, horizontal_plane, blob, vertical_stick],
+                bottom: [0.4, 0.7], top: [0.55, 0.75], length: [0.0, 0.9]}
+    touch:
+      - [rear, foot, 0.15]
+      - [rear, arm, 0.3]
   stool:
     doc: a small round seat (at most 0.38 m across) at 0.42-0.68 m on three or four
       legs, with no back

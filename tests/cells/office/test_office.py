@@ -174,6 +174,42 @@ def test_bad_pattern_files_are_named(tmp_path):
         RecognizeFurniture(patterns=str(tmp_path / "missing.yaml"))
 
 
+
+def _panel(pid, bottom, top, x0, x1, y0, y1):
+    """A vertical panel part from (x0, y0) to (x1, y1), ``bottom`` to ``top`` metres."""
+    t, z = np.meshgrid(np.linspace(0, 1, 15), np.linspace(bottom, top, 15))
+    pts = np.column_stack([x0 + (x1 - x0) * t.ravel(), y0 + (y1 - y0) * t.ravel(), z.ravel()])
+    return FurniturePart(pid, "vertical_plane", np.arange(len(pts)), pts.mean(axis=0),
+                         float(np.hypot(x1 - x0, y1 - y0)), 0.01, bottom, top, "plane",
+                         1.0, pts)
+
+
+def test_an_armchair_seen_at_a_corner_is_one_chair_and_two_apart_are_two():
+    def armchair_at(x, first):
+        rear = _panel(first, 0.1, 0.82, x + 0.35, x + 0.35, 0.0, 0.7)  # its side
+        front = _panel(first + 1, 0.1, 0.62, x - 0.35, x + 0.35, 0.0, 0.0)
+        back = _panel(first + 2, 0.5, 0.85, x - 0.25, x + 0.25, 0.5, 0.5)
+        back.kind = "blob"
+        foot = _part(first + 3, "blob", 0.0, 0.1, 0.05, (x + 0.33, 0.05))
+        return [rear, front, back, foot]
+
+    cell = RecognizeFurniture()
+    from cells.office.parts import PartSet
+    one = cell.process(PartSet(armchair_at(0.0, 0), np.zeros(2, np.int32), np.eye(4)))
+    chairs = [o for o in one["objects"] if o.cls == "chair"]
+    assert len(chairs) == 1 and {"rear", "front"} <= set(chairs[0].parts.values())
+    two = cell.process(PartSet(armchair_at(0.0, 0) + armchair_at(1.5, 10),
+                               np.zeros(2, np.int32), np.eye(4)))
+    assert [o.cls for o in two["objects"]] == ["chair", "chair"]
+
+
+def test_a_pattern_joining_an_unknown_one_is_named(tmp_path):
+    bad = tmp_path / "joins.yaml"
+    bad.write_text("patterns:\n  t:\n    joins: [sofa]\n    parts:\n"
+                   "      top: {weight: 1}\n")
+    with pytest.raises(ValueError, match=r"joins\.yaml.*joins unknown pattern 'sofa'"):
+        RecognizeFurniture(patterns=str(bad))
+
 def test_a_shelf_is_boards_between_sides():
     def board(pid, z, xy=(0.0, 0.0)):
         p = _part(pid, "horizontal_strip", z - 0.01, z + 0.01, 0.8, xy)
