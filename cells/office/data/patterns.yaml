@@ -26,7 +26,7 @@ patterns:
     parts:
       seat:
         weight: 0.3
-        where: {top: [0.36, 0.58], height: [0.0, 0.12], length: [0.2, 0.7]}
+        where: {top: [0.36, 0.58], height: [0.0, 0.12], length: [0.15, 0.7]}
       back:
         weight: 0.3
         where: {bottom: [0.34, 0.62], top: [0.65, 1.15], height: [0.2, 0.7],
