@@ -5,7 +5,7 @@ Part segmentation (cut at concave creases) splits an object wherever its surface
 inwards. A part B joins a neighbouring part A (touching in the image within ``gap``
 pixels) when B lies within A's height range above the support plane (± ``tolerance``)
 and either most of B's footprint on the plane falls inside A's footprint (an inside, a
-lid, a bowl's inner wall; a round A's footprint is its fitted circle) or B is small next
+lid, a bowl's inner wall; a round A's footprint is its fitted circle, or its rim's) or B is small next
 to A's object (a handle, under ``small_share`` of its points) — and in both cases B touches A
 in space: at least ``min_contact`` of B's points lie within ``contact`` of A's (a handle
 grows out of its mug; a small object beside a big one only meets it in the image).
@@ -53,14 +53,19 @@ def _adjacent_pairs(objects: np.ndarray, gap: int) -> set[tuple[int, int]]:
 def _inside_footprint(a: np.ndarray, b: np.ndarray, plane: Plane, tol: float) -> float:
     """Share of b's points whose foot on the plane lies inside a's footprint: the circle
     fitted to a's foot points (Kåsa 1976) when a is round — the visible front of a mug
-    gives its whole circle — else the convex hull of a's feet. A b whose feet centre
+    gives its whole circle — or to its rim's (its top fifth: a bowl's flank is a cone,
+    its rim a circle), else the convex hull of a's feet. A b whose feet centre
     outside a round a's circle stands beside it (a box against a can): none is inside."""
     basis = plane_basis(plane.normal.astype(np.float64))
     ua, ub = a @ basis.T, b @ basis.T
-    circle = fit_circle(ua)
-    if circle is not None:
+    h = plane.height(a)
+    rim = h >= np.quantile(h, 0.8)  # a bowl's flank is a cone: its rim is the circle
+    for feet in (ua, ua[rim]):
+        circle = fit_circle(feet) if len(feet) >= 8 else None
+        if circle is None:
+            continue
         centre, r = circle
-        on_circle = np.abs(np.linalg.norm(ua - centre, axis=1) - r) < max(tol, 0.1 * r)
+        on_circle = np.abs(np.linalg.norm(feet - centre, axis=1) - r) < max(tol, 0.1 * r)
         if on_circle.mean() > 0.7 and r < 0.3:
             if np.linalg.norm(ub.mean(axis=0) - centre) >= r:  # beside it, not within
                 return 0.0

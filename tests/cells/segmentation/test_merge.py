@@ -69,3 +69,16 @@ def test_a_mugs_inside_is_within_its_circle_a_box_against_it_is_not():
     box = np.column_stack([x.ravel(), np.full(x.size, -0.01), z2.ravel()])
     assert _inside_footprint(front, inside, plane, 0.01) > 0.9
     assert _inside_footprint(front, box, plane, 0.01) == 0.0
+
+
+def test_a_bowls_inner_wall_is_within_the_circle_of_its_rim():
+    from cells.segmentation.merge import _inside_footprint
+    plane = Plane(np.array([0.0, 0.0, 1.0]), 0.0, np.zeros((1, 1), bool), np.zeros((0, 3)))
+    ang, z = np.meshgrid(np.linspace(-2.4, -0.7, 30), np.linspace(0, 0.06, 12))
+    radius = 0.045 + 0.05 * z / 0.06  # a bowl's flank: 4.5 cm at its foot, 9.5 at its rim
+    front = np.column_stack([(radius * np.cos(ang)).ravel(), (radius * np.sin(ang)).ravel(),
+                             z.ravel()])  # no one circle fits all of it
+    inside = front * [-0.9, -0.9, 1]  # the inner back wall, across the axis
+    assert _inside_footprint(front, inside, plane, 0.01) > 0.9
+    beside = front + [0.2, 0.0, 0.0]  # another bowl, next to it
+    assert _inside_footprint(front, beside, plane, 0.01) < 0.1
