@@ -120,8 +120,11 @@ def load_patterns(path: str | Path | None = None) -> dict[str, PatternSpec]:
     except yaml.YAMLError as err:
         raise ValueError(f"{path}: not valid YAML ({err})") from None
     except pydantic.ValidationError as err:
-        lines = [f"{path}: {'.'.join(str(x) for x in e['loc'])}: "
-                 f"{e['msg'].removeprefix('Value error, ')}" for e in err.errors()]
+        lines = []
+        for e in err.errors():  # a check of the whole file has no place (loc) to name
+            where = ".".join(str(x) for x in e["loc"])
+            lines.append(f"{path}: {where + ': ' if where else ''}"
+                         f"{e['msg'].removeprefix('Value error, ')}")
         raise ValueError("\n".join(lines)) from None
 
 

@@ -207,7 +207,8 @@ def test_a_pattern_joining_an_unknown_one_is_named(tmp_path):
     bad = tmp_path / "joins.yaml"
     bad.write_text("patterns:\n  t:\n    joins: [sofa]\n    parts:\n"
                    "      top: {weight: 1}\n")
-    with pytest.raises(ValueError, match=r"joins\.yaml.*joins unknown pattern 'sofa'"):
+    with pytest.raises(ValueError,
+                       match=r"joins\.yaml: pattern .t. joins unknown pattern .sofa."):
         RecognizeFurniture(patterns=str(bad))
 
 def test_a_shelf_is_boards_between_sides():
