@@ -274,5 +274,6 @@ class RecognizeFurniture(Cell):
                                     for p in held)):
             return False
         theirs = np.concatenate([by_id[i].points for i in obj.parts])
-        d, _ = cKDTree(theirs).query(points, distance_upper_bound=self.params.touch_distance)
+        reach = self.params.touch_distance
+        d, _ = cKDTree(theirs).query(points, distance_upper_bound=reach)
         return bool(np.isfinite(d).any())

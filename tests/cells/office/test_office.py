@@ -178,7 +178,8 @@ def test_bad_pattern_files_are_named(tmp_path):
 def _panel(pid, bottom, top, x0, x1, y0, y1):
     """A vertical panel part from (x0, y0) to (x1, y1), ``bottom`` to ``top`` metres."""
     t, z = np.meshgrid(np.linspace(0, 1, 15), np.linspace(bottom, top, 15))
-    pts = np.column_stack([x0 + (x1 - x0) * t.ravel(), y0 + (y1 - y0) * t.ravel(), z.ravel()])
+    pts = np.column_stack([x0 + (x1 - x0) * t.ravel(), y0 + (y1 - y0) * t.ravel(),
+                           z.ravel()])
     return FurniturePart(pid, "vertical_plane", np.arange(len(pts)), pts.mean(axis=0),
                          float(np.hypot(x1 - x0, y1 - y0)), 0.01, bottom, top, "plane",
                          1.0, pts)
