@@ -7,7 +7,8 @@ graph has a vertex per part and an edge between parts closer than ``touch_distan
 (minimum point distance, KD-tree). A match is a subgraph monomorphism from a pattern graph
 — some instances of each role — into the part graph (networkx ``GraphMatcher``); partial
 matches are tried from the highest score down, so a partly seen object still gets the
-share of its pattern's weight that was seen: score = matched weight / total weight.
+share of its pattern's weight that was seen: score = matched weight / total weight; of
+equal scores, the match of more parts wins.
 """
 
 from __future__ import annotations
@@ -238,15 +239,20 @@ def _edge_ok(g_edge: dict[str, Any], p_edge: dict[str, Any]) -> bool:
 
 def best_match(graph: nx.Graph, patterns: dict[str, PatternSpec], touch_distance: float
                ) -> Match | None:
-    """The highest-scoring match of any pattern in ``graph`` (ties: pattern order)."""
+    """The highest-scoring match of any pattern in ``graph``; of equal scores, the one
+    that explains more parts (an armchair's front and two arms, not a table of one of
+    its arms), then pattern order."""
     best: Match | None = None
     for name, spec in patterns.items():
         # Which roles each part could play prunes the search before networkx runs.
         able = {r: {n for n, a in graph.nodes(data=True) if fits(a, s.where)}
                 for r, s in spec.parts.items()}
         for score, counts in _combinations(spec):
-            if best is not None and score <= best.score:
+            if best is not None and score < best.score - 1e-9:
                 break
+            if best is not None and (score <= best.score + 1e-9
+                                     and sum(counts.values()) <= len(best.roles)):
+                continue
             if any(len(able[r]) < n for r, n in counts.items()):
                 continue
             pattern = _pattern_graph(spec, counts, touch_distance)

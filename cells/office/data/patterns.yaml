@@ -98,7 +98,7 @@ patterns:
       - [back, front, 0.6]
       - [seat, front, 0.3]
       - [back, arm, 0.6]
-      - [front, arm, 0.5]
+      - [front, arm, 0.65]
       - [seat, arm, 0.4]
       - [back, seat, 0.6]
   armchair_rear:

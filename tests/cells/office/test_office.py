@@ -204,6 +204,19 @@ def test_an_armchair_seen_at_a_corner_is_one_chair_and_two_apart_are_two():
     assert [o.cls for o in two["objects"]] == ["chair", "chair"]
 
 
+
+def test_of_equal_scores_the_match_explaining_more_parts_wins():
+    side = _panel(0, 0.1, 0.59, 0.0, 0.0, 0.0, 0.6)  # an armchair's side, seen alone
+    arms = []
+    for pid, x in ((1, 0.0), (2, 0.55)):  # the two arms' tops, 0.6 m above the floor
+        arm = _panel(pid, 0.6, 0.61, x, x, 0.0, 0.5)
+        arm.kind, arm.width = "horizontal_plane", 0.12
+        arms.append(arm)
+    matches = match_all([side, *arms], load_patterns(), 0.06)
+    # an arm's top alone would be a table's top (0.5); the armchair holds all three (0.5)
+    assert [(m.pattern, m.score, sorted(m.roles)) for m in matches] == [
+        ("armchair", 0.5, [0, 1, 2])]
+
 def test_a_pattern_joining_an_unknown_one_is_named(tmp_path):
     bad = tmp_path / "joins.yaml"
     bad.write_text("patterns:\n  t:\n    joins: [sofa]\n    parts:\n"
