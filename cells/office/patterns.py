@@ -8,7 +8,8 @@ graph has a vertex per part and an edge between parts closer than ``touch_distan
 — some instances of each role — into the part graph (networkx ``GraphMatcher``); partial
 matches are tried from the highest score down, so a partly seen object still gets the
 share of its pattern's weight that was seen: score = matched weight / total weight; of
-equal scores, the match of more parts wins.
+equal scores, the match of more parts wins. ``without`` refuses a match beside a part it
+cannot have (a stool's seat beside a back).
 """
 
 from __future__ import annotations
@@ -61,6 +62,16 @@ def _relation(value: Any) -> Any:
     return value
 
 
+class Exclusion(pydantic.BaseModel):
+    """A match is refused when a part outside it, within ``distance`` of its ``near``
+    part, meets ``where``: what the object does not have (a stool has no back)."""
+
+    model_config = ConfigDict(extra="forbid")
+    near: str
+    where: dict[str, Range | list[str]]
+    distance: float = Field(0.15, gt=0, description="Metres.")
+
+
 class PatternSpec(pydantic.BaseModel):
     """An object class as parts and which of them touch."""
 
@@ -75,6 +86,8 @@ class PatternSpec(pydantic.BaseModel):
                               "of these roles (default: any required role, else any).")
     touch: list[Relation] = Field(default_factory=list, description="[a, b], [a, b, "
                                   "distance] or a Relation mapping.")
+    without: list[Exclusion] = Field(default_factory=list, description="Parts the "
+                                     "object cannot have beside it.")
     joins: list[str] = Field(default_factory=list, description="Patterns whose match "
                              "a match of this one joins when their parts touch: two "
                              "views of one object (an armchair's rear and its front).")
@@ -85,7 +98,8 @@ class PatternSpec(pydantic.BaseModel):
     @pydantic.model_validator(mode="after")
     def _roles(self) -> PatternSpec:
         known = set(self.parts)
-        for name in [*self.anchor, *(r for rel in self.touch for r in rel.between)]:
+        for name in [*self.anchor, *(r for rel in self.touch for r in rel.between),
+                     *(e.near for e in self.without)]:
             if name not in known:
                 raise ValueError(f"unknown role '{name}'; roles: {', '.join(sorted(known))}")
         return self
@@ -215,6 +229,21 @@ def _aligned(graph: nx.Graph, pattern: nx.Graph, mapping: dict[Any, Any]) -> boo
     return True
 
 
+def _excluded(graph: nx.Graph, spec: PatternSpec, mapping: dict[Any, Any]) -> bool:
+    """Whether a part outside the match (part → pattern node) meets one of the
+    pattern's exclusions beside the part of its role."""
+    for rule in spec.without:
+        for part, (role, _) in mapping.items():
+            if role != rule.near:
+                continue
+            for other in graph.neighbors(part):
+                if (other not in mapping
+                        and graph.edges[part, other]["distance"] <= rule.distance
+                        and fits(graph.nodes[other], rule.where)):
+                    return True
+    return False
+
+
 def _combinations(spec: PatternSpec) -> list[tuple[float, dict[str, int]]]:
     """Instance counts per role, highest score first (ties: fewer parts first)."""
     roles = list(spec.parts)
@@ -259,7 +288,8 @@ def best_match(graph: nx.Graph, patterns: dict[str, PatternSpec], touch_distance
             matcher = GraphMatcher(graph, pattern, node_match=lambda g, p, _s=spec: fits(
                 g, _s.parts[p["role"]].where), edge_match=_edge_ok)
             found = next((m for m in matcher.subgraph_monomorphisms_iter()
-                          if _aligned(graph, pattern, m)), None)
+                          if _aligned(graph, pattern, m)
+                          and not _excluded(graph, spec, m)), None)
             if found is not None:
                 best = Match(spec.reports or name, score,
                              {part: role[0] for part, role in found.items()}, name)

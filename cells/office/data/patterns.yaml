@@ -131,6 +131,9 @@ patterns:
       legs, with no back
     reports: stool
     threshold: 0.5
+    without:  # a part rising from below the seat past 0.8 m beside it: a back, a chair
+      - {near: seat, distance: 0.15, where: {bottom: [0.0, 0.75], top: [0.8, 1.3],
+                                             height: [0.2, 1.3]}}
     parts:
       seat:
         weight: 0.4
@@ -148,6 +151,9 @@ patterns:
     doc: a small round seat at 0.42-0.68 m on a column over a disc on the floor
     reports: stool
     threshold: 0.5
+    without:  # a part rising from below the seat past 0.8 m beside it: a back, a chair
+      - {near: seat, distance: 0.15, where: {bottom: [0.0, 0.75], top: [0.8, 1.3],
+                                             height: [0.2, 1.3]}}
     parts:
       seat:
         weight: 0.4

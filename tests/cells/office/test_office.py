@@ -217,12 +217,29 @@ def test_of_equal_scores_the_match_explaining_more_parts_wins():
     assert [(m.pattern, m.score, sorted(m.roles)) for m in matches] == [
         ("armchair", 0.5, [0, 1, 2])]
 
+
+def test_a_seat_on_legs_is_a_stool_unless_a_back_rises_beside_it():
+    seat = _part(0, "horizontal_plane", 0.44, 0.48, 0.36, (0.0, 0.0), width=0.34)
+    seat.points = np.column_stack([np.linspace(-0.18, 0.18, 20), np.zeros(20),
+                                   np.full(20, 0.46)])
+    legs = [_part(i, "vertical_stick", 0.0, 0.44, 0.04, (x, 0.0))
+            for i, x in ((1, -0.16), (2, 0.16))]
+    alone = match_all([seat, *legs], load_patterns(), 0.06)
+    assert [m.name for m in alone] == ["stool"]
+    post = _part(3, "vertical_stick", 0.02, 0.9, 0.04, (0.2, 0.0))  # a rear leg run on
+    with_back = match_all([seat, *legs, post], load_patterns(), 0.06)
+    assert [m.name for m in with_back] == ["chair"]
+
 def test_a_pattern_joining_an_unknown_one_is_named(tmp_path):
     bad = tmp_path / "joins.yaml"
     bad.write_text("patterns:\n  t:\n    joins: [sofa]\n    parts:\n"
                    "      top: {weight: 1}\n")
     with pytest.raises(ValueError,
                        match=r"joins\.yaml: pattern .t. joins unknown pattern .sofa."):
+        RecognizeFurniture(patterns=str(bad))
+    bad.write_text("patterns:\n  t:\n    without: [{near: back, where: {top: [1, 2]}}]\n"
+                   "    parts:\n      top: {weight: 1}\n")
+    with pytest.raises(ValueError, match=r"unknown role 'back'"):
         RecognizeFurniture(patterns=str(bad))
 
 def test_a_shelf_is_boards_between_sides():
