@@ -72,8 +72,8 @@ patterns:
   armchair:
     doc: an upholstered armchair - a block raised on short feet (its front face starts
       0.07-0.2 m above the floor, flush with the arms' on some), arms at 0.52-0.75 m and
-      a thick back to 0.68-1.0 m (an arm may be its top strip; the back seen over an arm
-      may be 0.1 m high)
+      a thick back to 0.74-1.0 m, above a desk's drawer cabinet (an arm may be its top
+      strip; the back seen over an arm may be 0.1 m high)
     reports: chair
     threshold: 0.5
     parts:
@@ -91,7 +91,7 @@ patterns:
                 bottom: [0.065, 0.7], top: [0.52, 0.7], length: [0.1, 0.9]}
       back:
         weight: 0.3
-        where: {kind: [vertical_plane, blob], bottom: [0.065, 0.7], top: [0.68, 1.0],
+        where: {kind: [vertical_plane, blob], bottom: [0.065, 0.7], top: [0.74, 1.0],
                 height: [0.1, 0.95], length: [0.1, 0.9]}
     anchor: [back, front, seat]
     touch:
