@@ -1,9 +1,10 @@
 """Table and chair recognition of graphs/office_objects.yaml on simulated office scenes.
 
 Two ranges side by side: ``narrow``, the ``office`` family from seed 7000 (a TurtleBot-height
-camera; the patterns and params were chosen on it), and ``wide``, the ``office_wide`` family
-from seed 9000 (other camera heights, pitches and rolls, dark and shiny surfaces, clutter;
-no choice was made on it). Both hold every furniture kind of :mod:`cells.sim.office`.
+camera; the patterns and params were chosen on it, on ``office`` from 7100 and on
+``office_wide`` from 6000, 7000, 7500, 8000 and 8500), and ``wide``, the ``office_wide``
+family from seed 9000 (other camera heights, pitches and rolls, dark and shiny surfaces,
+clutter; no choice was made on it). Both hold every furniture kind of :mod:`cells.sim.office`.
 
 Protocol (the original study's 27 scenes, now with ground truth), per range: scenes are
 taken in seed order; the first 12 in which a table shows at
