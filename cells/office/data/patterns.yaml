@@ -19,6 +19,23 @@ patterns:
     touch:
       # far legs stand under the unseen part of the top; every leg ends at its underside
       - {between: [top, leg], distance: 0.8, align: [top, bottom, 0.08]}
+  table_part_seen:
+    doc: a table whose top is seen only in part (a round top from low down, far away,
+      cut by the image's edge) - a shorter top, with a leg or pedestal under it
+    reports: table
+    threshold: 0.6
+    parts:
+      top:
+        weight: 0.5
+        required: true
+        where: {top: [0.62, 0.95], height: [0.0, 0.06], length: [0.3, 0.5]}
+      leg:
+        weight: 0.125
+        count: 4
+        where: {kind: [vertical_stick], bottom: [-0.05, 0.15], top: [0.55, 0.95],
+                length: [0.0, 0.15]}
+    touch:
+      - {between: [top, leg], distance: 0.8, align: [top, bottom, 0.08]}
   chair:
     doc: a seat at 0.38–0.56 m with a back above it and legs below (rear legs may run on
       up into the back)

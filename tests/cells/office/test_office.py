@@ -149,6 +149,17 @@ def test_a_leg_must_end_under_the_top():
     assert matches[0].roles == {0: "top"}
 
 
+
+def test_a_top_seen_in_part_is_a_table_only_over_a_leg():
+    top = _part(0, "horizontal_strip", 0.71, 0.74, 0.4, (0, 0))  # 0.4 m of a round top
+    top.points = np.column_stack([np.linspace(-0.2, 0.2, 20), np.zeros(20),
+                                  np.full(20, 0.73)])
+    pedestal = _part(1, "vertical_stick", 0.02, 0.70, 0.08, (0.0, 0.05))
+    assert match_all([top], load_patterns(), 0.06) == []
+    matches = match_all([top, pedestal], load_patterns(), 0.06)
+    assert [(m.name, m.pattern, sorted(m.roles)) for m in matches] == [
+        ("table", "table_part_seen", [0, 1])]
+
 def test_own_patterns_from_yaml(tmp_path):
     path = tmp_path / "stool.yaml"
     path.write_text("patterns:\n  stool:\n    threshold: 0.5\n    parts:\n"
