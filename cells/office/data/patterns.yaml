@@ -40,6 +40,9 @@ patterns:
     doc: a seat at 0.38–0.56 m with a back above it and legs below (rear legs may run on
       up into the back)
     threshold: 0.5
+    without:  # a solid panel from the floor up to its seat: a box or a cabinet, not legs
+      - {near: seat, distance: 0.1, where: {kind: [vertical_plane], bottom: [-0.05, 0.06],
+                                            top: [0.3, 0.62], length: [0.25, 3.0]}}
     parts:
       seat:
         weight: 0.3
@@ -63,6 +66,9 @@ patterns:
       near the floor (the seat seen edge-on may be missed; the column and base carry it)
     reports: chair
     threshold: 0.55
+    without:  # a solid panel from the floor up to its seat: a box or a cabinet, not legs
+      - {near: seat, distance: 0.1, where: {kind: [vertical_plane], bottom: [-0.05, 0.06],
+                                            top: [0.3, 0.62], length: [0.25, 3.0]}}
     parts:
       seat:
         weight: 0.3
@@ -93,6 +99,9 @@ patterns:
       strip; the back seen over an arm may be 0.1 m high)
     reports: chair
     threshold: 0.5
+    without:  # a solid panel from the floor up to its seat: a box or a cabinet, not feet
+      - {near: seat, distance: 0.1, where: {kind: [vertical_plane], bottom: [-0.05, 0.05],
+                                            top: [0.3, 0.62], length: [0.25, 3.0]}}
     parts:
       seat:
         weight: 0.2

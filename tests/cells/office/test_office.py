@@ -241,6 +241,20 @@ def test_a_seat_on_legs_is_a_stool_unless_a_back_rises_beside_it():
     with_back = match_all([seat, *legs, post], load_patterns(), 0.06)
     assert [m.name for m in with_back] == ["chair"]
 
+
+def test_a_box_before_a_desk_is_not_a_chair_though_its_top_is_a_seat_before_a_back():
+    seat = _part(0, "horizontal_plane", 0.42, 0.46, 0.4, (0.0, 0.0), width=0.35)
+    seat.points = np.column_stack([np.linspace(-0.2, 0.2, 20), np.zeros(20),
+                                   np.full(20, 0.45)])
+    back = _panel(1, 0.48, 0.9, -0.2, 0.2, 0.2, 0.2)
+    legs = [_part(i, "vertical_stick", 0.0, 0.42, 0.04, (x, -0.15))
+            for i, x in ((2, -0.18), (3, 0.18))]
+    assert [m.name for m in match_all([seat, back, *legs], load_patterns(), 0.06)] == [
+        "chair"]
+    front = _panel(4, 0.02, 0.44, -0.2, 0.2, -0.02, -0.02)  # a box's face, floor to top
+    assert "chair" not in [m.name for m in match_all([seat, back, front], load_patterns(),
+                                                     0.06)]
+
 def test_a_pattern_joining_an_unknown_one_is_named(tmp_path):
     bad = tmp_path / "joins.yaml"
     bad.write_text("patterns:\n  t:\n    joins: [sofa]\n    parts:\n"
