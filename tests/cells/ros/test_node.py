@@ -3,6 +3,7 @@ in rmw_zenoh's layout, attachments numbered from 1 with the publisher's GID, tok
 when it closes."""
 
 import time
+from contextlib import contextmanager
 
 import pytest
 
@@ -17,6 +18,21 @@ def _tokens(session, domain=0):
         if reply.ok is not None:
             out.append(wire.parse_token(str(reply.ok.key_expr)))
     return out
+
+
+@contextmanager
+def _chatter(camera_settings, endpoint):
+    """A node publishing std_msgs/String on /chatter and a listener subscribed to it (a
+    buffer of 10): (node, subscription, publisher); both nodes released after."""
+    node = acquire(camera_settings)
+    listener = acquire(NodeSettings("listener", "/", 0, (endpoint,), ()))
+    try:
+        sub = Subscription(listener, "/chatter", "std_msgs/msg/String", wire.RESULT_QOS, 10)
+        pub = Publisher(node, "/chatter", "std_msgs/msg/String", wire.RESULT_QOS)
+        yield node, sub, pub
+    finally:
+        release(listener)
+        release(node)
 
 
 def test_a_ros2_system_lists_the_node_and_its_topics(camera_settings, endpoint):
@@ -46,11 +62,7 @@ def test_a_ros2_system_lists_the_node_and_its_topics(camera_settings, endpoint):
 
 
 def test_samples_carry_rmw_zenoh_attachments(camera_settings, endpoint):
-    node = acquire(camera_settings)
-    listener = acquire(NodeSettings("listener", "/", 0, (endpoint,), ()))
-    try:
-        sub = Subscription(listener, "/chatter", "std_msgs/msg/String", wire.RESULT_QOS, 10)
-        pub = Publisher(node, "/chatter", "std_msgs/msg/String", wire.RESULT_QOS)
+    with _chatter(camera_settings, endpoint) as (_, sub, pub):
         assert pub.key == ("0/chatter/std_msgs::msg::dds_::String_/"
                            + messages.type_hash("std_msgs/msg/String"))
         assert pub.wait_for_subscribers()
@@ -58,9 +70,6 @@ def test_samples_carry_rmw_zenoh_attachments(camera_settings, endpoint):
         for i in range(3):
             pub.publish(messages.new("std_msgs/msg/String", data=f"hello {i}"))
         got = [sub.buffer.get(2.0) for _ in range(3)]
-    finally:
-        release(listener)
-        release(node)
     assert [g.attachment.sequence for g in got] == [1, 2, 3]
     assert all(g.attachment.gid == wire.gid(pub.token) for g in got)
     assert all(before <= g.attachment.stamp_ns <= time.time_ns() for g in got)
@@ -115,11 +124,7 @@ def test_through_zenoh_bridge_ros2dds_keys_are_topic_names(camera_settings, endp
 
 
 def test_gaps_in_a_publisher_s_sequence_are_counted_as_lost(camera_settings, endpoint):
-    node = acquire(camera_settings)
-    listener = acquire(NodeSettings("listener", "/", 0, (endpoint,), ()))
-    try:
-        sub = Subscription(listener, "/chatter", "std_msgs/msg/String", wire.RESULT_QOS, 10)
-        pub = Publisher(node, "/chatter", "std_msgs/msg/String", wire.RESULT_QOS)
+    with _chatter(camera_settings, endpoint) as (node, sub, pub):
         assert pub.wait_for_subscribers()
         payload = messages.serialize(messages.new("std_msgs/msg/String", data="x"),
                                      "std_msgs/msg/String")
@@ -137,7 +142,4 @@ def test_gaps_in_a_publisher_s_sequence_are_counted_as_lost(camera_settings, end
         deadline = time.monotonic() + 5
         while sub.buffer.received < before + 5 and time.monotonic() < deadline:
             time.sleep(0.01)
-    finally:
-        release(listener)
-        release(node)
     assert sub.buffer.received == before + 5 and sub.lost == 2
