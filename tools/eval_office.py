@@ -141,11 +141,11 @@ def chair_counts(objects: list[Any], truth: Any, min_pixels: int, reach: float,
     chairs = [(so, ot) for so, ot in zip(scene_objs, truth.objects)
               if ot.category == "chair"]
     camera = truth.scene["camera"]
-    in_view_ = {i for i, (_, ot) in enumerate(chairs)
+    in_frame = {i for i, (_, ot) in enumerate(chairs)
                 if required_chair(ot, camera, min_pixels)}
-    required = {i for i in in_view_
+    required = {i for i in in_frame
                 if np.count_nonzero(truth.labels == chairs[i][1].label) >= min_pixels}
-    unseen = in_view_ - required
+    unseen = in_frame - required
     taken: set[int] = set()
     reported = correct = 0
     for det in sorted((o for o in objects if o.cls == "chair"), key=lambda o: -o.score):
