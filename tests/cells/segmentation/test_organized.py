@@ -13,17 +13,29 @@ def _points(z: np.ndarray, f: float = 290.0) -> np.ndarray:
     return np.stack([u * z / f, v * z / f, z], axis=-1).astype(np.float32)
 
 
-def test_the_separating_step_grows_with_depth_squared():
+def test_the_separating_step_grows_with_depth_squared_beyond_its_reference_only():
     z = np.array([[0.5, 1.0, np.nan, 2.0]], np.float32)
     jump = depth_jump_map(z, 0.01, 1.0)
-    assert np.allclose(jump, [[0.005, 0.01, 0.01, 0.02]])  # NaN: as at the reference
+    assert np.allclose(jump, [[0.01, 0.01, 0.01, 0.02]])  # NaN: as at the reference
     assert depth_jump_map(z, 0.01, 0.0) == 0.01
-    assert np.allclose(depth_jump_map(z, 0.01, 1.0, most=0.015), [[0.005, 0.01, 0.01, 0.015]])
+    assert np.allclose(depth_jump_map(z, 0.01, 1.0, most=0.015), [[0.01, 0.01, 0.01, 0.015]])
     # a 1.5 cm step at 1.2 m: a break for 1 % of the depth, not for the Kinect-like map
     z = np.full((6, 8), 1.2, np.float32)
     z[:, 4:] += 0.015
     assert depth_breaks(_points(z), 0.01)[:, 3:5].all()
     assert not depth_breaks(_points(z), depth_jump_map(z, 0.01, 0.75)).any()
+
+
+def test_a_near_surface_is_not_cut_into_specks_by_the_sensors_noise_floor():
+    # a wall at 0.55 m with the Kinect's noise there (1.25 mm, Nguyen 2012) × 1.3, as
+    # the wide simulator draws: the tabletop graph's map (1 % at 0.75 m) keeps it whole
+    rng = np.random.default_rng(3)
+    z = (0.55 + rng.normal(0, 0.0016, (60, 80))).astype(np.float32)
+    breaks = depth_breaks(_points(z), depth_jump_map(z, 0.01, 0.75), slope_ratio=3.0)
+    assert breaks.mean() < 0.05
+    labels = label_segments(np.ones(z.shape, bool), breaks, _points(z), min_size=60,
+                            regrow=4, jump=depth_jump_map(z, 0.01, 0.75))
+    assert (labels == 1).mean() > 0.99
 
 
 def test_a_cut_away_face_attached_along_its_border_rejoins_its_segment():
