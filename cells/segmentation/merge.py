@@ -32,6 +32,7 @@ from graphkit import Cell, Input, Output, Params
 
 
 RANGE_QUANTILES = (0.02, 0.98)  # a part's height range: of its points' heights
+ARC_CHORD = 1.4  # a round footprint's arc spans this × its radius (≥ 90°) or is no circle
 
 
 def _adjacent_pairs(objects: np.ndarray, gap: int) -> set[tuple[int, int]]:
@@ -54,8 +55,11 @@ def _inside_footprint(a: np.ndarray, b: np.ndarray, plane: Plane, tol: float) ->
     """Share of b's points whose foot on the plane lies inside a's footprint: the circle
     fitted to a's foot points (Kåsa 1976) when a is round — the visible front of a mug
     gives its whole circle — or to its rim's (its top fifth: a bowl's flank is a cone,
-    its rim a circle), else the convex hull of a's feet. A b whose feet centre
-    outside a round a's circle stands beside it (a box against a can): none is inside."""
+    its rim a circle), else the convex hull of a's feet. A circle counts only when a's
+    feet span ``ARC_CHORD`` × its radius: a round object shows at least a quarter of
+    its round, and a short arc (a face bent by noise) fits any large circle. A b whose
+    feet centre outside a round a's circle stands beside it (a box against a can): none
+    is inside."""
     basis = plane_basis(plane.normal.astype(np.float64))
     ua, ub = a @ basis.T, b @ basis.T
     h = plane.height(a)
@@ -66,7 +70,10 @@ def _inside_footprint(a: np.ndarray, b: np.ndarray, plane: Plane, tol: float) ->
             continue
         centre, r = circle
         on_circle = np.abs(np.linalg.norm(feet - centre, axis=1) - r) < max(tol, 0.1 * r)
-        if on_circle.mean() > 0.7 and r < 0.3:
+        centred = feet - feet.mean(axis=0)
+        axis = np.linalg.svd(centred, full_matrices=False)[2][0]
+        chord = float(np.ptp(centred @ axis))  # a short arc fits any large circle
+        if on_circle.mean() > 0.7 and r < 0.3 and chord >= ARC_CHORD * r:
             if np.linalg.norm(ub.mean(axis=0) - centre) >= r:  # beside it, not within
                 return 0.0
             return float((np.linalg.norm(ub - centre, axis=1) < r + tol).mean())

@@ -82,3 +82,18 @@ def test_a_bowls_inner_wall_is_within_the_circle_of_its_rim():
     assert _inside_footprint(front, inside, plane, 0.01) > 0.9
     beside = front + [0.2, 0.0, 0.0]  # another bowl, next to it
     assert _inside_footprint(front, beside, plane, 0.01) < 0.1
+
+
+def test_a_short_arc_is_no_circle_its_neighbour_behind_it_is_not_inside():
+    from cells.segmentation.merge import _inside_footprint
+    plane = Plane(np.array([0.0, 0.0, 1.0]), 0.0, np.zeros((1, 1), bool), np.zeros((0, 3)))
+    # a nearly flat face 8 cm wide whose feet fit a 20 cm circle (a 23° arc): no round
+    # object shows so little of itself, so its footprint is its hull, not that circle
+    ang, z = np.meshgrid(np.linspace(-np.pi / 2 - 0.2, -np.pi / 2 + 0.2, 30),
+                         np.linspace(0, 0.1, 10))
+    face = np.column_stack([0.2 * np.cos(ang.ravel()), 0.2 + 0.2 * np.sin(ang.ravel()),
+                            z.ravel()])
+    ang2, z2 = np.meshgrid(np.linspace(-2.4, -0.7, 30), np.linspace(0, 0.08, 10))
+    behind = np.column_stack([0.03 * np.cos(ang2.ravel()), 0.1 + 0.03 * np.sin(ang2.ravel()),
+                              z2.ravel()])  # a can 10 cm behind the face's middle
+    assert _inside_footprint(face, behind, plane, 0.01) == 0.0
