@@ -54,7 +54,7 @@ patterns:
       leg:
         weight: 0.1
         count: 4
-        where: {kind: [vertical_stick], bottom: [-0.05, 0.15], top: [0.25, 1.15],
+        where: {kind: [vertical_stick], bottom: [-0.05, 0.15], top: [0.2, 1.15],
                 length: [0.0, 0.12]}
     anchor: [seat, back]
     touch:

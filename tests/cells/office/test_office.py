@@ -255,6 +255,15 @@ def test_a_box_before_a_desk_is_not_a_chair_though_its_top_is_a_seat_before_a_ba
     assert "chair" not in [m.name for m in match_all([seat, back, front], load_patterns(),
                                                      0.06)]
 
+def test_a_chair_seen_from_behind_is_its_back_on_two_rear_legs_one_seen_in_part():
+    back = _panel(0, 0.42, 0.84, -0.2, 0.2, 0.0, 0.0)  # the seat hidden behind it
+    legs = [_part(1, "vertical_stick", 0.04, 0.41, 0.04, (-0.18, 0.02)),
+            _part(2, "vertical_stick", 0.04, 0.22, 0.04, (0.18, 0.02))]  # a box hides
+    matches = match_all([back, *legs], load_patterns(), 0.06)
+    assert [(m.name, sorted(m.roles)) for m in matches] == [("chair", [0, 1, 2])]
+    assert match_all([back, legs[1]], load_patterns(), 0.06) == []  # one stub: no chair
+
+
 def test_a_pattern_joining_an_unknown_one_is_named(tmp_path):
     bad = tmp_path / "joins.yaml"
     bad.write_text("patterns:\n  t:\n    joins: [sofa]\n    parts:\n"
