@@ -20,6 +20,7 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import Field
 
+from cells.geometry.kinect_noise import axial_sigma
 from cells.types import PointCloud, RGBDFrame
 from graphkit import Cell, Input, Output, Params
 
@@ -51,11 +52,6 @@ def reliable_points(cloud: PointCloud, max_range: float, edge_margin: int) -> np
 def _rot_z(theta: float) -> np.ndarray:
     c, s = np.cos(theta), np.sin(theta)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def axial_sigma(z: np.ndarray) -> np.ndarray:
-    """Kinect v1 axial noise (m) at range z (m), Nguyen et al. 2012 (small angles)."""
-    return 0.0012 + 0.0019 * (z - 0.4) ** 2
 
 
 def planar_icp(points: np.ndarray, model: Any, model_normals: np.ndarray, pose: np.ndarray,

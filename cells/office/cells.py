@@ -226,6 +226,10 @@ class RecognizeFurniture(Cell):
                                      "table, chairs, stools and shelf).")
         touch_distance: float = Field(0.06, gt=0, description="Parts closer than this "
                                       "touch, metres.")
+        noise_slack: float = Field(1.0, ge=0, description="A part's heights and extents "
+                                   "meet a pattern's ranges within this many standard "
+                                   "deviations of the Kinect's depth noise at its range "
+                                   "(Nguyen 2012: 6 mm at 2 m, 2 cm at 3.5 m; 0: exact).")
         merge_distance: float = Field(0.35, ge=0, description="Two objects of one class "
                                       "whose box centres are closer than this (metres, "
                                       "horizontally) are one: the lower-scored one's "
@@ -242,7 +246,8 @@ class RecognizeFurniture(Cell):
         self._patterns = load_patterns(self.params.patterns)
 
     def process(self, parts: PartSet) -> dict[str, Any]:
-        matches = match_all(parts.parts, self._patterns, self.params.touch_distance)
+        matches = match_all(parts.parts, self._patterns, self.params.touch_distance,
+                            self.params.noise_slack)
         by_id = {q.id: q for q in parts.parts}
         cam = np.linalg.inv(parts.to_world)
         out: list[FurnitureObject] = []

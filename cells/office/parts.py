@@ -33,6 +33,7 @@ class FurniturePart:
     pixels : flat indices into the cloud. kind : one of ``KINDS``. length ≥ width : the
     horizontal extents (PCA of x, y). bottom, top : 2nd/98th height percentiles.
     primitive : best of plane / cylinder / box; fit : its share of points within 1 cm.
+    range : distance from the sensor to its centroid (0: unknown).
     """
 
     id: int
@@ -46,6 +47,7 @@ class FurniturePart:
     primitive: str
     fit: float
     points: np.ndarray = field(repr=False, default_factory=lambda: np.empty((0, 3)))
+    range: float = 0.0
 
     @property
     def height(self) -> float:
@@ -56,7 +58,8 @@ class FurniturePart:
         """The attributes patterns test (plain numbers and strings)."""
         return {"kind": self.kind, "length": self.length, "width": self.width,
                 "bottom": self.bottom, "top": self.top, "height": self.height,
-                "primitive": self.primitive, "fit": self.fit, "size": len(self.pixels)}
+                "primitive": self.primitive, "fit": self.fit, "size": len(self.pixels),
+                "range": self.range}
 
     def as_dict(self) -> dict[str, Any]:
         return {"id": self.id, **{k: (round(v, 4) if isinstance(v, float) else v)
@@ -349,8 +352,10 @@ def extract_parts(points: np.ndarray, planes: PlaneSegments, structure: Structur
     if p.level_gap > 0:
         parts = merged(merge_levels(parts, p.level_tolerance, p.level_gap, flat=0.06),
                        boards=True)
+    sensor = to_world[:3, 3]
     for i, part in enumerate(parts):
         part.id = i
+        part.range = float(np.linalg.norm(part.centroid - sensor))
         if not part.kind.endswith("plane"):
             part.kind = shape_kind(part, 0.15)
         labels[part.pixels] = i + 1

@@ -27,6 +27,7 @@ from networkx.algorithms.isomorphism import GraphMatcher
 from pydantic import ConfigDict, Field
 from scipy.spatial import cKDTree
 
+from cells.geometry.kinect_noise import axial_sigma
 from cells.office.parts import FurniturePart
 
 DEFAULT_PATTERNS = Path(__file__).with_name("data") / "patterns.yaml"
@@ -143,8 +144,15 @@ def load_patterns(path: str | Path | None = None) -> dict[str, PatternSpec]:
         raise ValueError("\n".join(lines)) from None
 
 
+METRIC = ("bottom", "top", "height", "length", "width")
+"""The attributes a part's ``slack`` widens (metres)."""
+
+
 def fits(attrs: dict[str, Any], where: dict[str, Any]) -> bool:
-    """Whether part attributes meet every condition of a role."""
+    """Whether part attributes meet every condition of a role; a metric condition
+    (``METRIC``) is widened by the part's ``slack`` (metres, 0 if absent): what the
+    sensor's noise at the part's range makes of its extents."""
+    slack = float(attrs.get("slack", 0.0))
     for key, cond in where.items():
         value = attrs.get(key)
         if value is None:
@@ -152,19 +160,24 @@ def fits(attrs: dict[str, Any], where: dict[str, Any]) -> bool:
         if isinstance(value, str):
             if value not in cond:
                 return False
+        elif key in METRIC:
+            if not (cond[0] - slack <= value <= cond[1] + slack):
+                return False
         elif not (cond[0] <= value <= cond[1]):
             return False
     return True
 
 
 def part_graph(parts: list[FurniturePart], touch_distance: float,
-               max_points: int = 150) -> nx.Graph:
-    """Vertices: part ids with their attributes; edges: parts closer than
+               max_points: int = 150, noise_slack: float = 0.0) -> nx.Graph:
+    """Vertices: part ids with their attributes (and ``slack``: ``noise_slack`` × the
+    Kinect's axial noise at the part's range, metres); edges: parts closer than
     ``touch_distance`` (metres, minimum distance between their points, each part thinned
     to ``max_points`` evenly spread points)."""
     g = nx.Graph()
     for p in parts:
-        g.add_node(p.id, **p.attributes())
+        slack = noise_slack * float(axial_sigma(p.range)) if p.range > 0 else 0.0
+        g.add_node(p.id, **p.attributes(), slack=slack)
     if len(parts) < 2:
         return g
     thin = [p.points[:: max(1, len(p.points) // max_points)] for p in parts]
@@ -266,8 +279,8 @@ def _edge_ok(g_edge: dict[str, Any], p_edge: dict[str, Any]) -> bool:
     return g_edge["distance"] <= p_edge["limit"]
 
 
-def best_match(graph: nx.Graph, patterns: dict[str, PatternSpec], touch_distance: float
-               ) -> Match | None:
+def best_match(graph: nx.Graph, patterns: dict[str, PatternSpec], touch_distance: float,
+               beside: nx.Graph | None = None) -> Match | None:
     """The highest-scoring match of any pattern in ``graph``; of equal scores, the one
     that explains more parts (an armchair's front and two arms, not a table of one of
     its arms), then pattern order."""
@@ -289,7 +302,8 @@ def best_match(graph: nx.Graph, patterns: dict[str, PatternSpec], touch_distance
                 g, _s.parts[p["role"]].where), edge_match=_edge_ok)
             found = next((m for m in matcher.subgraph_monomorphisms_iter()
                           if _aligned(graph, pattern, m)
-                          and not _excluded(graph, spec, m)), None)
+                          and not _excluded(graph if beside is None else beside, spec,
+                                            m)), None)
             if found is not None:
                 best = Match(spec.reports or name, score,
                              {part: role[0] for part, role in found.items()}, name)
@@ -298,17 +312,19 @@ def best_match(graph: nx.Graph, patterns: dict[str, PatternSpec], touch_distance
 
 
 def match_all(parts: list[FurniturePart], patterns: dict[str, PatternSpec],
-              touch_distance: float) -> list[Match]:
+              touch_distance: float, noise_slack: float = 0.0) -> list[Match]:
     """Objects in a part set: per connected group of touching parts, the best match, its
-    parts removed, again, until nothing matches."""
+    parts removed, again, until nothing matches. A match's exclusions see every part
+    beside it, those of objects matched before it too (a desk's top beside the drawer
+    cabinet an armchair pattern would take). ``noise_slack``: see ``part_graph``."""
     reach = max([touch_distance] + [relation_distance(t, touch_distance)
                                      for s in patterns.values() for t in s.touch])
-    graph = part_graph(parts, reach)
+    graph = part_graph(parts, reach, noise_slack=noise_slack)
     out = []
     for component in nx.connected_components(graph):
         sub = graph.subgraph(component).copy()
         while sub.number_of_nodes():
-            m = best_match(sub, patterns, touch_distance)
+            m = best_match(sub, patterns, touch_distance, graph)
             if m is None:
                 break
             out.append(m)

@@ -96,12 +96,19 @@ patterns:
     doc: an upholstered armchair - a block raised on short feet (its front face starts
       0.07-0.2 m above the floor, flush with the arms' on some), arms at 0.52-0.75 m and
       a thick back to 0.74-1.0 m, above a desk's drawer cabinet (an arm may be its top
-      strip; the back seen over an arm may be 0.1 m high)
+      strip; the back seen over an arm may be 0.08 m high)
     reports: chair
     threshold: 0.5
     without:  # a solid panel from the floor up to its seat: a box or a cabinet, not feet
       - {near: seat, distance: 0.1, where: {kind: [vertical_plane], bottom: [-0.05, 0.05],
                                             top: [0.3, 0.62], length: [0.25, 3.0]}}
+      # a desk's top over it: a drawer cabinet, not an armchair
+      - {near: front, distance: 0.1, where: {kind: [horizontal_plane, horizontal_strip],
+                                             top: [0.68, 0.8], length: [0.8, 3.0]}}
+      - {near: back, distance: 0.1, where: {kind: [horizontal_plane, horizontal_strip],
+                                            top: [0.68, 0.8], length: [0.8, 3.0]}}
+      - {near: arm, distance: 0.1, where: {kind: [horizontal_plane, horizontal_strip],
+                                           top: [0.68, 0.8], length: [0.8, 3.0]}}
     parts:
       seat:
         weight: 0.2
@@ -118,7 +125,7 @@ patterns:
       back:
         weight: 0.3
         where: {kind: [vertical_plane, blob], bottom: [0.065, 0.7], top: [0.74, 1.0],
-                height: [0.1, 0.95], length: [0.1, 0.9]}
+                height: [0.08, 0.95], length: [0.1, 0.9]}
     anchor: [back, front, seat]
     touch:
       - [back, front, 0.6]

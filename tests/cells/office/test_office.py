@@ -264,6 +264,44 @@ def test_a_chair_seen_from_behind_is_its_back_on_two_rear_legs_one_seen_in_part(
     assert match_all([back, legs[1]], load_patterns(), 0.06) == []  # one stub: no chair
 
 
+def test_a_far_part_meets_a_pattern_within_the_sensors_noise_at_its_range():
+    def chair(range_m):
+        back = _panel(0, 0.47, 0.8, -0.2, 0.2, 0.2, 0.2)
+        seat = _part(1, "horizontal_plane", 0.42, 0.46, 0.4, (0.0, 0.0), width=0.35)
+        seat.points = np.column_stack([np.linspace(-0.2, 0.2, 20), np.full(20, 0.1),
+                                       np.full(20, 0.45)])
+        leg = _part(2, "vertical_stick", 0.04, 0.42, 0.04, (0.18, -0.15))
+        leg.top = 0.185  # 1.5 cm short of a leg: noise at 3.5 m, not at 1.5 m
+        for part in (back, seat, leg):
+            part.range = range_m
+        return [back, seat, leg]
+
+    def roles(range_m, slack):
+        return [sorted(m.roles.values()) for m in match_all(
+            chair(range_m), load_patterns(), 0.06, noise_slack=slack)]
+
+    assert roles(3.5, 1.0) == [["back", "leg", "seat"]]  # σ(3.5 m) = 1.95 cm
+    assert roles(1.5, 1.0) == [["back", "seat"]]  # σ(1.5 m) = 3.5 mm
+    assert roles(3.5, 0.0) == [["back", "seat"]]  # exact ranges
+
+
+def test_a_drawer_cabinet_under_a_desk_top_is_no_armchair_though_the_top_is_a_table():
+    front = _panel(0, 0.1, 0.66, -0.35, 0.35, 0.0, 0.0)  # a cabinet's face on a plinth
+    back = _panel(1, 0.5, 0.8, -0.3, 0.3, 0.5, 0.5)
+    back.kind = "blob"
+    arms = [_panel(2, 0.1, 0.66, -0.35, -0.35, 0.0, 0.5),
+            _panel(3, 0.1, 0.66, 0.35, 0.35, 0.0, 0.5)]
+    armchair = [front, back, *arms]
+    assert [m.name for m in match_all(armchair, load_patterns(), 0.06)] == ["chair"]
+    top = _part(4, "horizontal_plane", 0.71, 0.75, 1.2, (0.0, 0.3), width=0.7)
+    x, y = np.meshgrid(np.linspace(-0.6, 0.6, 13), np.linspace(0.0, 0.6, 7))
+    top.points = np.column_stack([x.ravel(), y.ravel(), np.full(x.size, 0.73)])
+    leg = _part(5, "vertical_stick", 0.0, 0.7, 0.04, (0.58, 0.5))
+    # the desk's top and leg match first (a table); its cabinet is still beside its top
+    names = [m.name for m in match_all([*armchair, top, leg], load_patterns(), 0.06)]
+    assert "table" in names and "chair" not in names
+
+
 def test_a_pattern_joining_an_unknown_one_is_named(tmp_path):
     bad = tmp_path / "joins.yaml"
     bad.write_text("patterns:\n  t:\n    joins: [sofa]\n    parts:\n"
