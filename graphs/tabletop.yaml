@@ -62,7 +62,9 @@ cells:
                         # apart (chosen on occlusion_wide seeds 1000..1079)
       slope_ratio: 3.0  # a step is a break only if 3× the steps beside it: the steep
                         # flank of a distant cylinder changes depth evenly
-      regrow: 4         # cut pixels rejoin a part up to 4 px away on its own surface
+      regrow: 64        # cut pixels rejoin the nearest part on their own surface,
+                        # grown until nothing changes (at most 64 px: tabletop_wide
+                        # seeds 4000..4079 and tabletop 1000..1079)
       size_depth: 1.5   # beyond 1.5 m the smallest object is an area, not 60 px: far
                         # objects shrink with depth² (chosen on occlusion_wide seeds 1000..1039)
   objects:

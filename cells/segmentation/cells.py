@@ -217,9 +217,10 @@ class OrganizedObjectSegmentation(Cell):
         rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
         if len(rows):
             # Work on the candidates' bounding box: every stencil (breaks, creases,
-            # dilation, regrowing, feet) reaches at most ``margin`` pixels, so the labels
-            # are those of the whole image, at a fraction of the cost.
-            margin = 2 * p.crease_step + p.cut_dilation + p.regrow + FOOT_STEPS + 4
+            # dilation, feet) reaches at most ``margin`` pixels past it (regrowing stays
+            # on the candidates), so the labels are those of the whole image, at a
+            # fraction of the cost.
+            margin = 2 * p.crease_step + p.cut_dilation + FOOT_STEPS + 4
             box = (slice(max(rows[0] - margin, 0), rows[-1] + margin + 1),
                    slice(max(cols[0] - margin, 0), cols[-1] + margin + 1))
             crop = PointCloud(cloud.points[box], None if cloud.colors is None

@@ -19,6 +19,11 @@ import scipy  # scipy.ndimage loads on first use, not at graph load
 
 FRINGE_CONTACT = 0.6
 """A fringe joins its segment when at least this × √(its size) of its pixels touch it."""
+SIZE_STEPS = 4
+"""Pixels of regrowth after which a segment's size is judged (see ``label_segments``)."""
+REST_FLOOR = 1.5
+"""A region of cut pixels alone (no uncut core) is an object when this × the smallest:
+flying pixels at an edge that no segment reaches are not one."""
 
 
 def depth_breaks(points: np.ndarray, jump: float | np.ndarray, slope_ratio: float = 0.0
@@ -116,8 +121,10 @@ def label_segments(mask: np.ndarray, cut: np.ndarray, points: np.ndarray, min_si
                    ) -> np.ndarray:
     """Connected components of ``mask & ~cut``; cut pixels of ``mask`` join the nearest
     segment within ``regrow`` px when their depth agrees; segments under ``min_size``
-    pixels are dropped (under ``size_floors`` with ``size_depth``: smaller far away).
-    Returns (H, W) int32 labels 1..K, largest first."""
+    pixels (judged after ``SIZE_STEPS`` px of regrowth) are dropped (under
+    ``size_floors`` with ``size_depth``: smaller far away); candidates no segment
+    reaches become one of their own at ``REST_FLOOR`` × that size, or join a segment
+    they border at its depth. Returns (H, W) int32 labels 1..K, largest first."""
     core = mask & ~cut
     z = points[..., 2]
     labels, n = scipy.ndimage.label(core)
@@ -127,8 +134,14 @@ def label_segments(mask: np.ndarray, cut: np.ndarray, points: np.ndarray, min_si
     keep = sizes >= np.maximum(1, size_floors(labels, n, z, min_size, size_depth) // 2)
     keep[0] = False
     labels[~keep[labels]] = 0
-    if regrow > 0:
-        labels = regrow_labels(labels, mask, z, regrow, jump)
+    # A segment's size is judged once it has its first SIZE_STEPS px of cut border back;
+    # growing on until nothing changes then gives each cut pixel to the nearest segment
+    # on its surface (a band of cut pixels between two objects is shared between them,
+    # not given whole to one).
+    labels = regrow_labels(labels, mask, z, min(regrow, SIZE_STEPS), jump)
+    judged = np.bincount(labels.ravel(), minlength=n + 1)
+    if regrow > SIZE_STEPS:
+        labels = regrow_labels(labels, mask, z, regrow - SIZE_STEPS, jump)
     # Small objects can be cut away entirely (their border is all edge): what is left of
     # the candidates, away from every segment, forms segments of its own.
     rest, m = scipy.ndimage.label(mask & (labels == 0))
@@ -138,12 +151,13 @@ def label_segments(mask: np.ndarray, cut: np.ndarray, points: np.ndarray, min_si
         # face of a box whose every pixel was cut) joins that segment; one that hangs on
         # by a few pixels is clutter and dropped; a region that meets segments only
         # across depth jumps is an object of its own (one partly hidden behind another
-        # keeps its own label), when it is big enough.
+        # keeps its own label), when it is REST_FLOOR times the smallest object.
         owner, contact = _fringe_owner(rest, m, labels, z, jump)
         attached = contact >= FRINGE_CONTACT * np.sqrt(rest_sizes)
         joined = np.where(attached, owner, 0)[rest]
         labels = np.where(joined > 0, joined, labels)
-        big_rest = ((rest_sizes >= size_floors(rest, m, z, min_size, size_depth))
+        big_rest = ((rest_sizes >= REST_FLOOR * size_floors(rest, m, z, min_size,
+                                                           size_depth))
                     & (contact == 0))
         big_rest[0] = False
         if big_rest.any():
@@ -152,12 +166,13 @@ def label_segments(mask: np.ndarray, cut: np.ndarray, points: np.ndarray, min_si
             add = ids[rest]
             labels = np.where(add > 0, add, labels)
             n += int(big_rest.sum())
+            judged = np.concatenate([judged, rest_sizes[big_rest]])
     sizes = np.bincount(labels.ravel(), minlength=n + 1)
     sizes[0] = 0
     order = np.argsort(-sizes)
     rank = np.zeros(n + 1, np.int32)
     floors = size_floors(labels, n, z, min_size, size_depth)
-    big = order[sizes[order] >= floors[order]]
+    big = order[np.minimum(sizes, judged)[order] >= floors[order]]
     rank[big] = np.arange(1, len(big) + 1, dtype=np.int32)
     return rank[labels]
 
@@ -197,23 +212,34 @@ def _fringe_owner(rest: np.ndarray, m: int, labels: np.ndarray, z: np.ndarray,
 def regrow_labels(labels: np.ndarray, mask: np.ndarray, z: np.ndarray, steps: int,
                   jump: float | np.ndarray) -> np.ndarray:
     """Give unlabelled ``mask`` pixels the label of a labelled 4-neighbour at a similar
-    depth (within ``jump`` × depth), ``steps`` times (a constrained dilation)."""
+    depth (within ``jump`` × depth; the right, left, lower, upper neighbour first),
+    ``steps`` times or until nothing changes (a constrained dilation). Each step visits
+    only the pixels still waiting, so growing far costs what the thin cuts hold."""
     labels = labels.copy()
-    zf = np.where(np.isfinite(z), z, np.float32(np.inf))
-    with np.errstate(invalid="ignore"):
-        reach = zf * jump
+    h, w = labels.shape
+    flat = labels.reshape(-1)
+    zf = np.where(np.isfinite(z), z, np.float32(np.inf)).astype(np.float32).reshape(-1)
+    limit = np.asarray(jump, np.float32)
+    todo = np.flatnonzero((mask & (labels == 0)).reshape(-1))
     for _ in range(steps):
-        todo = mask & (labels == 0)
-        if not todo.any():
+        if not len(todo):
             break
-        grown = labels.copy()
-        for src, dst in (((slice(None), slice(1, None)), (slice(None), slice(None, -1))),
-                         ((slice(None), slice(None, -1)), (slice(None), slice(1, None))),
-                         ((slice(1, None), slice(None)), (slice(None, -1), slice(None))),
-                         ((slice(None, -1), slice(None)), (slice(1, None), slice(None)))):
+        row, col = np.divmod(todo, w)
+        z_here = zf[todo]
+        with np.errstate(invalid="ignore"):
+            reach = z_here * (limit.reshape(-1)[todo] if limit.ndim else limit)
+        new = np.zeros(len(todo), labels.dtype)
+        for dr, dc in ((0, 1), (0, -1), (1, 0), (-1, 0)):
+            r, c = row + dr, col + dc
+            inside = (r >= 0) & (r < h) & (c >= 0) & (c < w)
+            nb = np.where(inside, r * w + c, 0)
+            lab = np.where(inside, flat[nb], 0)
             with np.errstate(invalid="ignore"):
-                ok = (todo[dst] & (labels[src] > 0) & (grown[dst] == 0)
-                      & (np.abs(zf[src] - zf[dst]) <= reach[dst]))
-            grown[dst][ok] = labels[src][ok]
-        labels = grown
+                take = (new == 0) & (lab > 0) & (np.abs(zf[nb] - z_here) <= reach)
+            new[take] = lab[take]
+        got = new > 0
+        if not got.any():
+            break
+        flat[todo[got]] = new[got]
+        todo = todo[~got]
     return labels

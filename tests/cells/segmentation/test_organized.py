@@ -38,6 +38,35 @@ def test_a_near_surface_is_not_cut_into_specks_by_the_sensors_noise_floor():
     assert (labels == 1).mean() > 0.99
 
 
+def test_a_wide_band_of_cut_pixels_between_two_parts_is_shared_between_them():
+    z = np.full((30, 60), 1.0, np.float32)
+    mask = np.ones(z.shape, bool)
+    cut = np.zeros(z.shape, bool)
+    cut[:, 20:40] = True  # 20 px of cut (a noisy crease) between two parts
+    labels = label_segments(mask, cut, _points(z), min_size=20, regrow=64, jump=0.01)
+    left, right = labels[0, 0], labels[0, -1]
+    assert left != right and left > 0 and right > 0
+    assert (labels[:, :30] == left).all() and (labels[:, 30:] == right).all()
+    # a short regrowth leaves the band's middle to be given whole to one of them
+    short = label_segments(mask, cut, _points(z), min_size=20, regrow=4, jump=0.01)
+    assert len(set(np.unique(short[:, 25:35]))) == 1
+
+
+def test_a_speck_of_cut_pixels_no_part_reaches_is_no_object():
+    z = np.full((30, 60), 1.0, np.float32)
+    z[10:18, 40:48] = 0.95  # 64 px, 5 cm in front: flying pixels at an edge
+    mask = np.ones(z.shape, bool)
+    cut = np.zeros(z.shape, bool)
+    cut[8:20, 38:50] = True  # all of it cut
+    labels = label_segments(mask, cut, _points(z), min_size=60, regrow=64, jump=0.01)
+    assert set(np.unique(labels)) == {0, 1} and (labels[10:18, 40:48] == 0).all()
+    z[5:25, 30:55] = 0.95  # a cut-away object 4 × the smallest: one of its own
+    cut[3:27, 28:57] = True
+    labels = label_segments(mask, cut, _points(z), min_size=60, regrow=64, jump=0.01)
+    inside = labels[5:25, 30:55]
+    assert (inside == inside[0, 0]).all() and 0 < inside[0, 0] != labels[0, 0] > 0
+
+
 def test_a_cut_away_face_attached_along_its_border_rejoins_its_segment():
     z = np.full((30, 40), 1.0, np.float32)
     mask = np.zeros((30, 40), bool)
