@@ -52,10 +52,10 @@ def _adjacent_pairs(objects: np.ndarray, gap: int) -> set[tuple[int, int]]:
 
 
 def _inside_footprint(a: np.ndarray, b: np.ndarray, plane: Plane, tol: float) -> float:
-    """Share of b's points whose foot on the plane lies inside a's footprint: the circle
-    fitted to a's foot points (Kåsa 1976) when a is round — the visible front of a mug
-    gives its whole circle — or to its rim's (its top fifth: a bowl's flank is a cone,
-    its rim a circle), else the convex hull of a's feet. A circle counts only when a's
+    """Share of b's points whose foot on the plane lies inside a's footprint: when a is
+    round, the wider of the circles fitted (Kåsa 1976) to a's foot points — the visible
+    front of a mug gives its whole circle — and to its rim's (its top fifth: a bowl's
+    flank is a cone, its rim the widest circle), else the convex hull of a's feet. A circle counts only when a's
     feet span ``ARC_CHORD`` × its radius: a round object shows at least a quarter of
     its round, and a short arc (a face bent by noise) fits any large circle. A b whose
     feet centre outside a round a's circle stands beside it (a box against a can): none
@@ -64,6 +64,7 @@ def _inside_footprint(a: np.ndarray, b: np.ndarray, plane: Plane, tol: float) ->
     ua, ub = a @ basis.T, b @ basis.T
     h = plane.height(a)
     rim = h >= np.quantile(h, 0.8)  # a bowl's flank is a cone: its rim is the circle
+    circles = []
     for feet in (ua, ua[rim]):
         circle = fit_circle(feet) if len(feet) >= 8 else None
         if circle is None:
@@ -74,9 +75,12 @@ def _inside_footprint(a: np.ndarray, b: np.ndarray, plane: Plane, tol: float) ->
         axis = np.linalg.svd(centred, full_matrices=False)[2][0]
         chord = float(np.ptp(centred @ axis))  # a short arc fits any large circle
         if on_circle.mean() > 0.7 and r < 0.3 and chord >= ARC_CHORD * r:
-            if np.linalg.norm(ub.mean(axis=0) - centre) >= r:  # beside it, not within
-                return 0.0
-            return float((np.linalg.norm(ub - centre, axis=1) < r + tol).mean())
+            circles.append((r, centre))
+    if circles:  # the widest: a bowl's rim, not its foot, bounds what lies within it
+        r, centre = max(circles, key=lambda c: c[0])
+        if np.linalg.norm(ub.mean(axis=0) - centre) >= r:  # beside it, not within
+            return 0.0
+        return float((np.linalg.norm(ub - centre, axis=1) < r + tol).mean())
     hull = plane_hull(a, plane.normal, plane.offset)
     return float(inside_hull(b, plane.normal, hull).mean()) if len(hull) >= 3 else 0.0
 

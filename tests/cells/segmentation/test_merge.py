@@ -97,3 +97,18 @@ def test_a_short_arc_is_no_circle_its_neighbour_behind_it_is_not_inside():
     behind = np.column_stack([0.03 * np.cos(ang2.ravel()), 0.1 + 0.03 * np.sin(ang2.ravel()),
                               z2.ravel()])  # a can 10 cm behind the face's middle
     assert _inside_footprint(face, behind, plane, 0.01) == 0.0
+
+
+def test_a_bowls_footprint_is_its_rim_when_its_flank_also_fits_its_foot():
+    from cells.segmentation.merge import _inside_footprint
+    plane = Plane(np.array([0.0, 0.0, 1.0]), 0.0, np.zeros((1, 1), bool), np.zeros((0, 3)))
+    # a squat bowl seen from in front: its flank widens from 4.5 to 5.5 cm, which one
+    # circle fits, then flares to its 7.5 cm rim (the top fifth)
+    ang, t = np.meshgrid(np.linspace(-3.0, -0.14, 40), np.linspace(0, 1, 20))
+    radius = np.where(t < 0.8, 0.045 + 0.01 * t / 0.8, 0.055 + 0.02 * (t - 0.8) / 0.2)
+    front = np.column_stack([(radius * np.cos(ang)).ravel(), (radius * np.sin(ang)).ravel(),
+                             (0.06 * t).ravel()])
+    ang2, z2 = np.meshgrid(np.linspace(0.7, 2.4, 20), np.linspace(0.01, 0.06, 8))
+    inner = np.column_stack([0.065 * np.cos(ang2.ravel()), 0.065 * np.sin(ang2.ravel()),
+                             z2.ravel()])  # its inner back wall, inside the rim
+    assert _inside_footprint(front, inner, plane, 0.01) > 0.9
