@@ -171,6 +171,9 @@ class MergeParts(Cell):
         colour_contact: int = Field(5, ge=1, description="Touching points two parts of "
                                     "one colour need to join (their joint may be mostly "
                                     "hidden).")
+        colour_reach: float = Field(0.02, gt=0, description="Points of two parts of one "
+                                    "colour this close (metres) touch: the rim between a "
+                                    "bowl's inner and outer walls may be cut away.")
 
     def process(self, cloud: PointCloud, labels: np.ndarray, plane: Plane | None
                 ) -> dict[str, Any]:
@@ -229,7 +232,7 @@ class MergeParts(Cell):
             A, B = info[big], info[small]
             _, lo, hi = group[root(big)]
             if (a, b) in bridged or (_same_colour(A, B, p.same_colour) and _touching(
-                    A, B["all"], p.contact) >= p.colour_contact):
+                    A, B["all"], p.colour_reach) >= p.colour_contact):
                 joins = True
             elif B["lo"] < lo - p.tolerance or B["hi"] > hi + p.tolerance:
                 continue

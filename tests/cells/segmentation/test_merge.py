@@ -45,6 +45,14 @@ def test_a_cylinder_on_a_box_of_its_colour_is_one_object_a_box_on_a_box_is_two()
     assert len(set(_objects([(*box, RED), (*top, RED)]))) == 2  # off by default
 
 
+def test_parts_of_one_colour_a_cut_rim_apart_join_farther_ones_do_not():
+    inner = (2, slice(35, 60), slice(10, 40), 1.0)
+    for gap, joined in ((0.015, True), (0.04, False)):
+        outer = (3, slice(35, 60), slice(40, 70), 1.0 + gap)  # its rim's pixels lost
+        got = _objects([(*inner, RED), (*outer, RED)], same_colour=0.04)
+        assert (got[0] == got[1]) is joined
+
+
 def test_an_object_split_by_one_in_front_of_it_is_joined_across_it():
     left = (2, slice(35, 60), slice(0, 25), 1.0)
     right = (3, slice(35, 60), slice(55, 80), 1.0)
