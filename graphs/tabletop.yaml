@@ -72,6 +72,8 @@ cells:
     params:
       same_colour: 0.04  # parts of one colour that touch, or that something in front
                          # splits, are one object (occlusion_wide seeds 1000..1039)
+      level_split: 0.015 # a part with two level tops 1.5 cm apart is a box on a box
+                         # (tabletop_wide seeds 4000..4079, tabletop 1000..1079)
   full_labels:
     cell: UpsampleLabels
   describe:

@@ -9,7 +9,9 @@ lid, a bowl's inner wall; a round A's footprint is its fitted circle, or its rim
 to A's object (a handle, under ``small_share`` of its points) — and in both cases B touches A
 in space: at least ``min_contact`` of B's points lie within ``contact`` of A's (a handle
 grows out of its mug; a small object beside a big one only meets it in the image).
-Stacked objects are not merged: the upper one lies above the lower one's height range —
+Stacked objects are not merged: the upper one lies above the lower one's height range
+(and a part holding both, its valley unseen, is first split at its two level tops,
+``level_split``) —
 unless colour says otherwise (``same_colour``): parts of one colour (their median
 chromaticity, r, g, b over their sum) join when they touch, whatever their shapes (a
 cylinder glued on a box, the two arms of an L), and when a nearer surface covers the
@@ -139,6 +141,51 @@ def _bridged_pairs(info: dict[int, dict[str, Any]], adjacent: set[tuple[int, int
     return out
 
 
+def split_levels(labels: np.ndarray, cloud: PointCloud, plane: Plane, step: float,
+                 least: int, level: float = 0.9) -> np.ndarray:
+    """Part labels (H, W; 0 none, 1 plane, 2.. parts) with each part that holds two level
+    tops (pixels whose normal is within ``level`` (cosine) of the plane's) at heights
+    ``step`` metres or more apart, each of ``least`` pixels, split in two: a box on a box
+    whose valley between them no crease test saw. The upper object is what lies above the
+    lower top and what stands within the upper top's footprint (a tall box beside a short
+    one keeps its foot); the rest is the lower. The pieces are parts again, for the merging
+    to judge (one colour joins a stepped block again)."""
+    if cloud.normals is None:
+        return labels
+    out = labels.copy()
+    flat = labels.reshape(-1)
+    pts = cloud.points.reshape(-1, 3)
+    up = (cloud.normals.reshape(-1, 3) @ plane.normal.astype(np.float32))
+    next_id = int(labels.max()) + 1
+    for k in np.unique(flat[flat >= 2]):
+        idx = np.flatnonzero(flat == k)
+        h = plane.height(pts[idx])
+        with np.errstate(invalid="ignore"):
+            lv = np.abs(up[idx]) > level
+        lv &= np.isfinite(h)
+        if lv.sum() < 2 * least:
+            continue
+        hl = np.sort(h[lv])
+        gaps = np.diff(hl)
+        cut = int(np.argmax(gaps)) if len(gaps) else -1
+        if cut < least - 1 or cut > len(hl) - least - 1 or gaps[cut] < step:
+            continue
+        low_top = float(np.median(hl[:cut + 1]))
+        upper_top = lv & (h > hl[cut] + gaps[cut] / 2)
+        hull = plane_hull(pts[idx][upper_top], plane.normal, plane.offset)
+        if len(hull) < 3:
+            continue
+        with np.errstate(invalid="ignore"):
+            above = h > low_top + 0.5 * step
+        within = inside_hull(pts[idx], plane.normal, hull)
+        upper = above | within
+        if upper.sum() < least or (~upper).sum() < least:
+            continue
+        out.reshape(-1)[idx[upper]] = next_id
+        next_id += 1
+    return out
+
+
 class MergeParts(Cell):
     """Merge surface parts into objects (labels stay 0 none, 1 plane, 2.. objects)."""
 
@@ -171,6 +218,12 @@ class MergeParts(Cell):
         colour_contact: int = Field(5, ge=1, description="Touching points two parts of "
                                     "one colour need to join (their joint may be mostly "
                                     "hidden).")
+        level_split: float = Field(0.0, ge=0, description="A part holding two level "
+                                   "tops this far apart in height (metres) is split in "
+                                   "two before merging: a box on a box (0: off; needs the "
+                                   "cloud's normals).")
+        level_least: int = Field(30, ge=1, description="Pixels each of the two tops needs "
+                                 "(and each piece) for level_split.")
         colour_reach: float = Field(0.02, gt=0, description="Points of two parts of one "
                                     "colour this close (metres) touch: the rim between a "
                                     "bowl's inner and outer walls may be cut away.")
@@ -180,6 +233,8 @@ class MergeParts(Cell):
         if plane is None or labels.max(initial=0) < 3:
             return {"labels": labels}
         p = self.params
+        if p.level_split > 0:
+            labels = split_levels(labels, cloud, plane, p.level_split, p.level_least)
         objects = np.where(labels >= 2, labels - 1, 0).astype(np.int32)
         n = int(objects.max())
         flat_obj = objects.reshape(-1)

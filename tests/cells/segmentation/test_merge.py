@@ -120,3 +120,46 @@ def test_a_bowls_footprint_is_its_rim_when_its_flank_also_fits_its_foot():
     inner = np.column_stack([0.065 * np.cos(ang2.ravel()), 0.065 * np.sin(ang2.ravel()),
                              z2.ravel()])  # its inner back wall, inside the rim
     assert _inside_footprint(front, inner, plane, 0.01) > 0.9
+
+
+def _box_points(x0, x1, y0, y1, z0, z1, n=12):
+    """The top (normal up) and front face (normal −y) of a box, (N, 3) points and
+    normals."""
+    x, y = np.meshgrid(np.linspace(x0, x1, n), np.linspace(y0, y1, n))
+    top = np.column_stack([x.ravel(), y.ravel(), np.full(x.size, z1)])
+    x, z = np.meshgrid(np.linspace(x0, x1, n), np.linspace(z0, z1, n))
+    front = np.column_stack([x.ravel(), np.full(x.size, y0), z.ravel()])
+    normals = np.vstack([np.tile([0.0, 0.0, 1.0], (len(top), 1)),
+                         np.tile([0.0, -1.0, 0.0], (len(front), 1))])
+    return np.vstack([top, front]), normals
+
+
+def test_a_part_holding_a_box_on_a_box_is_split_at_their_two_tops():
+    from cells.segmentation.merge import split_levels
+    plane = Plane(np.array([0.0, 0.0, 1.0]), 0.0, np.zeros((1, 1), bool), np.zeros((0, 3)))
+
+    def part_of(boxes):
+        got = [_box_points(*b) for b in boxes]
+        if len(boxes) == 2:  # what the upper box stands on is hidden
+            (pts, nrm), (x0, x1, y0, y1, z0, _) = got[0], boxes[1]
+            hidden = ((pts[:, 0] > x0) & (pts[:, 0] < x1) & (pts[:, 1] > y0)
+                      & (pts[:, 1] < y1) & (pts[:, 2] >= z0))
+            got[0] = (pts[~hidden], nrm[~hidden])
+        pts = np.vstack([g[0] for g in got])[None].astype(np.float32)
+        nrm = np.vstack([g[1] for g in got])[None].astype(np.float32)
+        sizes = [len(g[0]) for g in got]
+        labels = np.full((1, sum(sizes)), 2, np.uint32)  # one part: no valley was seen
+        return split_levels(labels, PointCloud(pts, None, nrm), plane, 0.015, 30), sizes
+
+    # a box 5 cm high with one 4 cm high on it, set back 2 cm
+    out, (lower, upper) = part_of([(-0.1, 0.1, -0.1, 0.1, 0.0, 0.05),
+                                   (-0.05, 0.05, -0.08, 0.02, 0.05, 0.09)])
+    assert len(set(out[0, :lower])) == 1 and len(set(out[0, lower:])) == 1
+    assert out[0, 0] != out[0, -1]
+    # a tall box beside a short one: the tall one keeps its foot below the short's top
+    out, (tall, short) = part_of([(0.0, 0.06, 0.0, 0.06, 0.0, 0.15),
+                                  (0.07, 0.15, 0.0, 0.06, 0.0, 0.06)])
+    assert len(set(out[0, :tall])) == 1 and out[0, 0] != out[0, -1]
+    # one box: one part
+    out, _ = part_of([(-0.1, 0.1, -0.1, 0.1, 0.0, 0.05)])
+    assert set(out[0]) == {2}
