@@ -57,11 +57,11 @@ def _inside_footprint(a: np.ndarray, b: np.ndarray, plane: Plane, tol: float) ->
     """Share of b's points whose foot on the plane lies inside a's footprint: when a is
     round, the wider of the circles fitted (Kåsa 1976) to a's foot points — the visible
     front of a mug gives its whole circle — and to its rim's (its top fifth: a bowl's
-    flank is a cone, its rim the widest circle), else the convex hull of a's feet. A circle counts only when a's
-    feet span ``ARC_CHORD`` × its radius: a round object shows at least a quarter of
-    its round, and a short arc (a face bent by noise) fits any large circle. A b whose
-    feet centre outside a round a's circle stands beside it (a box against a can): none
-    is inside."""
+    flank is a cone, its rim the widest circle), else the convex hull of a's feet. A
+    circle counts only when a's feet span ``ARC_CHORD`` × its radius: a round object
+    shows at least a quarter of its round, and a short arc (a face bent by noise) fits
+    any large circle. A b whose feet centre outside a round a's circle stands beside it
+    (a box against a can): none is inside."""
     basis = plane_basis(plane.normal.astype(np.float64))
     ua, ub = a @ basis.T, b @ basis.T
     h = plane.height(a)
