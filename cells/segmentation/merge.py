@@ -5,18 +5,18 @@ Part segmentation (cut at concave creases) splits an object wherever its surface
 inwards. A part B joins a neighbouring part A (touching in the image within ``gap``
 pixels) when B lies within A's height range above the support plane (± ``tolerance``)
 and either most of B's footprint on the plane falls inside A's footprint (an inside, a
-lid, a bowl's inner wall; a round A's footprint is its fitted circle, or its rim's) or B is small next
-to A's object (a handle, under ``small_share`` of its points) — and in both cases B touches A
-in space: at least ``min_contact`` of B's points lie within ``contact`` of A's (a handle
-grows out of its mug; a small object beside a big one only meets it in the image).
-Stacked objects are not merged: the upper one lies above the lower one's height range
-(and a part holding both, its valley unseen, is first split at its two level tops,
-``level_split``) —
-unless colour says otherwise (``same_colour``): parts of one colour (their median
-chromaticity, r, g, b over their sum) join when they touch, whatever their shapes (a
-cylinder glued on a box, the two arms of an L), and when a nearer surface covers the
-whole image gap between them (one object seen on both sides of what stands in front of
-it). Parts merge into the largest first, transitively.
+lid, a bowl's inner wall; a round A's footprint is the wider of its fitted circle and
+its rim's) or B is small next to A's object (a handle, under ``small_share`` of its
+points) — and in both cases B touches A in space: at least ``min_contact`` of B's points
+lie within ``contact`` of A's (a handle grows out of its mug; a small object beside a big
+one only meets it in the image). Stacked objects are not merged: the upper one lies above
+the lower one's height range (and a part holding both, its valley unseen, is first split
+at its two level tops, ``level_split``) — unless colour says otherwise (``same_colour``):
+parts of one colour (their median chromaticity, r, g, b over their sum) join when they
+touch (within ``colour_reach``), whatever their shapes (a cylinder glued on a box, the two
+arms of an L), and when a nearer surface covers the whole image gap between them (one
+object seen on both sides of what stands in front of it). Parts merge into the largest
+first, transitively.
 """
 
 from __future__ import annotations
