@@ -154,12 +154,17 @@ def split_levels(labels: np.ndarray, cloud: PointCloud, plane: Plane, step: floa
         return labels
     out = labels.copy()
     flat = labels.reshape(-1)
+    members = np.flatnonzero(flat >= 2)
+    members = members[np.argsort(flat[members], kind="stable")]  # grouped by part, once
+    starts = np.flatnonzero(np.diff(flat[members], prepend=-1))
     pts = cloud.points.reshape(-1, 3)
     up = (cloud.normals.reshape(-1, 3) @ plane.normal.astype(np.float32))
     next_id = int(labels.max()) + 1
-    for k in np.unique(flat[flat >= 2]):
-        idx = np.flatnonzero(flat == k)
-        h = plane.height(pts[idx])
+    for idx in np.split(members, starts[1:]):
+        if not len(idx):
+            continue
+        part_pts = pts[idx]
+        h = plane.height(part_pts)
         with np.errstate(invalid="ignore"):
             lv = np.abs(up[idx]) > level
         lv &= np.isfinite(h)
@@ -172,12 +177,12 @@ def split_levels(labels: np.ndarray, cloud: PointCloud, plane: Plane, step: floa
             continue
         low_top = float(np.median(hl[:cut + 1]))
         upper_top = lv & (h > hl[cut] + gaps[cut] / 2)
-        hull = plane_hull(pts[idx][upper_top], plane.normal, plane.offset)
+        hull = plane_hull(part_pts[upper_top], plane.normal, plane.offset)
         if len(hull) < 3:
             continue
         with np.errstate(invalid="ignore"):
             above = h > low_top + 0.5 * step
-        within = inside_hull(pts[idx], plane.normal, hull)
+        within = inside_hull(part_pts, plane.normal, hull)
         upper = above | within
         if upper.sum() < least or (~upper).sum() < least:
             continue

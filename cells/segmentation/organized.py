@@ -140,6 +140,7 @@ def label_segments(mask: np.ndarray, cut: np.ndarray, points: np.ndarray, min_si
     # not given whole to one).
     labels = regrow_labels(labels, mask, z, min(regrow, SIZE_STEPS), jump)
     judged = np.bincount(labels.ravel(), minlength=n + 1)
+    judged[0] = 0  # no segment
     if regrow > SIZE_STEPS:
         labels = regrow_labels(labels, mask, z, regrow - SIZE_STEPS, jump)
     # Small objects can be cut away entirely (their border is all edge): what is left of
@@ -172,7 +173,7 @@ def label_segments(mask: np.ndarray, cut: np.ndarray, points: np.ndarray, min_si
     order = np.argsort(-sizes)
     rank = np.zeros(n + 1, np.int32)
     floors = size_floors(labels, n, z, min_size, size_depth)
-    big = order[np.minimum(sizes, judged)[order] >= floors[order]]
+    big = order[judged[order] >= floors[order]]  # segments only grow after judging
     rank[big] = np.arange(1, len(big) + 1, dtype=np.int32)
     return rank[labels]
 
