@@ -35,6 +35,7 @@ from graphkit import Cell, Input, Output, Params
 
 RANGE_QUANTILES = (0.02, 0.98)  # a part's height range: of its points' heights
 ARC_CHORD = 1.4  # a round footprint's arc spans this × its radius (≥ 90°) or is no circle
+GAP_SHARE = 0.33  # two level tops: a gap of this share of level_split between their heights
 
 
 def _adjacent_pairs(objects: np.ndarray, gap: int) -> set[tuple[int, int]]:
@@ -144,9 +145,11 @@ def _bridged_pairs(info: dict[int, dict[str, Any]], adjacent: set[tuple[int, int
 def split_levels(labels: np.ndarray, cloud: PointCloud, plane: Plane, step: float,
                  least: int, level: float = 0.9) -> np.ndarray:
     """Part labels (H, W; 0 none, 1 plane, 2.. parts) with each part that holds two level
-    tops (pixels whose normal is within ``level`` (cosine) of the plane's) at heights
-    ``step`` metres or more apart, each of ``least`` pixels, split in two: a box on a box
-    whose valley between them no crease test saw. The upper object is what lies above the
+    tops (pixels whose normal is within ``level`` (cosine) of the plane's), each of
+    ``least`` pixels, split in two: a box on a box whose valley between them no crease
+    test saw. The tops part at the widest gap in the level pixels' heights that leaves
+    ``least`` on each side; their median heights are ``step`` metres or more apart and the
+    gap is at least ``GAP_SHARE`` of it (noise blurs the gap; a slope has none). The upper object is what lies above the
     lower top and what stands within the upper top's footprint (a tall box beside a short
     one keeps its foot); the rest is the lower. The pieces are parts again, for the merging
     to judge (one colour joins a stepped block again)."""
@@ -171,12 +174,12 @@ def split_levels(labels: np.ndarray, cloud: PointCloud, plane: Plane, step: floa
         if lv.sum() < 2 * least:
             continue
         hl = np.sort(h[lv])
-        gaps = np.diff(hl)
-        cut = int(np.argmax(gaps)) if len(gaps) else -1
-        if cut < least - 1 or cut > len(hl) - least - 1 or gaps[cut] < step:
-            continue
+        gaps = np.diff(hl)[least - 1:len(hl) - least]  # each side keeps ``least``
+        cut = int(np.argmax(gaps)) + least - 1
         low_top = float(np.median(hl[:cut + 1]))
-        upper_top = lv & (h > hl[cut] + gaps[cut] / 2)
+        if gaps.max() < step * GAP_SHARE or np.median(hl[cut + 1:]) - low_top < step:
+            continue
+        upper_top = lv & (h > (hl[cut] + hl[cut + 1]) / 2)
         hull = plane_hull(part_pts[upper_top], plane.normal, plane.offset)
         if len(hull) < 3:
             continue
