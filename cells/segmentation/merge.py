@@ -15,8 +15,11 @@ at its two level tops, ``level_split``) — unless colour says otherwise (``same
 parts of one colour (their median chromaticity, r, g, b over their sum) join when they
 touch (within ``colour_reach``), whatever their shapes (a cylinder glued on a box, the two
 arms of an L), and when a nearer surface covers the whole image gap between them (one
-object seen on both sides of what stands in front of it). Parts merge into the largest
-first, transitively.
+object seen on both sides of what stands in front of it). An island of plane pixels
+(``floor_least``) takes part in the merging as a part would: a bowl's floor, as near the
+table as the plane's inliers, joins the bowl whose footprint holds it; the table seen
+between objects joins nothing and stays the plane. Parts merge into the largest first,
+transitively.
 """
 
 from __future__ import annotations
@@ -194,6 +197,29 @@ def split_levels(labels: np.ndarray, cloud: PointCloud, plane: Plane, step: floa
     return out
 
 
+def floor_islands(labels: np.ndarray, least: int) -> tuple[np.ndarray, np.ndarray]:
+    """Part labels (H, W) with each island of support-plane pixels (label 1, 8-connected,
+    apart from the plane's largest region, at least ``least`` pixels) made a part of its
+    own, and the ids (K,) of those new parts. A bowl's floor lies within the plane's
+    inlier distance of the table: the merging joins it to the bowl whose footprint holds
+    it; an island that joins nothing is the plane again (the table seen between
+    objects)."""
+    regions, n = scipy.ndimage.label(labels == 1, structure=np.ones((3, 3), bool))
+    if n < 2:
+        return labels, np.zeros(0, np.int64)
+    sizes = np.bincount(regions.reshape(-1), minlength=n + 1)
+    sizes[0] = 0
+    keep = np.flatnonzero(sizes >= least)
+    keep = keep[keep != int(np.argmax(sizes))]
+    if not len(keep):
+        return labels, np.zeros(0, np.int64)
+    ids = np.zeros(n + 1, np.int64)
+    ids[keep] = int(labels.max()) + 1 + np.arange(len(keep))
+    grown = ids[regions]
+    out = np.where(grown > 0, grown, labels).astype(labels.dtype)
+    return out, ids[keep]
+
+
 class MergeParts(Cell):
     """Merge surface parts into objects (labels stay 0 none, 1 plane, 2.. objects)."""
 
@@ -235,6 +261,10 @@ class MergeParts(Cell):
         colour_reach: float = Field(0.02, gt=0, description="Points of two parts of one "
                                     "colour this close (metres) touch: the rim between a "
                                     "bowl's inner and outer walls may be cut away.")
+        floor_least: int = Field(0, ge=0, description="An island of plane pixels (apart "
+                                 "from the plane's largest region) this big joins the "
+                                 "part whose footprint holds it, as a part would: a "
+                                 "bowl's floor (0: off).")
 
     def process(self, cloud: PointCloud, labels: np.ndarray, plane: Plane | None
                 ) -> dict[str, Any]:
@@ -243,6 +273,9 @@ class MergeParts(Cell):
         p = self.params
         if p.level_split > 0:
             labels = split_levels(labels, cloud, plane, p.level_split, p.level_least)
+        islands = np.zeros(0, np.int64)
+        if p.floor_least > 0:
+            labels, islands = floor_islands(labels, p.floor_least)
         objects = np.where(labels >= 2, labels - 1, 0).astype(np.int32)
         n = int(objects.max())
         flat_obj = objects.reshape(-1)
@@ -312,6 +345,10 @@ class MergeParts(Cell):
                 group[rb] = [group[rb][0] + size, min(group[rb][1], lo2),
                              max(group[rb][2], hi2)]
         roots = np.array([root(k) for k in range(n + 1)])
+        island_parts = islands - 1  # part labels 2.. are objects 1..
+        alone = island_parts[np.bincount(roots, minlength=n + 1)[island_parts] == 1]
+        alone = alone[roots[alone] == alone]
+        roots[alone] = 0  # an island that joined nothing is the plane again
         merged = roots[objects]
         sizes = np.bincount(merged.reshape(-1), minlength=n + 1)
         sizes[0] = 0
@@ -320,4 +357,5 @@ class MergeParts(Cell):
         keep = order[sizes[order] > 0]
         rank[keep] = np.arange(2, len(keep) + 2, dtype=np.uint32)
         out = np.where(objects > 0, rank[merged], labels).astype(np.uint32)
+        out[np.isin(objects, alone)] = 1
         return {"labels": out}

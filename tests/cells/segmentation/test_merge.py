@@ -176,3 +176,33 @@ def test_a_part_holding_a_box_on_a_box_is_split_at_their_two_tops():
     for noise in (0.0, 0.003):
         out, _ = part_of([(-0.1, 0.1, -0.1, 0.1, 0.0, 0.05)], noise=noise)
         assert set(out[0]) == {2}
+
+
+def test_a_bowls_floor_seen_as_the_plane_joins_the_bowl_the_table_seen_between_stays():
+    # a 50 × 80 image, 5 mm a pixel, of a table 0.3 m below a camera looking along -y
+    rows, cols = np.mgrid[0:50, 0:80]
+    x, z = cols * 0.005, 0.8 + rows * 0.005
+    height = np.zeros(rows.shape)
+    labels = np.ones(rows.shape, np.uint32)
+    r = np.hypot(rows - 25, cols - 25)
+    wall = (r >= 10) & (r < 15)  # the bowl's flank, rising 5 cm to its rim
+    height[wall] = 0.006 + (r[wall] - 10) / 5 * 0.05
+    labels[wall] = 2
+    height[r < 10] = 0.005  # its floor, as near the table as the plane's inliers
+    hole = np.hypot(rows - 25, cols - 62) < 6  # the table seen in a gap between objects
+    labels[hole & (np.hypot(rows - 25, cols - 62) >= 4)] = 0
+    labels[(rows >= 15) & (rows < 35) & (cols >= 50) & (cols < 75) & ~hole] = 3
+    height[labels == 3] = 0.08
+    points = np.stack([x, 0.3 - height, z], axis=-1).astype(np.float32)
+    plane = Plane(np.array([0.0, -1.0, 0.0], np.float32), 0.3, labels == 1,
+                  np.array([[-1.0, 0.3, 0.5], [1.0, 0.3, 0.5], [1.0, 0.3, 2.0],
+                            [-1.0, 0.3, 2.0]]))
+    cloud = PointCloud(points, None)
+    out = MergeParts(floor_least=5).process(cloud, labels, plane)["labels"]
+    bowl = int(out[25, 12])
+    assert bowl >= 2 and set(np.unique(out[r < 10])) == {bowl}
+    assert set(np.unique(out[np.hypot(rows - 25, cols - 62) < 4])) == {1}
+    assert set(np.unique(out[labels == 3])) - {bowl, 1}  # the box stays its own
+    assert (out[(labels == 1) & (r >= 15) & ~hole] == 1).all()
+    off = MergeParts().process(cloud, labels, plane)["labels"]  # floor_least 0: off
+    assert (off[r < 10] == 1).all()
