@@ -74,6 +74,9 @@ cells:
                          # splits, are one object (occlusion_wide seeds 1000..1039)
       level_split: 0.015 # a part with two level tops 1.5 cm apart is a box on a box
                          # (tabletop_wide seeds 4000..4079, tabletop 1000..1079)
+      colour_split: 0.2  # a part of two flat colours, each one region, is two plain
+                         # objects flush in a row (tabletop_wide 4000..4079, tabletop
+                         # 1000..1079; never fires on the real scenes' printed objects)
       floor_least: 5     # an island of plane pixels of 5 or more within a part's
                          # footprint is its floor: a bowl's (tabletop_wide 4000..4079)
   full_labels:

@@ -11,7 +11,9 @@ points) — and in both cases B touches A in space: at least ``min_contact`` of 
 lie within ``contact`` of A's (a handle grows out of its mug; a small object beside a big
 one only meets it in the image). Stacked objects are not merged: the upper one lies above
 the lower one's height range (and a part holding both, its valley unseen, is first split
-at its two level tops, ``level_split``) — unless colour says otherwise (``same_colour``):
+at its two level tops, ``level_split``; a part of two flat colours side by side, at its
+colour boundary, ``colour_split``: see part_splits.py) — unless colour says otherwise
+(``same_colour``):
 parts of one colour (their median chromaticity, r, g, b over their sum) join when they
 touch (within ``colour_reach``), whatever their shapes (a cylinder glued on a box, the two
 arms of an L), and when a nearer surface covers the whole image gap between them (one
@@ -32,13 +34,13 @@ from pydantic import Field
 
 from cells.geometry.fits import fit_circle
 from cells.geometry.plane import Plane, inside_hull, plane_basis, plane_hull
+from cells.segmentation.part_splits import floor_islands, split_colours, split_levels
 from cells.types import PointCloud
 from graphkit import Cell, Input, Output, Params
 
 
 RANGE_QUANTILES = (0.02, 0.98)  # a part's height range: of its points' heights
 ARC_CHORD = 1.4  # a round footprint's arc spans this × its radius (≥ 90°) or is no circle
-GAP_SHARE = 0.33  # two level tops: a gap of this share of level_split between their heights
 
 
 def _adjacent_pairs(objects: np.ndarray, gap: int) -> set[tuple[int, int]]:
@@ -145,81 +147,6 @@ def _bridged_pairs(info: dict[int, dict[str, Any]], adjacent: set[tuple[int, int
     return out
 
 
-def split_levels(labels: np.ndarray, cloud: PointCloud, plane: Plane, step: float,
-                 least: int, level: float = 0.9) -> np.ndarray:
-    """Part labels (H, W; 0 none, 1 plane, 2.. parts) with each part that holds two level
-    tops (pixels whose normal is within ``level`` (cosine) of the plane's), each of
-    ``least`` pixels, split in two: a box on a box whose valley between them no crease
-    test saw. The tops part at the widest gap in the level pixels' heights that leaves
-    ``least`` on each side; their median heights are ``step`` metres or more apart and the
-    gap is at least ``GAP_SHARE`` of it (noise blurs the gap; a slope has none). The upper object is what lies above the
-    lower top and what stands within the upper top's footprint (a tall box beside a short
-    one keeps its foot); the rest is the lower. The pieces are parts again, for the merging
-    to judge (one colour joins a stepped block again)."""
-    if cloud.normals is None:
-        return labels
-    out = labels.copy()
-    flat = labels.reshape(-1)
-    members = np.flatnonzero(flat >= 2)
-    members = members[np.argsort(flat[members], kind="stable")]  # grouped by part, once
-    starts = np.flatnonzero(np.diff(flat[members], prepend=-1))
-    pts = cloud.points.reshape(-1, 3)
-    up = (cloud.normals.reshape(-1, 3) @ plane.normal.astype(np.float32))
-    next_id = int(labels.max()) + 1
-    for idx in np.split(members, starts[1:]):
-        if not len(idx):
-            continue
-        part_pts = pts[idx]
-        h = plane.height(part_pts)
-        with np.errstate(invalid="ignore"):
-            lv = np.abs(up[idx]) > level
-        lv &= np.isfinite(h)
-        if lv.sum() < 2 * least:
-            continue
-        hl = np.sort(h[lv])
-        gaps = np.diff(hl)[least - 1:len(hl) - least]  # each side keeps ``least``
-        cut = int(np.argmax(gaps)) + least - 1
-        low_top = float(np.median(hl[:cut + 1]))
-        if gaps.max() < step * GAP_SHARE or np.median(hl[cut + 1:]) - low_top < step:
-            continue
-        upper_top = lv & (h > (hl[cut] + hl[cut + 1]) / 2)
-        hull = plane_hull(part_pts[upper_top], plane.normal, plane.offset)
-        if len(hull) < 3:
-            continue
-        with np.errstate(invalid="ignore"):
-            above = h > low_top + 0.5 * step
-        within = inside_hull(part_pts, plane.normal, hull)
-        upper = above | within
-        if upper.sum() < least or (~upper).sum() < least:
-            continue
-        out.reshape(-1)[idx[upper]] = next_id
-        next_id += 1
-    return out
-
-
-def floor_islands(labels: np.ndarray, least: int) -> tuple[np.ndarray, np.ndarray]:
-    """Part labels (H, W) with each island of support-plane pixels (label 1, 8-connected,
-    apart from the plane's largest region, at least ``least`` pixels) made a part of its
-    own, and the ids (K,) of those new parts. A bowl's floor lies within the plane's
-    inlier distance of the table: the merging joins it to the bowl whose footprint holds
-    it; an island that joins nothing is the plane again (the table seen between
-    objects)."""
-    regions, n = scipy.ndimage.label(labels == 1, structure=np.ones((3, 3), bool))
-    if n < 2:
-        return labels, np.zeros(0, np.int64)
-    sizes = np.bincount(regions.reshape(-1), minlength=n + 1)
-    sizes[0] = 0
-    keep = np.flatnonzero(sizes >= least)
-    keep = keep[keep != int(np.argmax(sizes))]
-    if not len(keep):
-        return labels, np.zeros(0, np.int64)
-    ids = np.zeros(n + 1, np.int64)
-    ids[keep] = int(labels.max()) + 1 + np.arange(len(keep))
-    grown = ids[regions]
-    out = np.where(grown > 0, grown, labels).astype(labels.dtype)
-    return out, ids[keep]
-
-
 class MergeParts(Cell):
     """Merge surface parts into objects (labels stay 0 none, 1 plane, 2.. objects)."""
 
@@ -261,6 +188,13 @@ class MergeParts(Cell):
         colour_reach: float = Field(0.02, gt=0, description="Points of two parts of one "
                                     "colour this close (metres) touch: the rim between a "
                                     "bowl's inner and outer walls may be cut away.")
+        colour_split: float = Field(0.0, ge=0, description="A part whose pixels fall in "
+                                    "two flat colours this far apart (median "
+                                    "chromaticity, L1), each one coherent region, is "
+                                    "split in two before merging: two plain objects "
+                                    "flush in a row (0: off; needs the cloud's colours).")
+        colour_least: int = Field(60, ge=1, description="Pixels each of the two colours "
+                                  "needs for colour_split.")
         floor_least: int = Field(0, ge=0, description="An island of plane pixels (apart "
                                  "from the plane's largest region) this big joins the "
                                  "part whose footprint holds it, as a part would: a "
@@ -273,6 +207,8 @@ class MergeParts(Cell):
         p = self.params
         if p.level_split > 0:
             labels = split_levels(labels, cloud, plane, p.level_split, p.level_least)
+        if p.colour_split > 0 and cloud.colors is not None:
+            labels = split_colours(labels, cloud.colors, p.colour_least, p.colour_split)
         islands = np.zeros(0, np.int64)
         if p.floor_least > 0:
             labels, islands = floor_islands(labels, p.floor_least)

@@ -122,62 +122,6 @@ def test_a_bowls_footprint_is_its_rim_when_its_flank_also_fits_its_foot():
     assert _inside_footprint(front, inner, plane, 0.01) > 0.9
 
 
-def _box_points(x0, x1, y0, y1, z0, z1, n=12):
-    """The top (normal up) and front face (normal −y) of a box, (N, 3) points and
-    normals."""
-    x, y = np.meshgrid(np.linspace(x0, x1, n), np.linspace(y0, y1, n))
-    top = np.column_stack([x.ravel(), y.ravel(), np.full(x.size, z1)])
-    x, z = np.meshgrid(np.linspace(x0, x1, n), np.linspace(z0, z1, n))
-    front = np.column_stack([x.ravel(), np.full(x.size, y0), z.ravel()])
-    normals = np.vstack([np.tile([0.0, 0.0, 1.0], (len(top), 1)),
-                         np.tile([0.0, -1.0, 0.0], (len(front), 1))])
-    return np.vstack([top, front]), normals
-
-
-def test_a_part_holding_a_box_on_a_box_is_split_at_their_two_tops():
-    from cells.segmentation.merge import split_levels
-    plane = Plane(np.array([0.0, 0.0, 1.0]), 0.0, np.zeros((1, 1), bool), np.zeros((0, 3)))
-
-    def part_of(boxes, noise=0.0, stray=0):
-        got = [_box_points(*b) for b in boxes]
-        if len(boxes) == 2:  # what the upper box stands on is hidden
-            (pts, nrm), (x0, x1, y0, y1, z0, _) = got[0], boxes[1]
-            hidden = ((pts[:, 0] > x0) & (pts[:, 0] < x1) & (pts[:, 1] > y0)
-                      & (pts[:, 1] < y1) & (pts[:, 2] >= z0))
-            got[0] = (pts[~hidden], nrm[~hidden])
-        pts = np.vstack([g[0] for g in got])
-        pts[:, 2] += np.random.default_rng(3).normal(0, noise, len(pts))
-        nrm = np.vstack([g[1] for g in got])
-        if stray:  # level pixels far below both tops (a spot of the table's fringe)
-            pts = np.vstack([pts, np.tile([0.09, 0.09, 0.005], (stray, 1))])
-            nrm = np.vstack([nrm, np.tile([0.0, 0.0, 1.0], (stray, 1))])
-        pts, nrm = pts[None].astype(np.float32), nrm[None].astype(np.float32)
-        sizes = [len(g[0]) for g in got]
-        labels = np.full((1, sum(sizes)), 2, np.uint32)  # one part: no valley was seen
-        return split_levels(labels, PointCloud(pts, None, nrm), plane, 0.015, 30), sizes
-
-    # a box 5 cm high with one 4 cm high on it, set back 2 cm
-    out, (lower, upper) = part_of([(-0.1, 0.1, -0.1, 0.1, 0.0, 0.05),
-                                   (-0.05, 0.05, -0.08, 0.02, 0.05, 0.09)])
-    assert len(set(out[0, :lower])) == 1 and len(set(out[0, lower:])) == 1
-    assert out[0, 0] != out[0, -1]
-    # a tall box beside a short one: the tall one keeps its foot below the short's top
-    out, (tall, short) = part_of([(0.0, 0.06, 0.0, 0.06, 0.0, 0.15),
-                                  (0.07, 0.15, 0.0, 0.06, 0.0, 0.06)])
-    assert len(set(out[0, :tall])) == 1 and out[0, 0] != out[0, -1]
-    # the tops 2.5 cm apart under 3 mm of noise (no clean 1.5 cm gap in the heights), and
-    # three stray level pixels below both: still split at the two tops
-    out, (lower, upper) = part_of([(-0.1, 0.1, -0.1, 0.1, 0.0, 0.05),
-                                   (-0.05, 0.05, -0.08, 0.02, 0.05, 0.075)],
-                                  noise=0.003, stray=3)
-    top = np.flatnonzero(_box_points(-0.05, 0.05, -0.08, 0.02, 0.05, 0.075)[1][:, 2] > 0)
-    assert np.mean(out[0, lower + top] != out[0, 0]) > 0.9
-    # one box: one part, noisy or not
-    for noise in (0.0, 0.003):
-        out, _ = part_of([(-0.1, 0.1, -0.1, 0.1, 0.0, 0.05)], noise=noise)
-        assert set(out[0]) == {2}
-
-
 def test_a_bowls_floor_seen_as_the_plane_joins_the_bowl_the_table_seen_between_stays():
     # a 50 × 80 image, 5 mm a pixel, of a table 0.3 m below a camera looking along -y
     rows, cols = np.mgrid[0:50, 0:80]
