@@ -56,7 +56,8 @@ cells:
     params:
       curvature: 40.0   # only sharp concave creases cut, not the bends of curved objects
       crease_step: 1    # half-image pixels are 2 sensor pixels: test the crease at 1
-      depth_jump: 0.01  # a 1 % depth step separates surfaces at jump_depth and nearer …
+      depth_jump: 0.01  # a 1 % depth step separates surfaces at jump_depth (7.5 mm, and
+                        # as many mm nearer: tabletop_wide 4000..4079) …
       jump_depth: 0.75  # … and grows with depth² beyond, as the Kinect's noise does
       max_jump: 0.02    # … up to 2 % of the depth (from 1.5 m): objects far away stay
                         # apart (chosen on occlusion_wide seeds 1000..1079)

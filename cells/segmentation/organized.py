@@ -83,18 +83,20 @@ def concave_creases(points: np.ndarray, normals: np.ndarray, step: int,
 def depth_jump_map(z: np.ndarray, jump: float, at_depth: float, most: float = 0.0
                    ) -> float | np.ndarray:
     """The relative depth step that separates surfaces, per pixel: ``jump`` at
-    ``at_depth`` metres and nearer (the Kinect's depth noise has a floor, 1.2 mm at any
-    range: Nguyen et al., 3DIMPVT 2012; a step shrinking with z² nearer would cut
-    surfaces at 0.5 m into specks of noise), growing in proportion to depth beyond (a
-    step ∝ z², as the noise and quantization grow: Khoshelham & Elberink, Sensors 2012),
-    up to ``most`` (relative; 0: no bound) — far away the gap between two objects
-    standing one behind the other does not grow with z², and an unbounded step merges
-    them; ``at_depth`` 0: ``jump`` everywhere."""
+    ``at_depth`` metres; nearer, the same step in metres (``jump`` × ``at_depth``: the
+    Kinect's depth noise has a floor, 1.2 mm at any range, Nguyen et al., 3DIMPVT 2012,
+    and a face seen at a steep angle near the sensor changes depth by millimetres a
+    pixel, unevenly where a pixel reports its neighbour's depth — a step shrinking with
+    z cuts surfaces at 0.5 m into specks); growing in proportion to depth beyond (a step
+    ∝ z², as the noise and quantization grow: Khoshelham & Elberink, Sensors 2012), up
+    to ``most`` (relative; 0: no bound) — far away the gap between two objects standing
+    one behind the other does not grow with z², and an unbounded step merges them;
+    ``at_depth`` 0: ``jump`` everywhere."""
     if at_depth <= 0:
         return jump
     with np.errstate(invalid="ignore"):
-        out = (jump / at_depth) * np.where(np.isfinite(z), np.maximum(z, at_depth),
-                                           at_depth).astype(np.float32)
+        zz = np.where(np.isfinite(z), z, at_depth).astype(np.float32)
+        out = (jump / at_depth) * np.maximum(zz, at_depth) ** 2 / zz
     return np.minimum(out, np.float32(most)) if most > 0 else out
 
 

@@ -16,9 +16,11 @@ def _points(z: np.ndarray, f: float = 290.0) -> np.ndarray:
 def test_the_separating_step_grows_with_depth_squared_beyond_its_reference_only():
     z = np.array([[0.5, 1.0, np.nan, 2.0]], np.float32)
     jump = depth_jump_map(z, 0.01, 1.0)
-    assert np.allclose(jump, [[0.01, 0.01, 0.01, 0.02]])  # NaN: as at the reference
+    # nearer: the same 1 cm as at the reference; NaN: as at the reference
+    assert np.allclose(jump, [[0.02, 0.01, 0.01, 0.02]])
+    assert np.allclose(jump * np.nan_to_num(z, nan=1.0), [[0.01, 0.01, 0.01, 0.04]])
     assert depth_jump_map(z, 0.01, 0.0) == 0.01
-    assert np.allclose(depth_jump_map(z, 0.01, 1.0, most=0.015), [[0.01, 0.01, 0.01, 0.015]])
+    assert np.allclose(depth_jump_map(z, 0.01, 1.0, most=0.015), [[0.015, 0.01, 0.01, 0.015]])
     # a 1.5 cm step at 1.2 m: a break for 1 % of the depth, not for the Kinect-like map
     z = np.full((6, 8), 1.2, np.float32)
     z[:, 4:] += 0.015
@@ -36,6 +38,21 @@ def test_a_near_surface_is_not_cut_into_specks_by_the_sensors_noise_floor():
     labels = label_segments(np.ones(z.shape, bool), breaks, _points(z), min_size=60,
                             regrow=4, jump=depth_jump_map(z, 0.01, 0.75))
     assert (labels == 1).mean() > 0.99
+
+
+def test_a_near_face_seen_at_a_steep_angle_is_not_cut_by_its_uneven_slope():
+    # a face 0.5 to 0.7 m away, 5 mm deeper a pixel, where a fifth of the pixels report
+    # their neighbour's depth (the Kinect's lateral noise at a steep angle)
+    rng = np.random.default_rng(4)
+    ideal = 0.5 + 0.005 * np.arange(40, dtype=np.float32)[None, :].repeat(30, axis=0)
+    cols = np.clip(np.arange(40)[None, :] + (rng.random((30, 40)) < 0.2)
+                   * rng.choice([-1, 1], (30, 40)), 0, 39)
+    z = (np.take_along_axis(ideal, cols, axis=1)
+         + rng.normal(0, 0.0012, ideal.shape)).astype(np.float32)
+    jump = depth_jump_map(z, 0.01, 0.75)
+    labels = label_segments(np.ones(z.shape, bool), depth_breaks(_points(z), jump, 3.0),
+                            _points(z), min_size=60, regrow=64, jump=jump)
+    assert (labels == 1).mean() > 0.95
 
 
 def test_a_wide_band_of_cut_pixels_between_two_parts_is_shared_between_them():
