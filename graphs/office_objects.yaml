@@ -31,6 +31,10 @@ cells:
     cell: RemoveStructure
   parts:
     cell: ExtractParts
+    params:
+      size_depth: 2.5  # beyond 2.5 m the smallest part is an area, not 15 points: a far
+                       # chair's legs (office 7000, 7100, office_wide 7000, 8000, 7500,
+                       # 8500, 6000, 5000, 5500)
   recognize:
     cell: RecognizeFurniture
   write_objects:

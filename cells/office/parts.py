@@ -4,7 +4,9 @@ Large non-structure plane regions (a chair's back, a box's side, a table top see
 above) are parts as they are. The remaining points are classed by the shape of their
 neighbourhood in the image — a vertical stick (a leg), a horizontal strip (a table top or
 seat seen edge-on) or a blob — by the eigenvectors of the local covariance, and each class
-is split into Euclidean clusters (KD-tree). Every part is then described against gravity:
+is split into Euclidean clusters (KD-tree), the smallest kept a number of points that
+falls with depth² beyond ``size_depth`` (the same area on the furniture). Every part is
+then described against gravity:
 PCA of its horizontal spread, bottom and top heights above the floor, and the best of a
 plane, cylinder or box fit with its fit quality.
 """
@@ -24,6 +26,7 @@ from cells.segmentation.range_planes import PlaneSegments
 from graphkit import Params
 
 KINDS = ("vertical_plane", "horizontal_plane", "vertical_stick", "horizontal_strip", "blob")
+SMALLEST = 5  # points: no part is smaller, however far
 
 
 @dataclass(eq=False)
@@ -243,6 +246,19 @@ def plane_area(points: np.ndarray) -> float:
     return float(ext[0] * ext[1])
 
 
+def smallest_part(depths: np.ndarray, min_size: int, size_depth: float) -> int:
+    """Points the smallest part at these camera depths (N,) metres has: ``min_size``, or
+    beyond ``size_depth`` (> 0) metres, at their median depth z, ``min_size`` ×
+    (``size_depth`` / z)² and at least ``SMALLEST``: the same area on the furniture (a far
+    chair's legs are a few points each)."""
+    if size_depth <= 0 or not len(depths):
+        return min_size
+    z = float(np.median(depths))
+    if z <= size_depth:
+        return min_size
+    return max(SMALLEST, int(round(min_size * (size_depth / z) ** 2)))
+
+
 class PartParams(Params):
     """How parts are cut (the module doc says how); ``ExtractParts`` takes them as its
     own params, so their defaults are written once, here."""
@@ -269,6 +285,10 @@ class PartParams(Params):
                              "than this are one board (a top seen in pieces), metres; "
                              "0: never merged.")
     min_size: int = Field(15, ge=1, description="Smallest part, points.")
+    size_depth: float = Field(0.0, ge=0, description="Beyond this depth (metres) the "
+                              "smallest part is an area, not min_size points: min_size "
+                              "× (size_depth / z)², at least 5 (a part's image shrinks "
+                              "with the square of its depth z; 0: min_size everywhere).")
     max_points: int = Field(1000, ge=10, description="Points of a part kept to describe "
                             "it (a seeded sample).")
 
@@ -321,7 +341,7 @@ def extract_parts(points: np.ndarray, planes: PlaneSegments, structure: Structur
             free[ring[near]] = False
         add("horizontal_plane" if horizontal else "vertical_plane", pix)
     idx = np.flatnonzero(free)
-    if len(idx) >= min_size:
+    if len(idx) >= (min(min_size, SMALLEST) if p.size_depth > 0 else min_size):
         centres, cell_of = voxel_centres(world[idx], voxel)
         classes = local_classes(centres, radius, linearity, max_tilt_deg)
         for c, kind in enumerate(KINDS[2:]):
@@ -330,7 +350,7 @@ def extract_parts(points: np.ndarray, planes: PlaneSegments, structure: Structur
                 keep = np.zeros(len(centres), bool)
                 keep[cells[members]] = True
                 pix = idx[keep[cell_of]]
-                if len(pix) >= min_size:
+                if len(pix) >= smallest_part(flat[pix, 2], min_size, p.size_depth):
                     add(kind, pix)
 
     def merged(groups: list[list[int]], boards: bool) -> list[FurniturePart]:

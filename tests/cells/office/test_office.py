@@ -380,3 +380,24 @@ def test_pieces_of_one_board_are_merged_and_boards_at_other_heights_are_not():
              strip(3, 1.5, 0.72)]
     groups = sorted(sorted(g) for g in merge_levels(parts, 0.03, 0.15, flat=0.06))
     assert groups == [[0, 1], [2], [3]]  # 10 cm apart: one top; a seat; 40 cm away
+
+
+def test_a_far_part_of_few_points_is_kept_as_the_same_area_near_would_be():
+    from cells.office.parts import PartParams, extract_parts, smallest_part
+    from cells.office.structure import Structure
+    from cells.segmentation.range_planes import PlaneSegments
+    assert smallest_part(np.array([1.5, 2.0]), 15, 2.5) == 15  # near: min_size
+    assert smallest_part(np.array([5.0]), 15, 2.5) == 5  # 15 × (2.5 / 5)², at least 5
+    assert smallest_part(np.array([5.0]), 15, 0.0) == 15  # off
+    # a leg 3.8 m away: a stick of 8 points, 3 cm apart, 0.1–0.31 m above the floor
+    # (camera frame: x right, y down, z forward; the camera 0.9 m above the floor)
+    points = np.full((20, 20, 3), np.nan, np.float32)
+    points[5:13, 10] = np.column_stack([np.zeros(8), 0.9 - np.linspace(0.1, 0.31, 8),
+                                        np.full(8, 3.8)])
+    to_world = np.array([[1.0, 0, 0, 0], [0, 0, 1, 0], [0, -1, 0, 0.9], [0, 0, 0, 1]])
+    rest = np.isfinite(points[..., 2])
+    structure = Structure(to_world, True, np.zeros_like(rest), np.zeros_like(rest), rest, [])
+    planes = PlaneSegments(np.zeros(rest.shape, np.int32))
+    kept = extract_parts(points, planes, structure, PartParams(size_depth=2.5)).parts
+    assert [(p.kind, len(p.pixels)) for p in kept] == [("vertical_stick", 8)]
+    assert not extract_parts(points, planes, structure, PartParams()).parts
