@@ -202,7 +202,7 @@ class MergeParts(Cell):
 
     def process(self, cloud: PointCloud, labels: np.ndarray, plane: Plane | None
                 ) -> dict[str, Any]:
-        if plane is None or labels.max(initial=0) < 3:
+        if plane is None or labels.max(initial=0) < 2:  # no part: nothing to split or join
             return {"labels": labels}
         p = self.params
         if p.level_split > 0:
@@ -282,9 +282,10 @@ class MergeParts(Cell):
                              max(group[rb][2], hi2)]
         roots = np.array([root(k) for k in range(n + 1)])
         island_parts = islands - 1  # part labels 2.. are objects 1..
-        alone = island_parts[np.bincount(roots, minlength=n + 1)[island_parts] == 1]
-        alone = alone[roots[alone] == alone]
-        roots[alone] = 0  # an island that joined nothing is the plane again
+        with_part = np.zeros(n + 1, bool)  # groups holding a part that is no island
+        with_part[roots[np.setdiff1d(np.arange(1, n + 1), island_parts)]] = True
+        alone = island_parts[~with_part[roots[island_parts]]]
+        roots[alone] = 0  # islands that joined no part are the plane again
         merged = roots[objects]
         sizes = np.bincount(merged.reshape(-1), minlength=n + 1)
         sizes[0] = 0

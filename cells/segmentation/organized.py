@@ -95,7 +95,7 @@ def depth_jump_map(z: np.ndarray, jump: float, at_depth: float, most: float = 0.
     if at_depth <= 0:
         return jump
     with np.errstate(invalid="ignore"):
-        zz = np.where(np.isfinite(z), z, at_depth).astype(np.float32)
+        zz = np.where(np.isfinite(z) & (z > 0), z, at_depth).astype(np.float32)
         out = (jump / at_depth) * np.maximum(zz, at_depth) ** 2 / zz
     return np.minimum(out, np.float32(most)) if most > 0 else out
 

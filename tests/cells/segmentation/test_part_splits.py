@@ -4,6 +4,7 @@ box), two flat colours side by side (two plain objects flush in a row)."""
 import numpy as np
 
 from cells.geometry.plane import Plane
+from cells.segmentation.merge import MergeParts
 from cells.segmentation.part_splits import split_colours, split_levels
 from cells.types import PointCloud
 
@@ -39,13 +40,19 @@ def test_a_part_holding_a_box_on_a_box_is_split_at_their_two_tops():
         pts, nrm = pts[None].astype(np.float32), nrm[None].astype(np.float32)
         sizes = [len(g[0]) for g in got]
         labels = np.full((1, sum(sizes)), 2, np.uint32)  # one part: no valley was seen
-        return split_levels(labels, PointCloud(pts, None, nrm), plane, 0.015, 30), sizes
+        part_of.cloud, part_of.labels = PointCloud(pts, None, nrm), labels
+        return split_levels(labels, part_of.cloud, plane, 0.015, 30), sizes
 
     # a box 5 cm high with one 4 cm high on it, set back 2 cm
     out, (lower, upper) = part_of([(-0.1, 0.1, -0.1, 0.1, 0.0, 0.05),
                                    (-0.05, 0.05, -0.08, 0.02, 0.05, 0.09)])
     assert len(set(out[0, :lower])) == 1 and len(set(out[0, lower:])) == 1
     assert out[0, 0] != out[0, -1]
+    # MergeParts splits the scene's only part as well, and keeps the two boxes apart
+    objects = MergeParts(level_split=0.015).process(part_of.cloud, part_of.labels,
+                                                    plane)["labels"]
+    assert {*objects[0, :lower]} | {*objects[0, lower:]} == {2, 3}
+    assert len({*objects[0, :lower]}) == 1 and objects[0, 0] != objects[0, -1]
     # a tall box beside a short one: the tall one keeps its foot below the short's top
     out, (tall, short) = part_of([(0.0, 0.06, 0.0, 0.06, 0.0, 0.15),
                                   (0.07, 0.15, 0.0, 0.06, 0.0, 0.06)])
