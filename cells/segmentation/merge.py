@@ -215,27 +215,26 @@ class MergeParts(Cell):
         objects = np.where(labels >= 2, labels - 1, 0).astype(np.int32)
         n = int(objects.max())
         flat_obj = objects.reshape(-1)
-        pts = cloud.points.reshape(-1, 3)
-        colours = (cloud.colors.reshape(-1, 3) if p.same_colour > 0
-                   and cloud.colors is not None else None)
         info: dict[int, dict[str, Any]] = {}
         members = np.flatnonzero(flat_obj > 0)
         members = members[np.argsort(flat_obj[members], kind="stable")]
-        heights = plane.height(pts[members])  # of the object pixels only
+        at = np.divmod(members, labels.shape[1])  # rows, columns: no copy of a strided image
+        member_pts = cloud.points[at]
+        member_rgb = (cloud.colors[at] if p.same_colour > 0 and cloud.colors is not None
+                      else None)
+        heights = plane.height(member_pts)  # of the object pixels only
         bounds = np.searchsorted(flat_obj[members], np.arange(1, n + 2))
         for k in range(1, n + 1):
-            part = slice(bounds[k - 1], bounds[k])
-            finite = np.isfinite(heights[part])
-            idx = members[part][finite]
-            if len(idx) < 3:
+            sel = bounds[k - 1] + np.flatnonzero(np.isfinite(heights[bounds[k - 1]:bounds[k]]))
+            if len(sel) < 3:
                 continue
-            h = heights[part][finite]
-            lo, hi = np.quantile(h, RANGE_QUANTILES)  # a few stray pixels stretch no range
+            idx, part_pts = members[sel], member_pts[sel]
+            lo, hi = np.quantile(heights[sel], RANGE_QUANTILES)  # stray pixels stretch none
             info[k] = {"size": len(idx), "lo": float(lo), "hi": float(hi),
-                       "pts": pts[idx][:: max(1, len(idx) // 400)], "all": pts[idx],
+                       "pts": part_pts[:: max(1, len(idx) // 400)], "all": part_pts,
                        "pixels": idx}
-            if colours is not None:
-                rgb = colours[idx].astype(np.float64)
+            if member_rgb is not None:
+                rgb = member_rgb[sel].astype(np.float64)
                 info[k]["chroma"] = np.median(rgb / (rgb.sum(axis=1, keepdims=True) + 1),
                                               axis=0)
         parent = list(range(n + 1))
@@ -247,7 +246,7 @@ class MergeParts(Cell):
             return k
 
         adjacent = _adjacent_pairs(objects, p.gap)
-        bridged = (set() if colours is None else _bridged_pairs(
+        bridged = (set() if member_rgb is None else _bridged_pairs(
             info, adjacent, cloud.points[..., 2], p.same_colour, p.bridge))
         pairs = sorted(adjacent | bridged,
                        key=lambda ab: -max(info.get(ab[0], {}).get("size", 0),

@@ -54,14 +54,14 @@ def split_levels(labels: np.ndarray, cloud: PointCloud, plane: Plane, step: floa
     if cloud.normals is None:
         return labels
     out = labels.copy()
-    pts = cloud.points.reshape(-1, 3)
-    up = (cloud.normals.reshape(-1, 3) @ plane.normal.astype(np.float32))
+    normal = plane.normal.astype(np.float32)
     next_id = int(labels.max()) + 1
     for idx in part_pixels(labels):
-        part_pts = pts[idx]
+        at = np.divmod(idx, labels.shape[1])  # rows, columns: no copy of a strided image
+        part_pts = cloud.points[at]
         h = plane.height(part_pts)
         with np.errstate(invalid="ignore"):
-            lv = np.abs(up[idx]) > level
+            lv = np.abs(cloud.normals[at] @ normal) > level
         lv &= np.isfinite(h)
         if lv.sum() < 2 * least:
             continue
@@ -120,6 +120,17 @@ def _two_colours(chroma: np.ndarray, least: int, separation: float
     return lambda c: (c - mean) @ axis < threshold
 
 
+def _lit_chromaticity(colours: np.ndarray, pixels: np.ndarray, width: int
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """Chromaticities (M, 3; r, g, b over their sum) of the lit ones of ``pixels`` (N,
+    flat indices into ``colours`` (H, W, 3), gathered without copying a strided image)
+    and which of them are lit (N,)."""
+    rgb = colours[np.divmod(pixels, width)].astype(np.float64)
+    total = rgb.sum(axis=1)
+    lit = total > LIT
+    return rgb[lit] / total[lit, None], lit
+
+
 def split_colours(labels: np.ndarray, colours: np.ndarray, least: int,
                   separation: float) -> np.ndarray:
     """Part labels with each part whose lit pixels fall in two flat colours, each
@@ -138,20 +149,19 @@ def split_colours(labels: np.ndarray, colours: np.ndarray, least: int,
     for idx in part_pixels(labels):
         if len(idx) < 2 * least:
             continue
-        rows, cols = np.divmod(idx, width)
-        rgb = colours[rows, cols].astype(np.float64)  # no copy of a strided image
-        total = rgb.sum(axis=1)
-        lit = total > LIT
-        if lit.sum() < 2 * least:
+        step = -(-len(idx) // SAMPLE)  # the test looks at an even sample of the part
+        sample_least = -(-least // step)
+        chroma, _ = _lit_chromaticity(colours, idx[::step], width)
+        if len(chroma) < 2 * sample_least:
             continue
-        chroma = rgb[lit] / total[lit, None]
-        step = -(-len(chroma) // SAMPLE)  # the test on an even sample of the part
-        in_first = _two_colours(chroma[::step], -(-least // step), separation)
+        in_first = _two_colours(chroma, sample_least, separation)
         if in_first is None:
             continue
+        chroma, lit = _lit_chromaticity(colours, idx, width)
         first = in_first(chroma)
         if min(first.sum(), (~first).sum()) < least:
             continue
+        rows, cols = np.divmod(idx, width)
         pix, rows, cols = idx[lit], rows[lit], cols[lit]
         grid = np.zeros((np.ptp(rows) + 1, np.ptp(cols) + 1), np.int8)
         grid[rows - rows.min(), cols - cols.min()] = np.where(first, 1, 2)
