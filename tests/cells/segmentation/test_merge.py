@@ -150,3 +150,26 @@ def test_a_bowls_floor_seen_as_the_plane_joins_the_bowl_the_table_seen_between_s
     assert (out[(labels == 1) & (r >= 15) & ~hole] == 1).all()
     off = MergeParts().process(cloud, labels, plane)["labels"]  # floor_least 0: off
     assert (off[r < 10] == 1).all()
+
+
+def test_islands_of_the_table_that_join_only_each_other_stay_the_plane():
+    # the table seen through a ring-shaped gap and through a hole inside it (a disc
+    # within the ring's footprint), cut off from the rest of the table by unlabelled
+    # pixels; two boxes stand elsewhere
+    rows, cols = np.mgrid[0:50, 0:80]
+    r = np.hypot(rows - 25, cols - 25)
+    labels = np.ones(rows.shape, np.uint32)
+    labels[(r >= 14) & (r < 16)] = 0  # cuts the ring from the table
+    labels[(r >= 6) & (r < 8)] = 0  # and the disc from the ring
+    labels[(rows >= 15) & (rows < 35) & (cols >= 55) & (cols < 65)] = 2
+    labels[(rows >= 15) & (rows < 35) & (cols >= 68) & (cols < 78)] = 3
+    height = np.where(labels >= 2, 0.08, 0.0)
+    points = np.stack([cols * 0.005, 0.3 - height, 0.8 + rows * 0.005],
+                      axis=-1).astype(np.float32)
+    plane = Plane(np.array([0.0, -1.0, 0.0], np.float32), 0.3, labels == 1,
+                  np.array([[-1.0, 0.3, 0.5], [1.0, 0.3, 0.5], [1.0, 0.3, 2.0],
+                            [-1.0, 0.3, 2.0]]))
+    out = MergeParts(floor_least=5).process(PointCloud(points, None), labels, plane)
+    out = out["labels"]
+    assert (out[labels == 1] == 1).all()
+    assert {*out[labels == 2]} | {*out[labels == 3]} == {2, 3}
