@@ -34,7 +34,12 @@ from pydantic import Field
 
 from cells.geometry.fits import fit_circle
 from cells.geometry.plane import Plane, inside_hull, plane_basis, plane_hull
-from cells.segmentation.part_splits import floor_islands, split_colours, split_levels
+from cells.segmentation.part_splits import (
+    floor_islands,
+    part_pixels,
+    split_colours,
+    split_levels,
+)
 from cells.types import PointCloud
 from graphkit import Cell, Input, Output, Params
 
@@ -214,27 +219,23 @@ class MergeParts(Cell):
             labels, islands = floor_islands(labels, p.floor_least)
         objects = np.where(labels >= 2, labels - 1, 0).astype(np.int32)
         n = int(objects.max())
-        flat_obj = objects.reshape(-1)
         info: dict[int, dict[str, Any]] = {}
-        members = np.flatnonzero(flat_obj > 0)
-        members = members[np.argsort(flat_obj[members], kind="stable")]
-        at = np.divmod(members, labels.shape[1])  # rows, columns: no copy of a strided image
-        member_pts = cloud.points[at]
-        member_rgb = (cloud.colors[at] if p.same_colour > 0 and cloud.colors is not None
-                      else None)
-        heights = plane.height(member_pts)  # of the object pixels only
-        bounds = np.searchsorted(flat_obj[members], np.arange(1, n + 2))
-        for k in range(1, n + 1):
-            sel = bounds[k - 1] + np.flatnonzero(np.isfinite(heights[bounds[k - 1]:bounds[k]]))
-            if len(sel) < 3:
+        colours = cloud.colors if p.same_colour > 0 else None
+        for idx in part_pixels(labels):
+            k = int(labels.reshape(-1)[idx[0]]) - 1
+            at = np.divmod(idx, labels.shape[1])  # rows, columns: no copy of a strided image
+            heights = plane.height(cloud.points[at])
+            finite = np.isfinite(heights)
+            if finite.sum() < 3:
                 continue
-            idx, part_pts = members[sel], member_pts[sel]
-            lo, hi = np.quantile(heights[sel], RANGE_QUANTILES)  # stray pixels stretch none
+            idx, at = idx[finite], (at[0][finite], at[1][finite])
+            part_pts = cloud.points[at]
+            lo, hi = np.quantile(heights[finite], RANGE_QUANTILES)  # strays stretch none
             info[k] = {"size": len(idx), "lo": float(lo), "hi": float(hi),
                        "pts": part_pts[:: max(1, len(idx) // 400)], "all": part_pts,
                        "pixels": idx}
-            if member_rgb is not None:
-                rgb = member_rgb[sel].astype(np.float64)
+            if colours is not None:
+                rgb = colours[at].astype(np.float64)
                 info[k]["chroma"] = np.median(rgb / (rgb.sum(axis=1, keepdims=True) + 1),
                                               axis=0)
         parent = list(range(n + 1))
@@ -246,7 +247,7 @@ class MergeParts(Cell):
             return k
 
         adjacent = _adjacent_pairs(objects, p.gap)
-        bridged = (set() if member_rgb is None else _bridged_pairs(
+        bridged = (set() if colours is None else _bridged_pairs(
             info, adjacent, cloud.points[..., 2], p.same_colour, p.bridge))
         pairs = sorted(adjacent | bridged,
                        key=lambda ab: -max(info.get(ab[0], {}).get("size", 0),

@@ -89,12 +89,12 @@ def _two_colours(chroma: np.ndarray, least: int, separation: float
                  ) -> Callable[[np.ndarray], np.ndarray] | None:
     """A test of which chromaticities (M, 3) fall in the first of two flat colours of
     ``chroma`` (N, 3; r, g, b over their sum) whose medians are ``separation`` or more
-    apart (L1), or None. The split is
-    the one along their principal axis that best separates them (Otsu, "A threshold
-    selection method from gray-level histograms", IEEE SMC 1979), each side ``least`` or
-    more, kept when, along that axis, the two sides' medians lie ``FLAT_RATIO`` spreads
-    (median absolute deviations) apart."""
-    centred = chroma - chroma.mean(axis=0)
+    apart (L1), or None. The split is the one along their principal axis that best
+    separates them (Otsu, "A threshold selection method from gray-level histograms",
+    IEEE SMC 1979), each side ``least`` or more, kept when, along that axis, the two
+    sides' medians lie ``FLAT_RATIO`` spreads (median absolute deviations) apart."""
+    mean = chroma.mean(axis=0)
+    centred = chroma - mean
     axis = np.linalg.svd(centred, full_matrices=False)[2][0]
     t = centred @ axis
     order = np.argsort(t)
@@ -106,7 +106,7 @@ def _two_colours(chroma: np.ndarray, least: int, separation: float
     cut = int(k[np.argmax(k * (n - k) * (high_mean - low_mean) ** 2)])
     low, high = ts[:cut], ts[cut:]
     low_median, high_median = low[len(low) // 2], high[len(high) // 2]  # both sorted
-    if high_median - low_median < separation / np.sqrt(3):  # L1 ≤ √3 × its length
+    if high_median - low_median < separation / np.sqrt(3):  # a quick pre-test (L1 ≤ √3·L2)
         return None
     spread = max(np.median(np.abs(low - low_median)), np.median(np.abs(high - high_median)))
     if high_median - low_median < FLAT_RATIO * spread:
@@ -116,16 +116,16 @@ def _two_colours(chroma: np.ndarray, least: int, separation: float
     apart = np.abs(np.median(chroma[first], axis=0) - np.median(chroma[~first], axis=0))
     if apart.sum() < separation:
         return None
-    mean, threshold = chroma.mean(axis=0), (ts[cut - 1] + ts[cut]) / 2
+    threshold = (ts[cut - 1] + ts[cut]) / 2
     return lambda c: (c - mean) @ axis < threshold
 
 
-def _lit_chromaticity(colours: np.ndarray, pixels: np.ndarray, width: int
+def _lit_chromaticity(colours: np.ndarray, rows: np.ndarray, cols: np.ndarray
                       ) -> tuple[np.ndarray, np.ndarray]:
-    """Chromaticities (M, 3; r, g, b over their sum) of the lit ones of ``pixels`` (N,
-    flat indices into ``colours`` (H, W, 3), gathered without copying a strided image)
-    and which of them are lit (N,)."""
-    rgb = colours[np.divmod(pixels, width)].astype(np.float64)
+    """Chromaticities (M, 3; r, g, b over their sum) of the lit ones of the pixels at
+    ``rows``, ``cols`` (N,) of ``colours`` (H, W, 3), gathered without copying a strided
+    image, and which of them are lit (N,)."""
+    rgb = colours[rows, cols].astype(np.float64)
     total = rgb.sum(axis=1)
     lit = total > LIT
     return rgb[lit] / total[lit, None], lit
@@ -149,19 +149,19 @@ def split_colours(labels: np.ndarray, colours: np.ndarray, least: int,
     for idx in part_pixels(labels):
         if len(idx) < 2 * least:
             continue
+        rows, cols = np.divmod(idx, width)
         step = -(-len(idx) // SAMPLE)  # the test looks at an even sample of the part
         sample_least = -(-least // step)
-        chroma, _ = _lit_chromaticity(colours, idx[::step], width)
+        chroma, _ = _lit_chromaticity(colours, rows[::step], cols[::step])
         if len(chroma) < 2 * sample_least:
             continue
         in_first = _two_colours(chroma, sample_least, separation)
         if in_first is None:
             continue
-        chroma, lit = _lit_chromaticity(colours, idx, width)
+        chroma, lit = _lit_chromaticity(colours, rows, cols)
         first = in_first(chroma)
         if min(first.sum(), (~first).sum()) < least:
             continue
-        rows, cols = np.divmod(idx, width)
         pix, rows, cols = idx[lit], rows[lit], cols[lit]
         grid = np.zeros((np.ptp(rows) + 1, np.ptp(cols) + 1), np.int8)
         grid[rows - rows.min(), cols - cols.min()] = np.where(first, 1, 2)
